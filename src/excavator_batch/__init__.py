@@ -1,0 +1,1 @@
+"""Deterministic batch runner: the stack's cores on one discrete-event clock, faster than real time."""

@@ -1,0 +1,1 @@
+"""Shared vocabulary of the stack: topic names, QoS profiles and message conversions."""

@@ -1,0 +1,43 @@
+"""Every topic name of the stack, in one place.
+
+Topics that cross the wireless link exist twice: once under the machine-side namespace and once
+under the remote-side namespace. Only the network emulator connects the two, so a bag that
+records both sides shows exactly which packets the network delayed or dropped.
+"""
+
+from __future__ import annotations
+
+MACHINE_NS = "/machine"
+REMOTE_NS = "/remote"
+
+# Relative names of the topics that cross the link, by direction.
+ODOM = "odom"              # nav_msgs/Odometry, clock-driven base pose samples
+CMD_VEL = "cmd_vel"        # geometry_msgs/TwistStamped, backstepping output (u1, u2)
+ESTOP = "estop"            # std_msgs/Bool, True engages, False releases the latch
+UPLINK = (ODOM,)
+DOWNLINK = (CMD_VEL, ESTOP)
+
+# Machine-local topics.
+WHEEL_STATES = f"{MACHINE_NS}/wheel_states"          # sensor_msgs/JointState, 100 Hz
+WHEEL_TORQUE_CMD = f"{MACHINE_NS}/wheel_torque_cmd"  # sensor_msgs/JointState (effort)
+BASE_STATUS = f"{MACHINE_NS}/base_status"            # diagnostic_msgs/DiagnosticArray
+
+# Remote-local topics.
+MISSION = f"{REMOTE_NS}/mission"                     # nav_msgs/Path, operator waypoints
+MISSION_STATUS = f"{REMOTE_NS}/mission_status"       # diagnostic_msgs/DiagnosticArray
+BASE_REFERENCE = f"{REMOTE_NS}/base_reference"       # nav_msgs/Odometry, reference used per command
+PLANNED_PATH = f"{REMOTE_NS}/planned_path"           # nav_msgs/Path, the timed trajectory
+
+NETWORK_STATISTICS = "/network/statistics"           # diagnostic_msgs/DiagnosticArray
+
+WHEEL_JOINTS = ("right_wheel_joint", "left_wheel_joint")
+
+
+def machine(name: str) -> str:
+    """Machine-side full name of a link topic."""
+    return f"{MACHINE_NS}/{name}"
+
+
+def remote(name: str) -> str:
+    """Remote-side full name of a link topic."""
+    return f"{REMOTE_NS}/{name}"

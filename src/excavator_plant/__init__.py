@@ -1,0 +1,1 @@
+"""Plant simulation of the excavator: wheeled base and arm models, and the plant node."""

@@ -1,0 +1,105 @@
+"""Channel models: per-packet delivery time or loss, one model per direction.
+
+A channel model answers one question per packet: sent at ``send_time_s`` with ``size_bytes``,
+when is it delivered (``float``, seconds on the same clock) or is it lost (``None``)? Models
+are deterministic for a given seed and call sequence, so a batch run and a replay see the same
+network. Models that need shared state across directions (a radio medium that the state and
+control flows contend for, node mobility) implement this protocol per direction over one shared
+object; the emulator only ever calls :meth:`ChannelModel.transmit`.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from dataclasses import dataclass
+from typing import Any, Mapping, Protocol
+
+
+class ChannelConfigError(ValueError):
+    """Raised for an unknown channel model or a parameter outside its valid range."""
+
+
+class ChannelModel(Protocol):
+    """One direction of a network link."""
+
+    def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
+        """Delivery time [s] of a packet sent at ``send_time_s``, or ``None`` if it is lost."""
+        ...
+
+
+class IdealChannel:
+    """Pass-through: every packet delivered at once."""
+
+    def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
+        return send_time_s
+
+
+@dataclass(frozen=True)
+class NetemParams:
+    """netem-style parameters: ``delay +/- jitter`` (uniform), Bernoulli loss, seeded.
+
+    ``allow_reorder=False`` holds a packet until the previous one is delivered (as a FIFO link
+    does); ``True`` lets jitter reorder packets, as netem does by default.
+    """
+
+    delay_s: float = 0.005
+    jitter_s: float = 0.0
+    loss_probability: float = 0.0
+    seed: int = 0
+    allow_reorder: bool = False
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.delay_s) and self.delay_s >= 0.0):
+            raise ChannelConfigError(f"netem delay_s must be finite and >= 0, got {self.delay_s!r}")
+        if not (math.isfinite(self.jitter_s) and 0.0 <= self.jitter_s <= self.delay_s):
+            raise ChannelConfigError(f"netem jitter_s must be in [0, delay_s={self.delay_s}], "
+                                     f"got {self.jitter_s!r}")
+        if not (math.isfinite(self.loss_probability) and 0.0 <= self.loss_probability <= 1.0):
+            raise ChannelConfigError(f"netem loss_probability must be in [0, 1], "
+                                     f"got {self.loss_probability!r}")
+
+
+class NetemChannel:
+    """Fixed delay, uniform jitter and Bernoulli loss (a subset of Linux netem)."""
+
+    def __init__(self, params: NetemParams) -> None:
+        self.params = params
+        self._rng = random.Random(params.seed)
+        self._last_delivery_s = -math.inf
+
+    def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
+        p = self.params
+        # Draw both numbers for every packet so the loss pattern does not depend on jitter.
+        lost = self._rng.random() < p.loss_probability
+        jitter = (2.0 * self._rng.random() - 1.0) * p.jitter_s
+        if lost:
+            return None
+        delivery = send_time_s + p.delay_s + jitter
+        if not p.allow_reorder:
+            delivery = max(delivery, self._last_delivery_s)
+            self._last_delivery_s = delivery
+        return delivery
+
+
+MODEL_NAMES = ("ideal", "netem")
+
+
+def make_channel(spec: Mapping[str, Any]) -> ChannelModel:
+    """Build a channel from a mapping such as ``{"model": "netem", "delay_s": 0.005, ...}``.
+
+    Unknown keys are refused so a typo never silently falls back to a default.
+    """
+    model = spec.get("model", "ideal")
+    options = {k: v for k, v in spec.items() if k != "model"}
+    if model == "ideal":
+        if options:
+            raise ChannelConfigError(f"the ideal channel takes no parameters, got {sorted(options)}")
+        return IdealChannel()
+    if model == "netem":
+        known = set(NetemParams.__dataclass_fields__)
+        unknown = sorted(set(options) - known)
+        if unknown:
+            raise ChannelConfigError(f"unknown netem parameter(s) {unknown}; known: {sorted(known)}")
+        return NetemChannel(NetemParams(**options))
+    raise ChannelConfigError(f"unknown channel model {model!r}; choose one of {list(MODEL_NAMES)}")

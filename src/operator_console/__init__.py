@@ -1,0 +1,1 @@
+"""Operator console: waypoint missions and e-stop, sent to the remote side."""
