@@ -53,3 +53,12 @@ class CommandSupervisor:
     def setpoint(self, now_s: float) -> tuple[float, float]:
         """(v_ref [m/s], w_ref [rad/s]) to track at ``now_s``: zero unless RUNNING."""
         return self._setpoint if self.state(now_s) is SupervisorState.RUNNING else (0.0, 0.0)
+
+
+def base_status_entry(state: SupervisorState, setpoint: tuple[float, float],
+                      measured: tuple[float, float]) -> tuple[str, int, str, dict[str, object]]:
+    """One ``DiagnosticStatus`` entry (name, level, message, values) for the machine's status."""
+    level = 0 if state in (SupervisorState.RUNNING, SupervisorState.WAITING) else 1
+    return "base", level, state.value, {
+        "state": state.value, "v_ref_m_s": f"{setpoint[0]:.4f}", "w_ref_rad_s": f"{setpoint[1]:.4f}",
+        "v_m_s": f"{measured[0]:.4f}", "w_rad_s": f"{measured[1]:.4f}"}

@@ -24,7 +24,7 @@ from typing import Any, Callable, Sequence
 
 from excavator_base_control.position_controller import (MissionState, MissionStatus, PositionController,
                                                         mission_status_entry)
-from excavator_base_control.supervisor import CommandSupervisor
+from excavator_base_control.supervisor import CommandSupervisor, base_status_entry
 from excavator_base_control.trajectory import Trajectory
 from excavator_base_control.velocity_pi import VelocityPI
 from excavator_bags.bag import BagWriter
@@ -120,6 +120,7 @@ class BaseMissionRun:
         self._bag: BagWriter | None = None
         self._end_ns: int | None = None
         self._last_status: MissionStatus | None = None
+        self._next_status_ns = 0
 
     # -- output -------------------------------------------------------------------------------
     def _emit(self, topic: str, msgtype: str, data: bytes, t_ns: int) -> None:
@@ -173,6 +174,10 @@ class BaseMissionRun:
         self._emit(topics.WHEEL_TORQUE_CMD, JOINT_STATE,
                    cdr.joint_state(t_ns, topics.WHEEL_JOINTS, effort=tau), t_ns)
         self.plant.apply_torque(*tau)
+        if t_ns >= self._next_status_ns:
+            self._next_status_ns += _ns(self.config.velocity_loop.status_period_s)
+            self._emit(topics.BASE_STATUS, DIAGNOSTICS, cdr.diagnostics(t_ns, [base_status_entry(
+                self.supervisor.state(t_ns / NS), (v_ref, w_ref), (v, w))]), t_ns)
         clock.take()
         self.queue.at(clock.next_ns, self._wheel_sample, clock)
 

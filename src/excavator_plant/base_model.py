@@ -141,9 +141,10 @@ def _rk4(x: Sequence[float], u: Sequence[float], params: BaseParams, h: float) -
 class BasePlant:
     """The base integrated with fixed RK4 substeps under zero-order-hold wheel torques.
 
-    :meth:`advance_to` integrates from the current time up to any later time with steps of
-    ``step_s`` and one final shorter step, so results depend only on the sequence of
-    (time, torque) events, never on how often the caller happens to call.
+    Integration runs on a grid of ``step_s`` that restarts whenever the torque changes; the
+    state at a time between grid points is a partial step from the last grid point, computed
+    but not committed. Results therefore depend only on the sequence of (time, torque) events,
+    never on how often the caller asks for the state.
     """
 
     def __init__(self, params: BaseParams, *, step_s: float = 0.005,
@@ -152,30 +153,44 @@ class BasePlant:
             raise BaseModelError(f"integration step must be finite and > 0, got {step_s!r}")
         self.params = params
         self.step_s = step_s
-        self.time_s = t0_s
-        self.state: State = (initial_pose[0], initial_pose[1], initial_pose[2], 0.0, 0.0, 0.0, 0.0)
         self.torque: tuple[float, float] = (0.0, 0.0)
+        self._grid_origin_s = t0_s
+        self._grid_steps = 0
+        self._grid_state: State = (initial_pose[0], initial_pose[1], initial_pose[2],
+                                   0.0, 0.0, 0.0, 0.0)
+        self.time_s = t0_s
+        self.state: State = self._grid_state
+
+    @property
+    def _grid_time_s(self) -> float:
+        return self._grid_origin_s + self._grid_steps * self.step_s
+
+    def set_state(self, state: Sequence[float]) -> None:
+        """Replace the state at the current time (for tests and initial conditions)."""
+        self._grid_state = self.state = tuple(float(v) for v in state)  # type: ignore[assignment]
+        self._grid_origin_s, self._grid_steps = self.time_s, 0
 
     def apply_torque(self, tau_right: float, tau_left: float) -> tuple[float, float]:
         """Hold new wheel torques from now on (saturated); returns the torques applied."""
         if not (math.isfinite(tau_right) and math.isfinite(tau_left)):
             raise BaseModelError(f"non-finite wheel torque ({tau_right!r}, {tau_left!r})")
-        self.torque = saturate_torques(tau_right, tau_left, self.params)
-        return self.torque
+        torque = saturate_torques(tau_right, tau_left, self.params)
+        if torque != self.torque and self.time_s > self._grid_time_s:
+            self.set_state(self.state)  # commit the partial step: the grid restarts here
+        self.torque = torque
+        return torque
 
     def advance_to(self, t_s: float) -> None:
         """Integrate up to time ``t_s`` [s]; earlier times are a no-op."""
-        remaining = t_s - self.time_s
-        if remaining <= 0.0:
+        if t_s <= self.time_s:
             return
-        n_full = int(remaining / self.step_s)
-        x = self.state
-        for _ in range(n_full):
-            x = _rk4(x, self.torque, self.params, self.step_s)
-        rest = remaining - n_full * self.step_s
-        if rest > 1e-12:
-            x = _rk4(x, self.torque, self.params, rest)
-        self.state = x
+        h, x = self.step_s, self._grid_state
+        while self._grid_origin_s + (self._grid_steps + 1) * h <= t_s + 1e-12:
+            x = _rk4(x, self.torque, self.params, h)
+            self._grid_steps += 1
+        self._grid_state = x
+        rest = t_s - self._grid_time_s
+        self.state = _rk4(x, self.torque, self.params, rest) if rest > 1e-12 else x
         self.time_s = t_s
 
     @property

@@ -1,0 +1,148 @@
+"""Metrics of a run computed from its bag alone.
+
+Link topics are recorded on both sides of the network emulator; matching the machine-side and
+remote-side copies of each sample by header stamp gives per-packet loss and one-way delay
+(recorder receive time on each side). The base tracking error joins the reference the remote
+controller used (``/remote/base_reference``, stamped with the sample it was compared with) with
+the machine-side pose of that same sample.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+from rosbags.rosbag2 import Reader
+from rosbags.rosbag2.errors import ReaderError
+
+from excavator_bags.bag import BagError, typestore
+from excavator_common import topics
+
+NS = 1_000_000_000
+
+
+def read_messages(path: Path, wanted: set[str] | None = None) -> Iterator[tuple[str, int, Any]]:
+    """(topic, log time [ns], decoded message) for every message, in log-time order."""
+    try:
+        reader = Reader(path)
+        reader.open()
+    except ReaderError as exc:
+        raise BagError(f"cannot open bag {path}: {exc}") from exc
+    try:
+        store = typestore()
+        connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
+        for connection, t_ns, raw in reader.messages(connections=connections):
+            yield connection.topic, t_ns, store.deserialize_cdr(raw, connection.msgtype)
+    finally:
+        reader.close()
+
+
+def _stamp(msg: Any) -> int:
+    return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+
+
+def _yaw(q: Any) -> float:
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _percentiles(values: list[float]) -> dict[str, float]:
+    if not values:
+        return {}
+    a = np.asarray(values)
+    p50, p95, p99 = np.percentile(a, [50, 95, 99])
+    return {"p50": float(p50), "p95": float(p95), "p99": float(p99), "max": float(a.max())}
+
+
+def summarize_bag(path: Path | str) -> dict[str, Any]:
+    """Metrics of a base-mission run as a JSON-serializable dict."""
+    path = Path(path)
+    stamped_links = [(name, "uplink") for name in topics.UPLINK] + \
+                    [(name, "downlink") for name in topics.DOWNLINK if name != topics.ESTOP]
+    sides: dict[str, dict[str, dict[int, int]]] = defaultdict(lambda: {"machine": {}, "remote": {}})
+    odom: dict[int, tuple[float, float, float]] = {}
+    errors: list[float] = []
+    references: list[tuple[int, float, float]] = []
+    counts: dict[str, int] = defaultdict(int)
+    emulator: dict[str, dict[str, str]] = {}
+    mission: dict[str, str] = {}
+    status_changes: list[tuple[float, str]] = []
+    first_ns = last_ns = None
+    link_topic = {topics.machine(n): (n, "machine") for n, _ in stamped_links}
+    link_topic.update({topics.remote(n): (n, "remote") for n, _ in stamped_links})
+    for topic, t_ns, msg in read_messages(path):
+        counts[topic] += 1
+        first_ns = t_ns if first_ns is None else first_ns
+        last_ns = t_ns
+        if topic in link_topic:
+            name, side = link_topic[topic]
+            sides[name][side][_stamp(msg)] = t_ns
+            if topic == topics.machine(topics.ODOM):
+                p = msg.pose.pose
+                odom[_stamp(msg)] = (p.position.x, p.position.y, _yaw(p.orientation))
+        elif topic == topics.BASE_REFERENCE:
+            p = msg.pose.pose.position
+            references.append((_stamp(msg), p.x, p.y))
+        elif topic == topics.NETWORK_STATISTICS:
+            for status in msg.status:
+                emulator[status.name.removeprefix("link ")] = {kv.key: kv.value for kv in status.values}
+        elif topic == topics.MISSION_STATUS and msg.status:
+            mission = {kv.key: kv.value for kv in msg.status[0].values}
+            mission["message"] = msg.status[0].message
+        elif topic == topics.BASE_STATUS and msg.status:
+            state = {kv.key: kv.value for kv in msg.status[0].values}.get("state", "")
+            if not status_changes or status_changes[-1][1] != state:
+                status_changes.append((_stamp(msg), state))
+    for stamp, x, y in references:
+        if stamp in odom:
+            errors.append(math.hypot(x - odom[stamp][0], y - odom[stamp][1]))
+    links: dict[str, Any] = {}
+    for name, direction in stamped_links:
+        src, dst = ("machine", "remote") if direction == "uplink" else ("remote", "machine")
+        sent, got = sides[name][src], sides[name][dst]
+        delays_ms = [(got[s] - sent[s]) / 1e6 for s in sent if s in got]
+        links[name] = {"direction": direction, "sent": len(sent), "delivered": len(got),
+                       "lost": sum(1 for s in sent if s not in got),
+                       "unmatched_deliveries": sum(1 for s in got if s not in sent),
+                       "recorded_delay_ms": _percentiles(delays_ms)}
+    return {
+        "bag": str(path),
+        "duration_s": ((last_ns or 0) - (first_ns or 0)) / NS,
+        "message_counts": dict(sorted(counts.items())),
+        "position_error_m": {"mean": float(np.mean(errors)) if errors else math.nan,
+                             "max": max(errors, default=math.nan),
+                             "final": errors[-1] if errors else math.nan, "samples": len(errors)},
+        "links": links,
+        "emulator": emulator,
+        "mission": mission,
+        "base_status_changes": [((t - (first_ns or 0)) / NS, state) for t, state in status_changes],
+    }
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """The summary as a short human-readable text."""
+    err = summary["position_error_m"]
+    lines = [f"bag: {summary['bag']}  ({summary['duration_s']:.1f} s, "
+             f"{sum(summary['message_counts'].values())} messages)"]
+    if summary["mission"]:
+        mission = summary["mission"]
+        lines.append(f"mission {mission.get('mission_id', '?')}: {mission.get('state', '?')} "
+                     f"({mission.get('message', '')})")
+    lines.append(f"position tracking error: mean {err['mean'] * 1000:.2f} mm, max {err['max'] * 1000:.2f} mm, "
+                 f"final {err['final'] * 1000:.2f} mm over {err['samples']} samples")
+    for name, link in summary["links"].items():
+        delay = link["recorded_delay_ms"]
+        delay_text = f", delay p50 {delay['p50']:.2f} ms p95 {delay['p95']:.2f} ms" if delay else ""
+        lines.append(f"{link['direction']:8s} {name:8s} sent {link['sent']:5d}  delivered "
+                     f"{link['delivered']:5d}  lost {link['lost']:4d}{delay_text}")
+        reported = summary["emulator"].get(name)
+        if reported:
+            lines.append(f"{'':8s} {'':8s} emulator reports sent {reported.get('sent')} delivered "
+                         f"{reported.get('delivered')} dropped {reported.get('dropped')} "
+                         f"in flight {reported.get('in_flight')}")
+    if summary["base_status_changes"]:
+        lines.append("machine supervision: " + ", ".join(
+            f"{state} at {t:.2f} s" for t, state in summary["base_status_changes"]))
+    return "\n".join(lines)

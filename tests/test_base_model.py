@@ -1,0 +1,79 @@
+"""The base model (paper (1)-(4)) with the model-notes corrections."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from excavator_plant.base_model import (BaseModelError, BaseParams, BasePlant, base_dynamics,
+                                        body_velocity, kinetic_energy, wheel_rates)
+
+
+def test_inertia_terms_match_model_notes():
+    p = BaseParams()
+    assert p.half_track_m == pytest.approx(0.175)
+    assert p.inertia_a == pytest.approx(0.0143125, rel=1e-12)
+    assert p.inertia_b == pytest.approx(-0.0071875, rel=1e-12)
+
+
+def test_kinematics_round_trip_and_straight_line():
+    p = BaseParams()
+    w_r, w_l = wheel_rates(0.3, 0.5, p)
+    assert body_velocity(w_r, w_l, p) == pytest.approx((0.3, 0.5))
+    dx = base_dynamics(0.0, (0, 0, math.pi / 2, 0, 0, 5.0, 5.0), (0, 0), p)
+    assert dx[0] == pytest.approx(0.0, abs=1e-15)
+    assert dx[1] == pytest.approx(5.0 * p.wheel_radius_m)   # (2): y' = r/2 (wR + wL) sin(th)
+    assert dx[2] == 0.0                                     # (3): no turning
+
+
+def test_skew_coriolis_conserves_energy_while_turning():
+    plant = BasePlant(BaseParams(), step_s=0.005)
+    plant.set_state((0.0, 0.0, 0.0, 0.0, 0.0, 8.0, -2.0))
+    e0 = kinetic_energy(plant.state, plant.params)
+    plant.advance_to(20.0)
+    assert kinetic_energy(plant.state, plant.params) == pytest.approx(e0, rel=1e-9)
+
+
+def test_transcribed_coriolis_is_unstable_in_turning():
+    """The printed C_c = [[0, K], [K, 0]] has an open-loop eigenvalue of about +0.33 1/s."""
+    plant = BasePlant(BaseParams(coriolis_form="transcribed"), step_s=0.005)
+    plant.set_state((0.0, 0.0, 0.0, 0.0, 0.0, 1.0, -1.0))
+    plant.advance_to(10.0)
+    growth = abs(plant.state[5]) / 1.0
+    assert growth == pytest.approx(math.exp(0.3333 * 10.0), rel=0.05)
+
+
+def test_integration_does_not_depend_on_call_pattern():
+    a, b = BasePlant(BaseParams()), BasePlant(BaseParams())
+    for plant in (a, b):
+        plant.apply_torque(0.4, 0.1)
+    a.advance_to(1.0)
+    for k in range(1, 1001):
+        b.advance_to(k * 0.001)
+    assert a.state == pytest.approx(b.state, abs=1e-12)
+
+
+def test_5ms_substep_agrees_with_1ms():
+    coarse, fine = BasePlant(BaseParams(), step_s=0.005), BasePlant(BaseParams(), step_s=0.001)
+    for k in range(200):
+        for plant in (coarse, fine):
+            plant.advance_to(k * 0.01)
+            plant.apply_torque(0.5 * math.sin(k * 0.1), 0.5 * math.cos(k * 0.07))
+    for plant in (coarse, fine):
+        plant.advance_to(2.0)
+    assert coarse.state == pytest.approx(fine.state, abs=1e-9)
+
+
+def test_torques_are_saturated_and_non_finite_refused():
+    plant = BasePlant(BaseParams(torque_limit_nm=1.5))
+    assert plant.apply_torque(10.0, -10.0) == (1.5, -1.5)
+    with pytest.raises(BaseModelError, match="non-finite"):
+        plant.apply_torque(math.nan, 0.0)
+    assert plant.torque == (1.5, -1.5)
+
+
+@pytest.mark.parametrize("field", ["mass_kg", "wheel_radius_m", "track_width_m"])
+def test_bad_parameters_are_refused(field):
+    with pytest.raises(BaseModelError, match=field):
+        BaseParams(**{field: -1.0})
