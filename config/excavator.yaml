@@ -24,6 +24,9 @@ excavator_plant:
       initial_x_m: 0.0
       initial_y_m: 0.0
       initial_theta_rad: 0.0
+      start_delay_s: 0.5         # grace before the first sample (on the next whole second)
+      wait_for_subscribers: 0    # start sampling once this many subscribers matched /machine/odom
+      start_timeout_s: 10.0      # ... or after this long anyway (with a warning)
     tick_period_s: 0.002         # how often the node checks for due samples
 
 velocity_controller:

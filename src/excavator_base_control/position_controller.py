@@ -25,6 +25,7 @@ class MissionState(enum.Enum):
     RUNNING = "running"
     DONE = "done"
     ABORTED = "aborted"
+    REFUSED = "refused"
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,12 @@ class PositionController:
         self._status = MissionStatus(self._status.mission_id + 1, MissionState.RUNNING, 0.0,
                                      self._status.position_error_m)
 
+    def refuse(self, reason: str) -> None:
+        """Record that a mission could not start; the previous one (if any) is stopped."""
+        self.trajectory = None
+        self._status = MissionStatus(self._status.mission_id + 1, MissionState.REFUSED, 0.0,
+                                     self._status.position_error_m, reason)
+
     def abort(self, reason: str) -> None:
         """Stop tracking; the next commands are zero."""
         if self._status.state is MissionState.RUNNING:
@@ -133,9 +140,13 @@ class PositionController:
         return Command(v, omega, ref)
 
 
-def mission_status_entry(status: MissionStatus) -> tuple[str, int, str, dict[str, object]]:
-    """One ``DiagnosticStatus`` entry (name, level, message, values) for the operator."""
-    level = 1 if status.state is MissionState.ABORTED else 0
+def mission_status_entry(status: MissionStatus, mission_stamp_ns: int) -> tuple[str, int, str, dict[str, object]]:
+    """One ``DiagnosticStatus`` entry (name, level, message, values) for the operator.
+
+    ``mission_stamp_ns`` is the header stamp of the mission message, so that the sender can
+    recognise the status of its own mission.
+    """
+    level = 1 if status.state in (MissionState.ABORTED, MissionState.REFUSED) else 0
     return "mission", level, status.message or status.state.value, {
-        "mission_id": status.mission_id, "state": status.state.value,
+        "mission_id": status.mission_id, "mission_stamp_ns": mission_stamp_ns, "state": status.state.value,
         "progress": f"{status.progress:.3f}", "position_error_m": f"{status.position_error_m:.4f}"}

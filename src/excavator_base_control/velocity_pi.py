@@ -31,10 +31,11 @@ class VelocityLoopSettings:
     max_speed_m_s: float = 2.0           # commands beyond these are refused as malformed
     max_turn_rate_rad_s: float = 5.0
     status_period_s: float = 0.1
+    nominal_period_s: float = 0.01       # loop period assumed for the first wheel sample
 
     def __post_init__(self) -> None:
         for name in ("torque_limit_nm", "watchdog_timeout_s", "max_speed_m_s",
-                     "max_turn_rate_rad_s", "status_period_s"):
+                     "max_turn_rate_rad_s", "status_period_s", "nominal_period_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"velocity loop setting {name} must be finite and > 0, got {value!r}")

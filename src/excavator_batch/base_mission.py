@@ -121,6 +121,7 @@ class BaseMissionRun:
         self._end_ns: int | None = None
         self._last_status: MissionStatus | None = None
         self._next_status_ns = 0
+        self._mission_stamp_ns = 0
 
     # -- output -------------------------------------------------------------------------------
     def _emit(self, topic: str, msgtype: str, data: bytes, t_ns: int) -> None:
@@ -133,7 +134,7 @@ class BaseMissionRun:
             return
         self._last_status = status
         self._emit(topics.MISSION_STATUS, DIAGNOSTICS,
-                   cdr.diagnostics(t_ns, [mission_status_entry(status)]), t_ns)
+                   cdr.diagnostics(t_ns, [mission_status_entry(status, self._mission_stamp_ns)]), t_ns)
 
     # -- network -----------------------------------------------------------------------------
     def _send(self, name: str, t_ns: int, data: bytes, payload: Any,
@@ -214,6 +215,7 @@ class BaseMissionRun:
 
     def _start_mission(self, t_ns: int) -> None:
         now = t_ns / NS
+        self._mission_stamp_ns = t_ns
         if self.trajectory is not None:
             self.controller.start(now, self.trajectory)
             planned: list[tuple[float, float, float]] = []

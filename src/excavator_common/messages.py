@@ -7,8 +7,9 @@ problem; nodes log it and keep their previous state.
 
 from __future__ import annotations
 
+import importlib
 import math
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -36,7 +37,7 @@ def stamp_ns(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def _require_finite(what: str, values: Iterable[float]) -> None:
+def require_finite(what: str, values: Iterable[float]) -> None:
     for v in values:
         if not math.isfinite(v):
             raise MessageError(f"{what} contains a non-finite value ({v!r})")
@@ -61,7 +62,7 @@ def odometry(t_ns: int, pose: Sequence[float], v: float, omega: float,
 def pose_from_odometry(msg: Odometry) -> tuple[float, float, float]:
     """(x, y, theta) from ``nav_msgs/Odometry`` (planar: yaw from the quaternion)."""
     p, q = msg.pose.pose.position, msg.pose.pose.orientation
-    _require_finite("odometry pose", (p.x, p.y, q.x, q.y, q.z, q.w))
+    require_finite("odometry pose", (p.x, p.y, q.x, q.y, q.z, q.w))
     norm = math.sqrt(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w)
     if norm < 1e-6:
         raise MessageError("odometry orientation is a zero quaternion")
@@ -83,7 +84,7 @@ def setpoint_from_twist(msg: TwistStamped, max_speed_m_s: float,
                         max_turn_rate_rad_s: float) -> tuple[float, float]:
     """(v, w) from ``TwistStamped``, refused if non-finite or beyond the given magnitudes."""
     v, w = msg.twist.linear.x, msg.twist.angular.z
-    _require_finite("velocity command", (v, w, msg.twist.linear.y, msg.twist.linear.z,
+    require_finite("velocity command", (v, w, msg.twist.linear.y, msg.twist.linear.z,
                                          msg.twist.angular.x, msg.twist.angular.y))
     if abs(v) > max_speed_m_s or abs(w) > max_turn_rate_rad_s:
         raise MessageError(f"velocity command ({v:.3g} m/s, {w:.3g} rad/s) exceeds the limits "
@@ -113,7 +114,7 @@ def wheel_torques_from_msg(msg: JointState) -> tuple[float, float]:
     if missing:
         raise MessageError(f"wheel torque command lacks joint(s) {missing}; got {list(msg.name)}")
     tau = (efforts[WHEEL_JOINTS[0]], efforts[WHEEL_JOINTS[1]])
-    _require_finite("wheel torque command", tau)
+    require_finite("wheel torque command", tau)
     return tau
 
 
@@ -165,3 +166,9 @@ def type_name(msg: object) -> str:
     """The ROS 2 type name of a message instance, e.g. ``nav_msgs/msg/Odometry``."""
     package = type(msg).__module__.split(".")[0]
     return f"{package}/msg/{type(msg).__name__}"
+
+
+def message_class(type_name: str) -> Any:
+    """The rclpy message class of a type name such as ``nav_msgs/msg/Odometry``."""
+    package, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)

@@ -32,6 +32,22 @@ NETWORK_STATISTICS = "/network/statistics"           # diagnostic_msgs/Diagnosti
 
 WHEEL_JOINTS = ("right_wheel_joint", "left_wheel_joint")
 
+_LINK_TYPES = {ODOM: "nav_msgs/msg/Odometry", CMD_VEL: "geometry_msgs/msg/TwistStamped",
+               ESTOP: "std_msgs/msg/Bool"}
+KNOWN_TYPES: dict[str, str] = {
+    **{f"{ns}/{name}": t for name, t in _LINK_TYPES.items() for ns in (MACHINE_NS, REMOTE_NS)},
+    WHEEL_STATES: "sensor_msgs/msg/JointState",
+    WHEEL_TORQUE_CMD: "sensor_msgs/msg/JointState",
+    BASE_STATUS: "diagnostic_msgs/msg/DiagnosticArray",
+    MISSION: "nav_msgs/msg/Path",
+    MISSION_STATUS: "diagnostic_msgs/msg/DiagnosticArray",
+    BASE_REFERENCE: "nav_msgs/msg/Odometry",
+    PLANNED_PATH: "nav_msgs/msg/Path",
+    NETWORK_STATISTICS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+"""Type of every topic the stack publishes (the recorder subscribes to these from the start)."""
+LATCHED_TOPICS = frozenset({MISSION_STATUS, PLANNED_PATH})
+
 
 def machine(name: str) -> str:
     """Machine-side full name of a link topic."""

@@ -1,0 +1,103 @@
+# Shared by the launch scripts: virtual environment, ROS environment, per-run logs, process control.
+# Source it; do not run it.
+
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/../.." && pwd)"
+VENV="$REPO/.venv"
+PY="${PYTHON:-python3}"
+
+# Create or update the virtual environment when pyproject.toml changed since the last install.
+ensure_venv() {
+    local stamp="$VENV/.installed-$(sha256sum "$REPO/pyproject.toml" | cut -c1-16)"
+    if [ ! -x "$VENV/bin/python" ]; then
+        echo "[setup] creating virtual environment in $VENV" >&2
+        "$PY" -m venv "$VENV" || { echo "error: '$PY -m venv' failed; install Python 3.10+ with venv" >&2; return 1; }
+    fi
+    if [ ! -e "$stamp" ]; then
+        echo "[setup] installing the project and its pinned dependencies (first run takes a minute)" >&2
+        "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade pip >&2 &&
+        "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -e "$REPO[test]" >&2 ||
+            { echo "error: installing dependencies failed (see above)" >&2; return 1; }
+        rm -f "$VENV"/.installed-* && touch "$stamp"
+    fi
+    export PATH="$VENV/bin:$PATH"
+}
+
+# ROS 2 environment: a discovery range of LOCALHOST unless the caller chose otherwise.
+ros_env() {
+    export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+    export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-0}"
+    export RCUTILS_COLORIZED_OUTPUT=0
+    export PYTHONUNBUFFERED=1
+}
+
+# Per-run log folder, shared by the scripts of one run through EXCAVATOR_RUN_ID.
+run_logs() {
+    export EXCAVATOR_RUN_ID="${EXCAVATOR_RUN_ID:-$(date +%Y%m%d-%H%M%S)-$$}"
+    LOG_DIR="$REPO/log/$EXCAVATOR_RUN_ID"
+    mkdir -p "$LOG_DIR"
+}
+
+# Parameter files: config/excavator.yaml, then every --params-file FILE given to the script.
+PARAMS=("$REPO/config/excavator.yaml")
+parse_params() {
+    REST=()
+    while [ $# -gt 0 ]; do
+        case "$1" in
+            --params-file) [ -f "${2:-}" ] || { echo "error: --params-file needs an existing file, got '${2:-}'" >&2; exit 2; }
+                           PARAMS+=("$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"); shift 2 ;;
+            *) REST+=("$1"); shift ;;
+        esac
+    done
+}
+ros_params_args() {
+    local f
+    printf '%s\n' --ros-args
+    for f in "${PARAMS[@]}"; do printf '%s\n' --params-file "$f"; done
+}
+
+# Processes started by this script, stopped in reverse order on exit, Ctrl-C or error. Each runs
+# in a session of its own (setsid), so a Ctrl-C reaches only this script, which then stops them
+# in order with SIGTERM; whatever ignores that for 5 s is killed with its whole process group.
+PIDS=()
+NAMES=()
+start() {
+    local name="$1"; shift
+    setsid "$@" >"$LOG_DIR/$name.log" 2>&1 &
+    PIDS+=("$!"); NAMES+=("$name")
+    echo "[$(basename "$0")] started $name (pid $!), log: $LOG_DIR/$name.log" >&2
+}
+stop_all() {
+    local i pid deadline
+    for ((i=${#PIDS[@]}-1; i>=0; i--)); do
+        pid="${PIDS[$i]}"
+        kill -0 "$pid" 2>/dev/null || continue
+        kill -TERM "$pid" 2>/dev/null
+        deadline=$((SECONDS + 5))
+        while kill -0 "$pid" 2>/dev/null && [ $SECONDS -lt $deadline ]; do sleep 0.1; done
+        if kill -0 "$pid" 2>/dev/null; then
+            echo "[$(basename "$0")] ${NAMES[$i]} (pid $pid) ignored SIGTERM for 5 s; killing its process group" >&2
+            kill -KILL -- "-$pid" 2>/dev/null
+        fi
+        wait "$pid" 2>/dev/null
+    done
+    PIDS=(); NAMES=()
+}
+# Wait until any started process exits (then report which) or a signal arrives.
+wait_any() {
+    local i
+    while true; do
+        for i in "${!PIDS[@]}"; do
+            if ! kill -0 "${PIDS[$i]}" 2>/dev/null; then
+                wait "${PIDS[$i]}"; local rc=$?
+                echo "[$(basename "$0")] ${NAMES[$i]} exited with code $rc; stopping the rest (log: $LOG_DIR/${NAMES[$i]}.log)" >&2
+                return "$rc"
+            fi
+        done
+        sleep 0.2
+    done
+}
+trap_stop() {
+    trap 'stop_all; exit 130' INT
+    trap 'stop_all; exit 143' TERM
+    trap 'stop_all' EXIT
+}

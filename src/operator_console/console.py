@@ -1,0 +1,170 @@
+"""Operator console: send a waypoint mission, engage or release the e-stop, watch progress.
+
+    excavator-console mission config/missions/default.yaml --wait
+    excavator-console mission --waypoints 2,0 3,1 --wait
+    excavator-console estop          # latched at the machine until:
+    excavator-console release
+
+ROS arguments follow ``--ros-args`` (e.g. ``--params-file config/excavator.yaml`` for the
+workspace bounds). A mission is validated completely before anything is sent; a bad one is
+refused with a message naming the bad entry and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Path as PathMsg
+from rclpy.node import Node
+from std_msgs.msg import Bool
+
+from excavator_common import messages as m
+from excavator_common import names, topics
+from excavator_common.qos import COMMAND_STREAM, LATCHED_STATE
+from excavator_common.ros import StartupError, declare_dataclass, now_ns
+from operator_console.mission import Mission, MissionFileError, Workspace, load_mission, parse_waypoint_args
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class ConsoleError(RuntimeError):
+    """The console could not do what was asked (nobody listening, timeout, mission aborted)."""
+
+
+class Operator:
+    """A small blocking facade over the operator's topics."""
+
+    def __init__(self) -> None:
+        self.node = Node(names.OPERATOR_CONSOLE)
+        self.workspace = declare_dataclass(self.node, Workspace, "workspace")
+        self._mission_pub = self.node.create_publisher(PathMsg, topics.MISSION, COMMAND_STREAM)
+        self._estop_pub = self.node.create_publisher(Bool, topics.remote(topics.ESTOP), COMMAND_STREAM)
+        self.status: dict[str, str] = {}
+        self.node.create_subscription(DiagnosticArray, topics.MISSION_STATUS, self._on_status, LATCHED_STATE)
+
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        if msg.status:
+            self.status = m.diagnostic_values(msg.status[0]) | {"message": msg.status[0].message}
+
+    def _spin_until(self, done, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not done():
+            if time.monotonic() > deadline:
+                return False
+            rclpy.spin_once(self.node, timeout_sec=0.05)
+        return True
+
+    def _wait_for_listener(self, publisher, node_name: str, script: str, timeout_s: float) -> None:
+        """Wait until ``node_name`` itself subscribes (a recorder's subscription does not count)."""
+        topic = publisher.topic_name
+
+        def matched() -> bool:
+            infos = self.node.get_subscriptions_info_by_topic(topic)
+            return any(i.node_name == node_name for i in infos) and publisher.get_subscription_count() > 0
+
+        if not self._spin_until(matched, timeout_s):
+            raise ConsoleError(f"no {node_name} is listening on {topic} after {timeout_s:.0f} s: is "
+                               f"{script} running with the same ROS_DOMAIN_ID ({os.environ.get('ROS_DOMAIN_ID', '0')})?")
+
+    def send_mission(self, mission: Mission, connect_timeout_s: float = 10.0) -> int:
+        """Publish the mission; returns its stamp [ns] (the key of its status)."""
+        self._wait_for_listener(self._mission_pub, names.POSITION_CONTROLLER, "scripts/remote", connect_timeout_s)
+        stamp = now_ns(self.node)
+        self._mission_pub.publish(m.path(stamp, mission.waypoints))
+        return stamp
+
+    def wait_for_mission(self, stamp: int, timeout_s: float) -> dict[str, str]:
+        """Block until the mission sent with ``stamp`` is done or aborted; print progress."""
+        last_print = 0.0
+
+        def finished() -> bool:
+            nonlocal last_print
+            mine = self.status.get("mission_stamp_ns") == str(stamp)
+            if mine and time.monotonic() - last_print > 2.0:
+                last_print = time.monotonic()
+                print(f"  mission {self.status['mission_id']}: {self.status['state']}, "
+                      f"{float(self.status['progress']) * 100:5.1f} %, "
+                      f"error {float(self.status['position_error_m']) * 1000:6.1f} mm", flush=True)
+            return mine and self.status.get("state") in ("done", "aborted", "refused")
+
+        if not self._spin_until(finished, timeout_s):
+            raise ConsoleError(f"mission not finished after {timeout_s:.0f} s "
+                               f"(last status: {self.status or 'none received'})")
+        return self.status
+
+    def estop(self, engage: bool, repeat_s: float = 1.0, connect_timeout_s: float = 10.0) -> None:
+        """Engage or release the e-stop; repeated at 10 Hz for ``repeat_s`` against packet loss."""
+        self._wait_for_listener(self._estop_pub, names.NETWORK_EMULATOR, "scripts/network", connect_timeout_s)
+        end = time.monotonic() + repeat_s
+        while time.monotonic() < end:
+            self._estop_pub.publish(Bool(data=engage))
+            self._spin_until(lambda: False, 0.1)
+
+
+def _split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        return argv[1:i], argv[i:]
+    return argv[1:], []
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="excavator-console", description="Operator console of the excavator.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    mission = sub.add_parser("mission", help="send a waypoint mission")
+    mission.add_argument("file", nargs="?", type=Path, help="mission YAML file")
+    mission.add_argument("--waypoints", nargs="+", metavar="X,Y", help="waypoints instead of a file")
+    mission.add_argument("--wait", action="store_true", help="wait until the mission is done")
+    mission.add_argument("--timeout", type=float, default=300.0, help="seconds to wait (default 300)")
+    for name, text in (("estop", "engage the e-stop (latched)"), ("release", "release the e-stop")):
+        p = sub.add_parser(name, help=text)
+        p.add_argument("--repeat", type=float, default=1.0, help="seconds to keep sending (default 1)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    own, ros_args = _split_ros_args(argv)
+    options = _parser().parse_args(own)
+    if options.command == "mission" and (options.file is None) == (options.waypoints is None):
+        print("error: give a mission file or --waypoints, not both or neither", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    rclpy.init(args=[argv[0], *ros_args])
+    operator: Operator | None = None
+    try:
+        operator = Operator()
+        if options.command == "mission":
+            ws = operator.workspace
+            mission = load_mission(options.file, ws) if options.file else parse_waypoint_args(options.waypoints, ws)
+            stamp = operator.send_mission(mission)
+            print(f"sent mission '{mission.name}' with {len(mission.waypoints)} waypoints", flush=True)
+            if options.wait:
+                status = operator.wait_for_mission(stamp, options.timeout)
+                print(f"mission {status['mission_id']} {status['state']}: {status['message']}")
+                return EXIT_OK if status["state"] == "done" else EXIT_FAILED
+        else:
+            operator.estop(options.command == "estop", options.repeat)
+            print("e-stop engaged" if options.command == "estop" else "e-stop released")
+        return EXIT_OK
+    except (MissionFileError, StartupError) as exc:
+        print(f"error: {exc}; nothing was sent", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ConsoleError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        return EXIT_FAILED
+    finally:
+        if operator is not None:
+            operator.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
