@@ -33,7 +33,7 @@ ros_env() {
 # Per-run log folder, shared by the scripts of one run through EXCAVATOR_RUN_ID.
 run_logs() {
     export EXCAVATOR_RUN_ID="${EXCAVATOR_RUN_ID:-$(date +%Y%m%d-%H%M%S)-$$}"
-    LOG_DIR="$REPO/log/$EXCAVATOR_RUN_ID"
+    LOG_DIR="${EXCAVATOR_LOG_ROOT:-$REPO/log}/$EXCAVATOR_RUN_ID"
     mkdir -p "$LOG_DIR"
 }
 

@@ -35,10 +35,11 @@ class PositionControllerNode(Node):
         self._status_pub = self.create_publisher(DiagnosticArray, topics.MISSION_STATUS, LATCHED_STATE)
         self._path_pub = self.create_publisher(Path, topics.PLANNED_PATH, LATCHED_STATE)
         self.create_subscription(Odometry, topics.remote(topics.ODOM), self._on_state, SENSOR_STREAM)
-        self.create_subscription(Path, topics.MISSION, self._on_mission, COMMAND_STREAM)
+        self.create_subscription(Path, topics.MISSION, self._on_mission, LATCHED_STATE)
         self.create_subscription(Bool, topics.remote(topics.ESTOP), self._on_estop, COMMAND_STREAM)
         self._reject_state = BurstLogger(self, "state packet")
         self._mission_stamp_ns = 0
+        self._started_ns = now_ns(self)
         self._pending_mission: Path | None = None
         self._last_status = self.controller.status
         self._publish_status(now_ns(self))
@@ -73,6 +74,10 @@ class PositionControllerNode(Node):
             self._publish_status(t_ns)
 
     def _on_mission(self, msg: Path) -> None:
+        if m.stamp_ns(msg.header.stamp) < self._started_ns:
+            self.get_logger().warning("ignoring a mission sent before this controller started; "
+                                      "send it again to run it")
+            return
         if self.controller.pose is None:
             self.get_logger().info("mission received before the first state packet: it starts "
                                    "when the machine reports its pose")

@@ -23,7 +23,7 @@ WHEEL_TORQUE_CMD = f"{MACHINE_NS}/wheel_torque_cmd"  # sensor_msgs/JointState (e
 BASE_STATUS = f"{MACHINE_NS}/base_status"            # diagnostic_msgs/DiagnosticArray
 
 # Remote-local topics.
-MISSION = f"{REMOTE_NS}/mission"                     # nav_msgs/Path, operator waypoints
+MISSION = f"{REMOTE_NS}/mission"                     # nav_msgs/Path, operator waypoints (latched)
 MISSION_STATUS = f"{REMOTE_NS}/mission_status"       # diagnostic_msgs/DiagnosticArray
 BASE_REFERENCE = f"{REMOTE_NS}/base_reference"       # nav_msgs/Odometry, reference used per command
 PLANNED_PATH = f"{REMOTE_NS}/planned_path"           # nav_msgs/Path, the timed trajectory
@@ -46,7 +46,7 @@ KNOWN_TYPES: dict[str, str] = {
     NETWORK_STATISTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
 """Type of every topic the stack publishes (the recorder subscribes to these from the start)."""
-LATCHED_TOPICS = frozenset({MISSION_STATUS, PLANNED_PATH})
+LATCHED_TOPICS = frozenset({MISSION, MISSION_STATUS, PLANNED_PATH})
 
 
 def machine(name: str) -> str:

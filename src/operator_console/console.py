@@ -43,7 +43,7 @@ class Operator:
     def __init__(self) -> None:
         self.node = Node(names.OPERATOR_CONSOLE)
         self.workspace = declare_dataclass(self.node, Workspace, "workspace")
-        self._mission_pub = self.node.create_publisher(PathMsg, topics.MISSION, COMMAND_STREAM)
+        self._mission_pub = self.node.create_publisher(PathMsg, topics.MISSION, LATCHED_STATE)
         self._estop_pub = self.node.create_publisher(Bool, topics.remote(topics.ESTOP), COMMAND_STREAM)
         self.status: dict[str, str] = {}
         self.node.create_subscription(DiagnosticArray, topics.MISSION_STATUS, self._on_status, LATCHED_STATE)
@@ -78,6 +78,12 @@ class Operator:
         stamp = now_ns(self.node)
         self._mission_pub.publish(m.path(stamp, mission.waypoints))
         return stamp
+
+    def linger(self, timeout_s: float = 3.0) -> None:
+        """Stay up until every discovered subscriber (e.g. a recorder) has the latched mission."""
+        topic = self._mission_pub.topic_name
+        self._spin_until(lambda: self._mission_pub.get_subscription_count() >= self.node.count_subscribers(topic),
+                         timeout_s)
 
     def wait_for_mission(self, stamp: int, timeout_s: float) -> dict[str, str]:
         """Block until the mission sent with ``stamp`` is done or aborted; print progress."""
@@ -148,6 +154,7 @@ def main(argv: list[str] | None = None) -> int:
                 status = operator.wait_for_mission(stamp, options.timeout)
                 print(f"mission {status['mission_id']} {status['state']}: {status['message']}")
                 return EXIT_OK if status["state"] == "done" else EXIT_FAILED
+            operator.linger()
         else:
             operator.estop(options.command == "estop", options.repeat)
             print("e-stop engaged" if options.command == "estop" else "e-stop released")

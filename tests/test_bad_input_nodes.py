@@ -1,0 +1,104 @@
+"""Bad input at the process level: a NaN torque never reaches the plant; a bad mission is never sent."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import time
+
+import pytest
+import rclpy
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from excavator_common import messages as m
+from excavator_common import topics
+from excavator_common.qos import COMMAND_STREAM, LATCHED_STATE, SENSOR_STREAM
+from stack import REPO, isolated_env
+
+pytestmark = pytest.mark.integration
+BIN = REPO / ".venv" / "bin"
+
+
+@pytest.fixture
+def ros(tmp_path, monkeypatch):
+    """An rclpy context in a domain of its own; yields (node, env for child processes)."""
+    env = isolated_env(tmp_path)
+    monkeypatch.setenv("ROS_DOMAIN_ID", env["ROS_DOMAIN_ID"])
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init()
+    node = Node("test_probe")
+    yield node, env
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def _spin(node: Node, seconds: float, until=lambda: False) -> None:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and not until():
+        rclpy.spin_once(node, timeout_sec=0.02)
+
+
+def test_nan_torque_does_not_disturb_the_plant(ros, tmp_path):
+    node, env = ros
+    poses: list[tuple[float, float, float]] = []
+    node.create_subscription(Odometry, topics.machine(topics.ODOM), lambda msg: poses.append(m.pose_from_odometry(msg)),
+                             SENSOR_STREAM)
+    pub = node.create_publisher(JointState, topics.WHEEL_TORQUE_CMD, COMMAND_STREAM)
+    log = open(tmp_path / "plant.log", "wb")
+    plant = subprocess.Popen([str(BIN / "excavator-plant"), "--ros-args", "-p", "plant.start_delay_s:=0.0"],
+                             env=env, stdout=log, stderr=subprocess.STDOUT)
+    try:
+        _spin(node, 30.0, until=lambda: len(poses) > 5 and pub.get_subscription_count() > 0)
+        assert poses, "the plant published no pose"
+        bad = [m.joint_state(0, topics.WHEEL_JOINTS, effort=(math.nan, 0.1)),
+               m.joint_state(0, topics.WHEEL_JOINTS, effort=(math.inf, math.inf)),
+               m.joint_state(0, ["right_wheel_joint"], effort=(0.5,)),
+               m.joint_state(0, topics.WHEEL_JOINTS, effort=(0.5,))]
+        for _ in range(50):
+            for msg in bad:
+                pub.publish(msg)
+            _spin(node, 0.01)
+        _spin(node, 1.0)
+        assert plant.poll() is None, "the plant died on a bad command"
+        assert all(all(math.isfinite(v) for v in p) for p in poses)
+        assert max(math.hypot(x, y) for x, y, _ in poses) == 0.0, "a bad command moved the base"
+        pub.publish(m.joint_state(0, topics.WHEEL_JOINTS, effort=(0.2, 0.2)))
+        _spin(node, 1.0)
+        assert poses[-1][0] > 0.01, "a valid command after the bad ones was not applied"
+    finally:
+        plant.send_signal(signal.SIGTERM)
+        plant.wait(timeout=10)
+        log.close()
+    text = (tmp_path / "plant.log").read_text()
+    rejections = text.count("rejected wheel torque command")
+    assert 1 <= rejections <= 2, f"expected one log line per burst, got {rejections}"
+    assert "non-finite" in text
+
+
+@pytest.mark.parametrize("body, message", [
+    ("mission:\n  waypoints:\n    - [1, .nan]\n", "waypoint 1: y = nan is not finite"),
+    ("mission:\n  waypoints:\n    - [1, 1]\n    - [50, 1]\n", "waypoint 2 (50.0, 1.0) is outside the workspace"),
+    ("mission:\n  waypoints: []\n", "at least one waypoint"),
+    ("mission:\n  waypoints: [[1, 2], oops]\n", "waypoint 2: expected [x, y]"),
+])
+def test_console_refuses_bad_missions_and_sends_nothing(ros, tmp_path, body, message):
+    node, env = ros
+    received: list[Path] = []
+    node.create_subscription(Path, topics.MISSION, received.append, LATCHED_STATE)
+    mission = tmp_path / "bad.yaml"
+    mission.write_text(body)
+    proc = subprocess.Popen([str(BIN / "excavator-console"), "mission", str(mission), "--ros-args",
+                             "--params-file", str(REPO / "config" / "excavator.yaml")],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    while proc.poll() is None:
+        _spin(node, 0.1)
+    _spin(node, 1.0)
+    assert proc.returncode == 2
+    stderr = proc.stderr.read()
+    assert message in stderr and "nothing was sent" in stderr
+    assert "Traceback" not in stderr
+    assert received == []

@@ -1,0 +1,111 @@
+"""The real stack, started through the launch scripts, checked from its bag."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from excavator_bags.analysis import read_messages, summarize_bag
+from excavator_common import topics
+from stack import REPO, Stack
+
+pytestmark = pytest.mark.integration
+
+NS = 1_000_000_000
+
+
+@pytest.fixture
+def stack(tmp_path):
+    s = Stack(tmp_path)
+    yield s
+    s.kill_everything()
+    if shutil.which("fastdds"):
+        subprocess.run(["fastdds", "shm", "clean"], capture_output=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def _stamps(bag, topic):
+    return [(m.header.stamp.sec * NS + m.header.stamp.nanosec, t) for _, t, m in read_messages(bag, {topic})]
+
+
+def test_mission_through_the_launch_scripts(stack):
+    stack.start()
+    result = stack.console("mission", str(REPO / "config" / "missions" / "short.yaml"), "--wait", "--timeout", "90")
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "done" in result.stdout
+    pids = stack.started_pids()
+    stack.stop()
+    assert len(pids) == 5 and not any(_alive(p) for p in pids), "a node outlived its launch script"
+
+    summary = summarize_bag(stack.bag)
+    counts = summary["message_counts"]
+    for topic in (*(topics.machine(t) for t in ("odom", "cmd_vel")), *(topics.remote(t) for t in ("odom", "cmd_vel")),
+                  topics.WHEEL_STATES, topics.WHEEL_TORQUE_CMD, topics.BASE_STATUS, topics.MISSION,
+                  topics.MISSION_STATUS, topics.BASE_REFERENCE, topics.PLANNED_PATH, topics.NETWORK_STATISTICS):
+        assert counts.get(topic, 0) > 0, f"{topic} missing from the bag"
+
+    # Clock-driven sampling: stamps exactly 0.05 s apart, sent (recorded) on time.
+    odom = _stamps(stack.bag, topics.machine(topics.ODOM))
+    stamp_steps = np.diff([s for s, _ in odom])
+    assert set(stamp_steps.tolist()) == {50_000_000}
+    latency_ms = np.array([(t - s) / 1e6 for s, t in odom])
+    print(f"sample-to-record latency: median {np.median(latency_ms):.2f} ms, p99 {np.percentile(latency_ms, 99):.2f} ms")
+    assert np.median(latency_ms) < 5.0 and np.percentile(latency_ms, 99) < 30.0
+
+    err = summary["position_error_m"]
+    print(f"distributed short mission: mean error {err['mean'] * 1000:.2f} mm, max {err['max'] * 1000:.2f} mm")
+    assert summary["mission"]["state"] == "done"
+    assert err["mean"] < 0.005 and err["max"] < 0.03
+
+    # The emulator is the only place packets are lost: the bag's losses are exactly its drops.
+    for name in ("odom", "cmd_vel"):
+        link, reported = summary["links"][name], summary["emulator"][name]
+        print(f"{name}: bag sent {link['sent']} lost {link['lost']}; emulator sent {reported['sent']} "
+              f"dropped {reported['dropped']} in flight {reported['in_flight']}")
+        assert link["unmatched_deliveries"] == 0
+        assert link["sent"] == int(reported["sent"])
+        assert link["lost"] == int(reported["dropped"])
+        assert link["delivered"] == int(reported["delivered"])
+
+
+def test_killing_the_remote_controller_stops_the_base(stack):
+    stack.start()
+    console = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "mission",
+                                str(REPO / "config" / "missions" / "default.yaml"), "--wait", "--timeout", "120"],
+                               env=stack.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        stack.wait_for_log("position_controller", "mission 1: running", 60.0)
+        time.sleep(5.0)
+        os.kill(stack.node_pid("position_controller"), signal.SIGKILL)
+        time.sleep(3.0)
+    finally:
+        console.kill()
+        console.wait()
+    stack.stop()
+
+    commands = [t for _, t in _stamps(stack.bag, topics.machine(topics.CMD_VEL))]
+    last_command_s = commands[-1] / NS
+    status = [(s / NS, dict((kv.key, kv.value) for kv in m.status[0].values))
+              for _, s, m in ((None, m.header.stamp.sec * NS + m.header.stamp.nanosec, m)
+                              for _, _, m in read_messages(stack.bag, {topics.BASE_STATUS}))]
+    stopped_at = next(t for t, v in status if t > last_command_s and v["state"] == "comm_lost")
+    print(f"watchdog tripped {stopped_at - last_command_s:.3f} s after the last command arrived")
+    assert stopped_at - last_command_s <= 0.5 + 0.05
+    assert all(float(v["v_ref_m_s"]) == 0.0 for t, v in status if t >= stopped_at)
+    moving_before = max(abs(float(v["v_m_s"])) for t, v in status if last_command_s - 1.0 < t < last_command_s)
+    assert moving_before > 0.05, "the base was not moving when the controller was killed"
+    speeds_after = [abs(float(v["v_m_s"])) for t, v in status if t > stopped_at + 1.0]
+    assert speeds_after and max(speeds_after) < 0.005
