@@ -20,6 +20,12 @@ def test_ideal_channel_is_pass_through():
     assert IdealChannel().transmit(1.25, 100) == 1.25
 
 
+def test_switching_model_ignores_the_other_models_parameters():
+    """An overlay file sets model: ideal but cannot remove the base file's netem values."""
+    channel = make_channel({"model": "ideal", "delay_s": 0.005, "loss_probability": 0.5})
+    assert isinstance(channel, IdealChannel)
+
+
 def test_netem_delay_jitter_and_loss_statistics():
     delivered, delays, _ = _run(NetemChannel(NetemParams(delay_s=0.005, jitter_s=0.002,
                                                          loss_probability=0.02, seed=7)))
@@ -52,8 +58,8 @@ def test_netem_same_seed_same_outcome_and_loss_independent_of_jitter():
     ({"model": "netem", "delay_s": -0.001}, "delay_s must be finite and >= 0"),
     ({"model": "netem", "loss_probability": 1.5}, r"loss_probability must be in \[0, 1\]"),
     ({"model": "netem", "delay_s": 0.001, "jitter_s": 0.002}, "jitter_s must be in"),
-    ({"model": "netem", "dealy_s": 0.001}, r"unknown netem parameter\(s\) \['dealy_s'\]"),
-    ({"model": "ideal", "delay_s": 0.001}, "takes no parameters"),
+    ({"model": "netem", "dealy_s": 0.001}, r"unknown netem channel parameter\(s\) \['dealy_s'\]"),
+    ({"model": "ideal", "dealy_s": 0.001}, r"unknown ideal channel parameter\(s\) \['dealy_s'\]"),
 ])
 def test_bad_channel_specs_are_refused_with_the_reason(spec, message):
     with pytest.raises(ChannelConfigError, match=message):

@@ -82,24 +82,30 @@ class NetemChannel:
         return delivery
 
 
-MODEL_NAMES = ("ideal", "netem")
+_MODEL_PARAMETERS: dict[str, frozenset[str]] = {
+    "ideal": frozenset(),
+    "netem": frozenset(NetemParams.__dataclass_fields__),
+}
+MODEL_NAMES = tuple(_MODEL_PARAMETERS)
 
 
 def make_channel(spec: Mapping[str, Any]) -> ChannelModel:
     """Build a channel from a mapping such as ``{"model": "netem", "delay_s": 0.005, ...}``.
 
-    Unknown keys are refused so a typo never silently falls back to a default.
+    Parameters of the other known models are ignored (a parameter file overlay that switches
+    the model cannot remove the previous model's values); unknown names are refused, so a typo
+    never silently falls back to a default.
     """
     model = spec.get("model", "ideal")
+    if model not in _MODEL_PARAMETERS:
+        raise ChannelConfigError(f"unknown channel model {model!r}; choose one of {list(MODEL_NAMES)}")
     options = {k: v for k, v in spec.items() if k != "model"}
-    if model == "ideal":
-        if options:
-            raise ChannelConfigError(f"the ideal channel takes no parameters, got {sorted(options)}")
-        return IdealChannel()
+    every_known = frozenset().union(*_MODEL_PARAMETERS.values())
+    unknown = sorted(set(options) - every_known)
+    if unknown:
+        raise ChannelConfigError(f"unknown {model} channel parameter(s) {unknown}; "
+                                 f"known: {sorted(_MODEL_PARAMETERS[model])}")
+    own = {k: v for k, v in options.items() if k in _MODEL_PARAMETERS[model]}
     if model == "netem":
-        known = set(NetemParams.__dataclass_fields__)
-        unknown = sorted(set(options) - known)
-        if unknown:
-            raise ChannelConfigError(f"unknown netem parameter(s) {unknown}; known: {sorted(known)}")
-        return NetemChannel(NetemParams(**options))
-    raise ChannelConfigError(f"unknown channel model {model!r}; choose one of {list(MODEL_NAMES)}")
+        return NetemChannel(NetemParams(**own))
+    return IdealChannel()

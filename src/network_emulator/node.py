@@ -109,22 +109,26 @@ class NetworkEmulatorNode(Node):
         return self.get_parameter(name).value if self.has_parameter(name) else default
 
     def _bind_discovered_topics(self) -> None:
+        """Bind link topics: the stack's own at once (known types), others once discovered."""
         pending = [f for f in self.forwarders if f.publisher is None]
         if not pending:
             return
         graph = dict(self.get_topic_names_and_types())
         for fw in pending:
-            types = graph.get(fw.source)
-            if not types:
+            known = topics.KNOWN_TYPES.get(fw.source)
+            discovered = graph.get(fw.source)
+            if known is None and not discovered:
                 continue
             publishers = self.get_publishers_info_by_topic(fw.source)
             latched = bool(publishers) and all(
                 p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
-            qos: QoSProfile = LATCHED_STATE if latched else COMMAND_STREAM
-            cls = m.message_class(types[0])
-            fw.publisher = self.create_publisher(cls, fw.destination, qos)
-            self.create_subscription(cls, fw.source, lambda data, fw=fw: self._on_packet(fw, data), qos, raw=True)
-            self.get_logger().info(f"forwarding {fw.source} -> {fw.destination} ({types[0]})")
+            self._bind(fw, known or discovered[0], LATCHED_STATE if latched else COMMAND_STREAM)
+
+    def _bind(self, fw: Forwarder, type_name: str, qos: QoSProfile) -> None:
+        cls = m.message_class(type_name)
+        fw.publisher = self.create_publisher(cls, fw.destination, qos)
+        self.create_subscription(cls, fw.source, lambda data, fw=fw: self._on_packet(fw, data), qos, raw=True)
+        self.get_logger().info(f"forwarding {fw.source} -> {fw.destination} ({type_name})")
 
     def _on_packet(self, fw: Forwarder, data: bytes) -> None:
         received = time.monotonic()
