@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
-from typing import Literal, Sequence
+from functools import cached_property, lru_cache
+from typing import Callable, Literal, Sequence
+
+from excavator_plant.integration import GridIntegrator
 
 State = tuple[float, float, float, float, float, float, float]
 STATE_NAMES = ("x_m", "y_m", "theta_rad", "wheel_right_rad", "wheel_left_rad",
@@ -100,24 +102,34 @@ def saturate_torques(tau_right: float, tau_left: float, params: BaseParams) -> t
 def base_dynamics(t: float, x: Sequence[float], u: Sequence[float], params: BaseParams) -> State:
     """Time derivative of the base state, kinematics (1)-(3) and dynamics (4)."""
     del t  # time-invariant
-    _, _, theta, _, _, w_r, w_l = x
-    tau_r, tau_l = u
+    return derivative(params)(x, u)  # type: ignore[return-value]
+
+
+@lru_cache(maxsize=16)
+def derivative(params: BaseParams) -> Callable[[Sequence[float], Sequence[float]], State]:
+    """``x' = f(x, u)`` for fixed ``params``, with the model constants computed once."""
     r, big_r = params.wheel_radius_m, params.half_track_m
     a, b = params.inertia_a, params.inertia_b
-    v = r * (w_r + w_l) / 2.0
-    theta_dot = r * (w_r - w_l) / (2.0 * big_r)
-    if params.coriolis_form == "skew":
-        c = r * r * params.mass_kg * params.com_offset_m * theta_dot / (2.0 * big_r)
-        cq_r, cq_l = c * w_l, -c * w_r
-    else:
-        k = a / 2.0
-        cq_r, cq_l = k * w_l, k * w_r
-    # D_c q'' = tau - C_c q', D_c = [[A, B], [B, A]]
-    rhs_r, rhs_l = tau_r - cq_r, tau_l - cq_l
     det = a * a - b * b
-    acc_r = (a * rhs_r - b * rhs_l) / det
-    acc_l = (a * rhs_l - b * rhs_r) / det
-    return (v * math.cos(theta), v * math.sin(theta), theta_dot, w_r, w_l, acc_r, acc_l)
+    half_r, turn = r / 2.0, r / (2.0 * big_r)
+    skew = params.coriolis_form == "skew"
+    c_gain = r * r * params.mass_kg * params.com_offset_m / (2.0 * big_r) if skew else a / 2.0
+
+    def f(x: Sequence[float], u: Sequence[float]) -> State:
+        theta, w_r, w_l = x[2], x[5], x[6]
+        v = half_r * (w_r + w_l)
+        theta_dot = turn * (w_r - w_l)
+        if skew:    # C_c = [[0, c], [-c, 0]], c = r^2 M d theta' / (2R)
+            c = c_gain * theta_dot
+            cq_r, cq_l = c * w_l, -c * w_r
+        else:       # transcribed C_c = [[0, K], [K, 0]], K = A/2
+            cq_r, cq_l = c_gain * w_l, c_gain * w_r
+        # D_c q'' = tau - C_c q', D_c = [[A, B], [B, A]]
+        rhs_r, rhs_l = u[0] - cq_r, u[1] - cq_l
+        return (v * math.cos(theta), v * math.sin(theta), theta_dot, w_r, w_l,
+                (a * rhs_r - b * rhs_l) / det, (a * rhs_l - b * rhs_r) / det)
+
+    return f
 
 
 def kinetic_energy(x: Sequence[float], params: BaseParams) -> float:
@@ -127,71 +139,45 @@ def kinetic_energy(x: Sequence[float], params: BaseParams) -> float:
     return 0.5 * (a * w_r * w_r + 2.0 * b * w_r * w_l + a * w_l * w_l)
 
 
-def _rk4(x: Sequence[float], u: Sequence[float], params: BaseParams, h: float) -> State:
-    f = base_dynamics
-    k1 = f(0.0, x, u, params)
-    k2 = f(0.0, [xi + 0.5 * h * ki for xi, ki in zip(x, k1)], u, params)
-    k3 = f(0.0, [xi + 0.5 * h * ki for xi, ki in zip(x, k2)], u, params)
-    k4 = f(0.0, [xi + h * ki for xi, ki in zip(x, k3)], u, params)
-    h6 = h / 6.0
-    return tuple([xi + h6 * (a + 2.0 * b + 2.0 * c + d)  # type: ignore[return-value]
-                  for xi, a, b, c, d in zip(x, k1, k2, k3, k4)])
-
-
 class BasePlant:
-    """The base integrated with fixed RK4 substeps under zero-order-hold wheel torques.
-
-    Integration runs on a grid of ``step_s`` that restarts whenever the torque changes; the
-    state at a time between grid points is a partial step from the last grid point, computed
-    but not committed. Results therefore depend only on the sequence of (time, torque) events,
-    never on how often the caller asks for the state.
-    """
+    """The base integrated with fixed RK4 substeps under zero-order-hold wheel torques."""
 
     def __init__(self, params: BaseParams, *, step_s: float = 0.005,
                  initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0), t0_s: float = 0.0) -> None:
         if not (math.isfinite(step_s) and step_s > 0.0):
             raise BaseModelError(f"integration step must be finite and > 0, got {step_s!r}")
         self.params = params
-        self.step_s = step_s
-        self.torque: tuple[float, float] = (0.0, 0.0)
-        self._grid_origin_s = t0_s
-        self._grid_steps = 0
-        self._grid_state: State = (initial_pose[0], initial_pose[1], initial_pose[2],
-                                   0.0, 0.0, 0.0, 0.0)
-        self.time_s = t0_s
-        self.state: State = self._grid_state
+        self._integrator = GridIntegrator(derivative(params),
+                                          (*initial_pose, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0),
+                                          step_s=step_s, t0_s=t0_s)
 
     @property
-    def _grid_time_s(self) -> float:
-        return self._grid_origin_s + self._grid_steps * self.step_s
+    def state(self) -> State:
+        return self._integrator.state  # type: ignore[return-value]
+
+    @property
+    def time_s(self) -> float:
+        return self._integrator.time_s
+
+    @property
+    def torque(self) -> tuple[float, float]:
+        return self._integrator.u  # type: ignore[return-value]
 
     def set_state(self, state: Sequence[float]) -> None:
         """Replace the state at the current time (for tests and initial conditions)."""
-        self._grid_state = self.state = tuple(float(v) for v in state)  # type: ignore[assignment]
-        self._grid_origin_s, self._grid_steps = self.time_s, 0
+        self._integrator.set_state(state)
 
     def apply_torque(self, tau_right: float, tau_left: float) -> tuple[float, float]:
         """Hold new wheel torques from now on (saturated); returns the torques applied."""
         if not (math.isfinite(tau_right) and math.isfinite(tau_left)):
             raise BaseModelError(f"non-finite wheel torque ({tau_right!r}, {tau_left!r})")
         torque = saturate_torques(tau_right, tau_left, self.params)
-        if torque != self.torque and self.time_s > self._grid_time_s:
-            self.set_state(self.state)  # commit the partial step: the grid restarts here
-        self.torque = torque
+        self._integrator.set_input(torque)
         return torque
 
     def advance_to(self, t_s: float) -> None:
-        """Integrate up to time ``t_s`` [s]; earlier times are a no-op."""
-        if t_s <= self.time_s:
-            return
-        h, x = self.step_s, self._grid_state
-        while self._grid_origin_s + (self._grid_steps + 1) * h <= t_s + 1e-12:
-            x = _rk4(x, self.torque, self.params, h)
-            self._grid_steps += 1
-        self._grid_state = x
-        rest = t_s - self._grid_time_s
-        self.state = _rk4(x, self.torque, self.params, rest) if rest > 1e-12 else x
-        self.time_s = t_s
+        """Integrate up to time ``t_s`` [s] with fixed substeps; earlier times are a no-op."""
+        self._integrator.advance_to(t_s)
 
     @property
     def pose(self) -> tuple[float, float, float]:

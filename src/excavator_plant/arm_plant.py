@@ -1,0 +1,82 @@
+"""The arm integrated with fixed RK4 substeps: joint torques held, soil force from the state."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+from excavator_plant.arm_model import ArmModel, ArmModelError, SoilParams, soil_torque
+from excavator_plant.integration import GridIntegrator
+
+
+@dataclass(frozen=True)
+class ArmActuatorLimits:
+    """Joint torque limits [N m]. The paper gives none; these exceed the dig cycle's needs."""
+
+    boom_nm: float = 6.0e5
+    stick_nm: float = 3.0e5
+    bucket_nm: float = 1.5e5
+
+    def __post_init__(self) -> None:
+        for name in ("boom_nm", "stick_nm", "bucket_nm"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ArmModelError(f"actuator limit {name} must be finite and > 0, got {value!r}")
+
+    def clip(self, tau: Sequence[float]) -> tuple[float, float, float]:
+        limits = (self.boom_nm, self.stick_nm, self.bucket_nm)
+        return tuple(max(-lim, min(lim, t)) for t, lim in zip(tau, limits))  # type: ignore[return-value]
+
+
+class ArmPlant:
+    """State ``(q, q')`` under zero-order-hold joint torques and the soil load F_L."""
+
+    def __init__(self, model: ArmModel, soil: SoilParams, *, step_s: float = 0.001,
+                 limits: ArmActuatorLimits = ArmActuatorLimits(), q0: Sequence[float] = (0.0, 0.0, 0.0),
+                 t0_s: float = 0.0) -> None:
+        self.model = model
+        self.soil = soil
+        self.limits = limits
+
+        def f(x: Sequence[float], tau: Sequence[float]) -> tuple[float, ...]:
+            q, dq = x[0:3], x[3:6]
+            load = soil_torque(model, soil, q, dq)
+            ddq = model.acceleration(q, dq, (tau[0] - load[0], tau[1] - load[1], tau[2] - load[2]))
+            return (dq[0], dq[1], dq[2], ddq[0], ddq[1], ddq[2])
+
+        self._integrator = GridIntegrator(f, (*q0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), step_s=step_s, t0_s=t0_s)
+
+    @property
+    def q(self) -> tuple[float, float, float]:
+        return self._integrator.state[0:3]  # type: ignore[return-value]
+
+    @property
+    def dq(self) -> tuple[float, float, float]:
+        return self._integrator.state[3:6]  # type: ignore[return-value]
+
+    @property
+    def torque(self) -> tuple[float, float, float]:
+        return self._integrator.u  # type: ignore[return-value]
+
+    @property
+    def time_s(self) -> float:
+        return self._integrator.time_s
+
+    def set_state(self, q: Sequence[float], dq: Sequence[float]) -> None:
+        self._integrator.set_state((*q, *dq))
+
+    def apply_torque(self, tau: Sequence[float]) -> tuple[float, float, float]:
+        """Hold joint torques from now on (clipped to the limits); returns what was applied."""
+        if len(tau) != 3 or not all(math.isfinite(t) for t in tau):
+            raise ArmModelError(f"joint torque command must be three finite numbers, got {tuple(tau)!r}")
+        applied = self.limits.clip(tau)
+        self._integrator.set_input(applied)
+        return applied
+
+    def advance_to(self, t_s: float) -> None:
+        self._integrator.advance_to(t_s)
+
+    def load_torque(self) -> tuple[float, float, float]:
+        """F_L at the current state [N m]."""
+        return soil_torque(self.model, self.soil, self.q, self.dq)
