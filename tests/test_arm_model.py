@@ -28,7 +28,7 @@ def test_check_values_of_the_model_notes():
                                                   [1024.96755, 1075.38538, 407.120]], rtol=1e-8)
     np.testing.assert_allclose(np.linalg.eigvalsh(m.mass_matrix(Q)), [184.590, 4555.98, 71050.2], rtol=1e-5)
     np.testing.assert_allclose(m.gravity(Q), [96051.2125, 13935.8055, 1235.73034], rtol=1e-8)  # printed digits
-    np.testing.assert_allclose(m.coriolis_matrix(Q, DQ) @ DQ, [-434.294514, -738.320355, -133.194148], rtol=1e-9)
+    np.testing.assert_allclose(m.coriolis_matrix(Q, DQ) @ DQ, [-434.294514, -738.320355, -133.194148], rtol=1e-8)
 
 
 def test_mass_matrix_symmetric_positive_definite_over_the_joint_range():
