@@ -86,7 +86,7 @@ def test_soil_acts_only_below_ground_and_opposes_motion():
     below = SoilParams(ground_y_m=tip_y + 0.2)
     fx, fy = soil_force(m, below, Q, DQ)
     v = m.tip_jacobian(Q) @ DQ
-    f_t = 5.0e4 * 1.0 * 0.2
+    f_t = 1.0e4 * 1.0 * 0.2
     along = np.dot([fx, fy], v) / np.linalg.norm(v)
     assert along < 0.0
     assert math.hypot(fx, fy - 0.3 * f_t) == pytest.approx(f_t, rel=1e-9)
@@ -133,3 +133,14 @@ def test_agrees_with_an_independent_rigid_body_formulation():
         np.testing.assert_allclose(ours.mass_matrix(q), d, rtol=0, atol=1e-9 * np.abs(d).max())
         np.testing.assert_allclose(ours.gravity(q), g, rtol=0, atol=1e-9 * np.abs(g).max())
         np.testing.assert_allclose(ours.coriolis_matrix(q, dq) @ dq, cdq, rtol=0, atol=1e-9 * np.abs(d).max())
+
+
+def test_compiled_core_equals_the_python_source():
+    from excavator_plant import arm_model
+    if not arm_model.COMPILED:
+        pytest.skip("numba not installed: the pure-Python core is the only one")
+    k = ArmModel(ArmParams(payload_kg=500.0, boom_friction_nms=10.0)).constants
+    s = arm_model.soil_constants(SoilParams(ground_y_m=10.0))
+    x, u = (*Q, *DQ), (1e5, 2e4, 3e3)
+    assert arm_model._rk4_steps(k, s, x, u, 0.001, 50) == pytest.approx(
+        arm_model._rk4_steps.py_func(k, s, x, u, 0.001, 50), rel=1e-12, abs=1e-12)

@@ -78,12 +78,13 @@ class SoilParams:
     """Digging resistance (11)-(12) at the bucket tip while it is below the ground line.
 
     ``F_t = k1 b h`` opposes the tip's motion, ``F_n = Psi F_t`` pushes the tip up out of the
-    soil; h is the cut depth below ``ground_y_m``. Defaults: Psi = 0.3 inside the paper's
-    0.1-0.45; k1 = 5e4 N/m^2 and b = 1.0 m describe a loose, easily dug soil (specific digging
-    forces reach several 1e5 N/m^2 in clay), chosen so the dig cycle stays within the actuators.
+    soil; h is the cut depth below ``ground_y_m``. Defaults: Psi = 0.3, inside the paper's
+    0.1-0.45. k1 = 1e4 N/m^2 with b = 1.0 m is a scenario choice for a loose, easily dug soil (the
+    paper gives no value; firm soils are an order of magnitude or more above it): neither control
+    law models the soil, so it acts on both as an unmodelled disturbance.
     """
 
-    specific_force_n_m2: float = 5.0e4  # k1
+    specific_force_n_m2: float = 1.0e4  # k1
     cut_width_m: float = 1.0            # b
     normal_ratio: float = 0.3           # Psi
     ground_y_m: float = -1.5            # ground line, relative to the boom pivot O1
@@ -101,6 +102,128 @@ class SoilParams:
             raise ArmModelError("soil ground_y_m must be finite")
 
 
+# Scalar core -------------------------------------------------------------------------------------
+# Plain functions of floats and tuples: compiled by numba when it is installed (the plant then
+# integrates about 20x faster), run as ordinary Python otherwise. One source for both.
+# K = (m_bo, m_st, m_bu+load, I_bo, I_st, I_bu, a2, a3, a4, r2, r3, r4, al2, al3, al4, g, B_bo, B_st, B_bu)
+# S = (k1 b, Psi, ground_y, speed_epsilon, enabled)
+
+def _terms(K, t2, t3, t4, w2, w3, w4):  # type: ignore[no-untyped-def]
+    """Upper triangle of D (6) and C q' (7) + G (8) + B q' (9)."""
+    mbo, mst, mbu, ibo, ist, ibu, a2, a3 = K[0], K[1], K[2], K[3], K[4], K[5], K[6], K[7]
+    r2, r3, r4, al2, al3, al4, g = K[9], K[10], K[11], K[12], K[13], K[14], K[15]
+    c3, s3 = math.cos(t3), math.sin(t3)
+    c3a, s3a = math.cos(t3 + al3), math.sin(t3 + al3)
+    c4a, s4a = math.cos(t4 + al4), math.sin(t4 + al4)
+    c34a, s34a = math.cos(t3 + t4 + al4), math.sin(t3 + t4 + al4)
+    # (6): D in the relative form, the paper's six formulas
+    d44 = ibu + mbu * r4 * r4
+    d33 = d44 + ist + mst * r3 * r3 + mbu * (a3 * a3 + 2.0 * a3 * r4 * c4a)
+    d22 = (d33 + ibo + mbo * r2 * r2 + mst * (a2 * a2 + 2.0 * a2 * r3 * c3a)
+           + mbu * (a2 * a2 + 2.0 * a2 * a3 * c3 + 2.0 * a2 * r4 * c34a))
+    d34 = d44 + mbu * a3 * r4 * c4a
+    d24 = d34 + mbu * a2 * r4 * c34a
+    d23 = d24 + ist + mst * (r3 * r3 + a2 * r3 * c3a) + mbu * (a3 * a3 + a2 * a3 * c3 + a3 * r4 * c4a)
+    # (7): Christoffel-form C q'
+    h3 = a2 * (mst * r3 * s3a + mbu * a3 * s3)
+    h34 = mbu * a2 * r4 * s34a
+    h4 = mbu * a3 * r4 * s4a
+    w23, w234 = w2 + w3, w2 + w3 + w4
+    cq2 = (-(h3 + h34) * w3 - (h34 + h4) * w4) * w2 \
+        + (-(h3 + h34) * w23 - (h34 + h4) * w4) * w3 - (h34 + h4) * w234 * w4
+    cq3 = ((h3 + h34) * w2 - h4 * w4) * w2 - h4 * w4 * w3 - h4 * w234 * w4
+    cq4 = ((h34 + h4) * w2 + h4 * w3) * w2 + h4 * w23 * w3
+    # (8): gravity
+    g4 = mbu * g * r4 * math.cos(t2 + t3 + t4 + al4)
+    g3 = mst * g * r3 * math.cos(t2 + t3 + al3) + mbu * g * a3 * math.cos(t2 + t3) + g4
+    g2 = mbo * g * r2 * math.cos(t2 + al2) + (mst + mbu) * g * a2 * math.cos(t2) + g3
+    return ((d22, d23, d24, d33, d34, d44),
+            (cq2 + g2 + K[16] * w2, cq3 + g3 + K[17] * w3, cq4 + g4 + K[18] * w4))
+
+
+def _tip(K, t2, t3, t4):  # type: ignore[no-untyped-def]
+    """O4 and the rows of its Jacobian."""
+    t23 = t2 + t3
+    t234 = t23 + t4
+    a2, a3, a4 = K[6], K[7], K[8]
+    x4, y4 = a4 * math.cos(t234), a4 * math.sin(t234)
+    x3, y3 = a3 * math.cos(t23), a3 * math.sin(t23)
+    x2, y2 = a2 * math.cos(t2), a2 * math.sin(t2)
+    return ((x2 + x3 + x4, y2 + y3 + y4), (-(y2 + y3 + y4), -(y3 + y4), -y4), (x2 + x3 + x4, x3 + x4, x4))
+
+
+def _soil_force(K, S, t2, t3, t4, w2, w3, w4):  # type: ignore[no-untyped-def]
+    """World-frame soil reaction at O4, (11)-(12), and the tip Jacobian rows."""
+    (x, y), jx, jy = _tip(K, t2, t3, t4)
+    depth = S[2] - y
+    if S[4] == 0.0 or depth <= 0.0:
+        return 0.0, 0.0, jx, jy
+    vx = jx[0] * w2 + jx[1] * w3 + jx[2] * w4
+    vy = jy[0] * w2 + jy[1] * w3 + jy[2] * w4
+    f_t = S[0] * depth                                  # (11) F_t = k1 b h
+    scale = f_t / max(math.sqrt(vx * vx + vy * vy), S[3])
+    return -scale * vx, -scale * vy + S[1] * f_t, jx, jy  # (12) F_n = Psi F_t, upwards
+
+
+def _soil_torque(K, S, t2, t3, t4, w2, w3, w4):  # type: ignore[no-untyped-def]
+    """F_L of (13): -J_O4^T f_world [N m]."""
+    fx, fy, jx, jy = _soil_force(K, S, t2, t3, t4, w2, w3, w4)
+    return (-(jx[0] * fx + jy[0] * fy), -(jx[1] * fx + jy[1] * fy), -(jx[2] * fx + jy[2] * fy))
+
+
+def _acceleration(K, t2, t3, t4, w2, w3, w4, tau2, tau3, tau4):  # type: ignore[no-untyped-def]
+    """q'' from D q'' = tau - (C q' + G + B q'), by cofactors of the symmetric D."""
+    dd, h = _terms(K, t2, t3, t4, w2, w3, w4)
+    a, b, c, d, e, f = dd
+    r0, r1, r2 = tau2 - h[0], tau3 - h[1], tau4 - h[2]
+    m00, m01, m02 = d * f - e * e, c * e - b * f, b * e - c * d
+    m11, m12, m22 = a * f - c * c, b * c - a * e, a * d - b * b
+    det = a * m00 + b * m01 + c * m02
+    return ((m00 * r0 + m01 * r1 + m02 * r2) / det, (m01 * r0 + m11 * r1 + m12 * r2) / det,
+            (m02 * r0 + m12 * r1 + m22 * r2) / det)
+
+
+def _derivative(K, S, x, u):  # type: ignore[no-untyped-def]
+    load = _soil_torque(K, S, x[0], x[1], x[2], x[3], x[4], x[5])
+    acc = _acceleration(K, x[0], x[1], x[2], x[3], x[4], x[5], u[0] - load[0], u[1] - load[1], u[2] - load[2])
+    return (x[3], x[4], x[5], acc[0], acc[1], acc[2])
+
+
+def _rk4_steps(K, S, x, u, h, n):  # type: ignore[no-untyped-def]
+    """``n`` classical RK4 steps of the arm under held torques ``u``."""
+    for _ in range(n):
+        k1 = _derivative(K, S, x, u)
+        k2 = _derivative(K, S, (x[0] + 0.5 * h * k1[0], x[1] + 0.5 * h * k1[1], x[2] + 0.5 * h * k1[2],
+                                x[3] + 0.5 * h * k1[3], x[4] + 0.5 * h * k1[4], x[5] + 0.5 * h * k1[5]), u)
+        k3 = _derivative(K, S, (x[0] + 0.5 * h * k2[0], x[1] + 0.5 * h * k2[1], x[2] + 0.5 * h * k2[2],
+                                x[3] + 0.5 * h * k2[3], x[4] + 0.5 * h * k2[4], x[5] + 0.5 * h * k2[5]), u)
+        k4 = _derivative(K, S, (x[0] + h * k3[0], x[1] + h * k3[1], x[2] + h * k3[2],
+                                x[3] + h * k3[3], x[4] + h * k3[4], x[5] + h * k3[5]), u)
+        h6 = h / 6.0
+        x = (x[0] + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+             x[1] + h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+             x[2] + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+             x[3] + h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+             x[4] + h6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+             x[5] + h6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]))
+    return x
+
+
+try:
+    from numba import njit
+except ImportError:  # pragma: no cover - numba is a declared dependency; this keeps the model usable without it
+    COMPILED = False
+else:
+    COMPILED = True
+    _terms = njit(cache=True)(_terms)
+    _tip = njit(cache=True)(_tip)
+    _soil_force = njit(cache=True)(_soil_force)
+    _soil_torque = njit(cache=True)(_soil_torque)
+    _acceleration = njit(cache=True)(_acceleration)
+    _derivative = njit(cache=True)(_derivative)
+    _rk4_steps = njit(cache=True)(_rk4_steps)
+
+
 class ArmModel:
     """D, C, G, friction, kinematics and Jacobian of the arm; numpy API plus fast scalar paths."""
 
@@ -108,78 +231,29 @@ class ArmModel:
         self.params = params
 
     @cached_property
-    def _k(self) -> tuple[float, ...]:
+    def constants(self) -> tuple[float, ...]:
+        """K of the scalar core: masses, inertias, lengths, angles, g, friction (see above)."""
         p = self.params
-        mbo, mst, mbu = p.boom_mass_kg, p.stick_mass_kg, p.carried_mass_kg
-        a2, a3 = p.boom_length_m, p.stick_length_m
-        r2, r3, r4 = p.boom_com_m, p.stick_com_m, p.bucket_com_m
-        return (mbo, mst, mbu, p.boom_inertia_kgm2, p.stick_inertia_kgm2, p.bucket_inertia_kgm2,
-                a2, a3, r2, r3, r4, p.boom_com_angle_rad, p.stick_com_angle_rad,
-                p.bucket_com_angle_rad, p.gravity_m_s2)
+        return tuple(float(v) for v in (
+            p.boom_mass_kg, p.stick_mass_kg, p.carried_mass_kg, p.boom_inertia_kgm2, p.stick_inertia_kgm2,
+            p.bucket_inertia_kgm2, p.boom_length_m, p.stick_length_m, p.bucket_length_m, p.boom_com_m,
+            p.stick_com_m, p.bucket_com_m, p.boom_com_angle_rad, p.stick_com_angle_rad, p.bucket_com_angle_rad,
+            p.gravity_m_s2, p.boom_friction_nms, p.stick_friction_nms, p.bucket_friction_nms))
 
-    # -- scalar core (tuples of floats; used by the integrator and the controllers) -------------
     def terms(self, q: Sequence[float], dq: Sequence[float]) -> tuple[tuple[float, ...], tuple[float, float, float]]:
         """Upper triangle of D (d22, d23, d24, d33, d34, d44) and C q' + G + B q'."""
-        mbo, mst, mbu, ibo, ist, ibu, a2, a3, r2, r3, r4, al2, al3, al4, g = self._k
-        p = self.params
-        t2, t3, t4 = q
-        w2, w3, w4 = dq
-        c3, s3 = math.cos(t3), math.sin(t3)
-        c3a, s3a = math.cos(t3 + al3), math.sin(t3 + al3)
-        c4a, s4a = math.cos(t4 + al4), math.sin(t4 + al4)
-        c34a, s34a = math.cos(t3 + t4 + al4), math.sin(t3 + t4 + al4)
-        # (6): D in the relative form, the paper's six formulas
-        d44 = ibu + mbu * r4 * r4
-        d33 = d44 + ist + mst * r3 * r3 + mbu * (a3 * a3 + 2.0 * a3 * r4 * c4a)
-        d22 = (d33 + ibo + mbo * r2 * r2 + mst * (a2 * a2 + 2.0 * a2 * r3 * c3a)
-               + mbu * (a2 * a2 + 2.0 * a2 * a3 * c3 + 2.0 * a2 * r4 * c34a))
-        d34 = d44 + mbu * a3 * r4 * c4a
-        d24 = d34 + mbu * a2 * r4 * c34a
-        d23 = d24 + ist + mst * (r3 * r3 + a2 * r3 * c3a) + mbu * (a3 * a3 + a2 * a3 * c3 + a3 * r4 * c4a)
-        # (7): Christoffel-form C q'
-        h3 = a2 * (mst * r3 * s3a + mbu * a3 * s3)
-        h34 = mbu * a2 * r4 * s34a
-        h4 = mbu * a3 * r4 * s4a
-        w23, w234 = w2 + w3, w2 + w3 + w4
-        cq2 = (-(h3 + h34) * w3 - (h34 + h4) * w4) * w2 \
-            + (-(h3 + h34) * w23 - (h34 + h4) * w4) * w3 - (h34 + h4) * w234 * w4
-        cq3 = ((h3 + h34) * w2 - h4 * w4) * w2 - h4 * w4 * w3 - h4 * w234 * w4
-        cq4 = ((h34 + h4) * w2 + h4 * w3) * w2 + h4 * w23 * w3
-        # (8): gravity
-        c2, c23 = math.cos(t2), math.cos(t2 + t3)
-        g4 = mbu * g * r4 * math.cos(t2 + t3 + t4 + al4)
-        g3 = mst * g * r3 * math.cos(t2 + t3 + al3) + mbu * g * a3 * c23 + g4
-        g2 = mbo * g * r2 * math.cos(t2 + al2) + (mst + mbu) * g * a2 * c2 + g3
-        # (9): viscous friction
-        return ((d22, d23, d24, d33, d34, d44),
-                (cq2 + g2 + p.boom_friction_nms * w2, cq3 + g3 + p.stick_friction_nms * w3,
-                 cq4 + g4 + p.bucket_friction_nms * w4))
+        return _terms(self.constants, float(q[0]), float(q[1]), float(q[2]),
+                      float(dq[0]), float(dq[1]), float(dq[2]))
 
     def acceleration(self, q: Sequence[float], dq: Sequence[float],
                      tau: Sequence[float]) -> tuple[float, float, float]:
         """q'' solving D q'' = tau - (C q' + G + B q') (tau includes any external torque)."""
-        (a, b, c, d, e, f), h = self.terms(q, dq)
-        r0, r1, r2 = tau[0] - h[0], tau[1] - h[1], tau[2] - h[2]
-        # Symmetric 3x3 solve by cofactors.
-        m00, m01, m02 = d * f - e * e, c * e - b * f, b * e - c * d
-        m11, m12, m22 = a * f - c * c, b * c - a * e, a * d - b * b
-        det = a * m00 + b * m01 + c * m02
-        return ((m00 * r0 + m01 * r1 + m02 * r2) / det,
-                (m01 * r0 + m11 * r1 + m12 * r2) / det,
-                (m02 * r0 + m12 * r1 + m22 * r2) / det)
+        return _acceleration(self.constants, *map(float, q), *map(float, dq), *map(float, tau))
 
     def tip_kinematics(self, q: Sequence[float]) -> tuple[tuple[float, float], tuple[tuple[float, ...], ...]]:
         """O4 position [m] and its Jacobian rows (dx/dq, dy/dq)."""
-        p = self.params
-        t2, t23 = q[0], q[0] + q[1]
-        t234 = t23 + q[2]
-        a2, a3, a4 = p.boom_length_m, p.stick_length_m, p.bucket_length_m
-        x4 = (a4 * math.cos(t234), a4 * math.sin(t234))
-        x3 = (a3 * math.cos(t23), a3 * math.sin(t23))
-        x2 = (a2 * math.cos(t2), a2 * math.sin(t2))
-        jx = (-(x2[1] + x3[1] + x4[1]), -(x3[1] + x4[1]), -x4[1])
-        jy = (x2[0] + x3[0] + x4[0], x3[0] + x4[0], x4[0])
-        return (x2[0] + x3[0] + x4[0], x2[1] + x3[1] + x4[1]), (jx, jy)
+        tip, jx, jy = _tip(self.constants, float(q[0]), float(q[1]), float(q[2]))
+        return tip, (jx, jy)
 
     # -- numpy API --------------------------------------------------------------------------------
     def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
@@ -189,7 +263,7 @@ class ArmModel:
 
     def coriolis_matrix(self, q: Sequence[float], dq: Sequence[float]) -> np.ndarray:
         """C(q, q'), (7), Christoffel form [N m s/rad]."""
-        mbo, mst, mbu, *_rest = self._k
+        mbo, mst, mbu = self.constants[0:3]
         a2, a3, r3, r4 = self.params.boom_length_m, self.params.stick_length_m, \
             self.params.stick_com_m, self.params.bucket_com_m
         al3, al4 = self.params.stick_com_angle_rad, self.params.bucket_com_angle_rad
@@ -242,29 +316,27 @@ class ArmModel:
         return float(0.5 * w @ self.mass_matrix(q) @ w + potential)
 
 
+def soil_constants(soil: SoilParams) -> tuple[float, float, float, float, float]:
+    """S of the scalar core."""
+    return (soil.specific_force_n_m2 * soil.cut_width_m, soil.normal_ratio, soil.ground_y_m,
+            soil.speed_epsilon_m_s, 1.0 if soil.enabled else 0.0)
+
+
 def soil_force(model: ArmModel, soil: SoilParams, q: Sequence[float],
                dq: Sequence[float]) -> tuple[float, float]:
     """World-frame soil reaction at the bucket tip O4 [N], (11)-(12); zero above ground."""
-    if not soil.enabled:
-        return 0.0, 0.0
-    (x, y), (jx, jy) = model.tip_kinematics(q)
-    depth = soil.ground_y_m - y
-    if depth <= 0.0:
-        return 0.0, 0.0
-    vx = jx[0] * dq[0] + jx[1] * dq[1] + jx[2] * dq[2]
-    vy = jy[0] * dq[0] + jy[1] * dq[1] + jy[2] * dq[2]
-    speed = math.hypot(vx, vy)
-    f_t = soil.specific_force_n_m2 * soil.cut_width_m * depth          # (11)
-    f_n = soil.normal_ratio * f_t                                      # (12)
-    scale = f_t / max(speed, soil.speed_epsilon_m_s)
-    return -scale * vx, -scale * vy + f_n
+    fx, fy, _, _ = _soil_force(model.constants, soil_constants(soil), *map(float, q), *map(float, dq))
+    return fx, fy
 
 
 def soil_torque(model: ArmModel, soil: SoilParams, q: Sequence[float],
                 dq: Sequence[float]) -> tuple[float, float, float]:
     """F_L of (13) as joint torques: F_L = -J_O4(q)^T f_world [N m]."""
-    fx, fy = soil_force(model, soil, q, dq)
-    if fx == 0.0 and fy == 0.0:
-        return 0.0, 0.0, 0.0
-    _, (jx, jy) = model.tip_kinematics(q)
-    return (-(jx[0] * fx + jy[0] * fy), -(jx[1] * fx + jy[1] * fy), -(jx[2] * fx + jy[2] * fy))
+    return _soil_torque(model.constants, soil_constants(soil), *map(float, q), *map(float, dq))
+
+
+def rk4_steps(model: ArmModel, soil: SoilParams, x: Sequence[float], tau: Sequence[float], h: float,
+              n: int) -> tuple[float, ...]:
+    """``n`` RK4 steps of (q, q') under held ``tau`` (compiled when numba is available)."""
+    return _rk4_steps(model.constants, soil_constants(soil), tuple(map(float, x)), tuple(map(float, tau)),
+                      float(h), int(n))

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-from excavator_plant.arm_model import ArmModel, ArmModelError, SoilParams, soil_torque
+from excavator_plant.arm_model import ArmModel, ArmModelError, SoilParams, rk4_steps, soil_torque
 from excavator_plant.integration import GridIntegrator
 
 
@@ -39,13 +39,9 @@ class ArmPlant:
         self.soil = soil
         self.limits = limits
 
-        def f(x: Sequence[float], tau: Sequence[float]) -> tuple[float, ...]:
-            q, dq = x[0:3], x[3:6]
-            load = soil_torque(model, soil, q, dq)
-            ddq = model.acceleration(q, dq, (tau[0] - load[0], tau[1] - load[1], tau[2] - load[2]))
-            return (dq[0], dq[1], dq[2], ddq[0], ddq[1], ddq[2])
-
-        self._integrator = GridIntegrator(f, (*q0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0), step_s=step_s, t0_s=t0_s)
+        self._integrator = GridIntegrator(lambda x, u, h, n: rk4_steps(model, soil, x, u, h, n),
+                                          (*map(float, q0), 0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                                          step_s=step_s, t0_s=t0_s)
 
     @property
     def q(self) -> tuple[float, float, float]:
@@ -70,7 +66,7 @@ class ArmPlant:
         """Hold joint torques from now on (clipped to the limits); returns what was applied."""
         if len(tau) != 3 or not all(math.isfinite(t) for t in tau):
             raise ArmModelError(f"joint torque command must be three finite numbers, got {tuple(tau)!r}")
-        applied = self.limits.clip(tau)
+        applied = tuple(float(t) for t in self.limits.clip(tau))
         self._integrator.set_input(applied)
         return applied
 

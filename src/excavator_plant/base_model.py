@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from typing import Callable, Literal, Sequence
 
-from excavator_plant.integration import GridIntegrator
+from excavator_plant.integration import GridIntegrator, rk4_stepper
 
 State = tuple[float, float, float, float, float, float, float]
 STATE_NAMES = ("x_m", "y_m", "theta_rad", "wheel_right_rad", "wheel_left_rad",
@@ -147,7 +147,7 @@ class BasePlant:
         if not (math.isfinite(step_s) and step_s > 0.0):
             raise BaseModelError(f"integration step must be finite and > 0, got {step_s!r}")
         self.params = params
-        self._integrator = GridIntegrator(derivative(params),
+        self._integrator = GridIntegrator(rk4_stepper(derivative(params)),
                                           (*initial_pose, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0),
                                           step_s=step_s, t0_s=t0_s)
 

@@ -7,6 +7,8 @@ from typing import Callable, Sequence
 
 State = tuple[float, ...]
 Derivative = Callable[[Sequence[float], Sequence[float]], Sequence[float]]
+Stepper = Callable[[Sequence[float], Sequence[float], float, int], State]
+"""``steps(x, u, h, n)``: ``n`` fixed steps of size ``h`` from ``x`` under held input ``u``."""
 
 
 def rk4_step(f: Derivative, x: Sequence[float], u: Sequence[float], h: float) -> State:
@@ -19,6 +21,16 @@ def rk4_step(f: Derivative, x: Sequence[float], u: Sequence[float], h: float) ->
     return tuple([xi + h6 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)])
 
 
+def rk4_stepper(f: Derivative) -> Stepper:
+    """A :data:`Stepper` of classical RK4 steps of ``x' = f(x, u)``."""
+    def steps(x: Sequence[float], u: Sequence[float], h: float, n: int) -> State:
+        state = tuple(x)
+        for _ in range(n):
+            state = rk4_step(f, state, u, h)
+        return state
+    return steps
+
+
 class GridIntegrator:
     """Integrates on a grid of ``step_s`` that restarts only when the input changes.
 
@@ -27,11 +39,11 @@ class GridIntegrator:
     events, never on how often :meth:`advance_to` is called.
     """
 
-    def __init__(self, f: Derivative, x0: Sequence[float], u0: Sequence[float], *, step_s: float,
+    def __init__(self, steps: Stepper, x0: Sequence[float], u0: Sequence[float], *, step_s: float,
                  t0_s: float = 0.0) -> None:
         if not (math.isfinite(step_s) and step_s > 0.0):
             raise ValueError(f"integration step must be finite and > 0, got {step_s!r}")
-        self.f = f
+        self.steps = steps
         self.step_s = step_s
         self.u: tuple[float, ...] = tuple(u0)
         self.time_s = t0_s
@@ -58,11 +70,13 @@ class GridIntegrator:
         """Integrate up to ``t_s`` [s]; earlier times are a no-op."""
         if t_s <= self.time_s:
             return
-        h, x = self.step_s, self._grid_state
-        while self._grid_origin_s + (self._grid_steps + 1) * h <= t_s + 1e-12:
-            x = rk4_step(self.f, x, self.u, h)
-            self._grid_steps += 1
+        h = self.step_s
+        n = 0
+        while self._grid_origin_s + (self._grid_steps + n + 1) * h <= t_s + 1e-12:
+            n += 1
+        x = self.steps(self._grid_state, self.u, h, n) if n else self._grid_state
+        self._grid_steps += n
         self._grid_state = x
         rest = t_s - self._grid_time_s
-        self.state = rk4_step(self.f, x, self.u, rest) if rest > 1e-12 else x
+        self.state = self.steps(x, self.u, rest, 1) if rest > 1e-12 else x
         self.time_s = t_s
