@@ -142,5 +142,10 @@ def test_compiled_core_equals_the_python_source():
     k = ArmModel(ArmParams(payload_kg=500.0, boom_friction_nms=10.0)).constants
     s = arm_model.soil_constants(SoilParams(ground_y_m=10.0))
     x, u = (*Q, *DQ), (1e5, 2e4, 3e3)
+    # The leaves of the core, compiled and as written ...
+    for fn, args in ((arm_model._terms, (k, *Q, *DQ)), (arm_model._tip, (k, *Q))):
+        compiled, source = np.hstack(fn(*args)), np.hstack(fn.py_func(*args))
+        np.testing.assert_allclose(compiled, source, rtol=1e-13)
+    # ... and the whole integration step chain.
     assert arm_model._rk4_steps(k, s, x, u, 0.001, 50) == pytest.approx(
         arm_model._rk4_steps.py_func(k, s, x, u, 0.001, 50), rel=1e-12, abs=1e-12)

@@ -114,7 +114,8 @@ def inverse_kinematics(params: ArmParams, tip_x: float, tip_y: float, bucket_ang
 
 
 # The default dig cycle: (name, seconds to reach it, tip x [m], tip y [m], bucket angle [rad]).
-# The ground line of the default soil is at y = -1.5 m: the tip cuts 0.3 m deep while dragging.
+# The ground line of the default soil is at y = -1.5 m: the key poses put the tip 0.3 m deep, and
+# joint-space interpolation between them sags the drag to about 0.43 m deep at mid-stroke.
 DIG_CYCLE = (
     ("carry", 0.0, 4.5, 0.5, -1.2),
     ("approach", 3.0, 7.0, -1.2, -1.4),
