@@ -14,6 +14,29 @@
       com_offset_m: 0.05         # d, A to C
       coriolis_form: skew        # 'skew' (corrected) or 'transcribed' (as printed, unstable)
       torque_limit_nm: 2.0       # wheel actuator saturation
+    # Excavator arm (paper Appendix). Shared by the plant and the arm controller (which always
+    # uses it without payload: the payload is unknown to the controllers).
+    arm:
+      boom_mass_kg: 1566.0
+      stick_mass_kg: 735.0
+      bucket_mass_kg: 432.0
+      boom_inertia_kgm2: 14250.6
+      stick_inertia_kgm2: 727.7
+      bucket_inertia_kgm2: 224.6
+      boom_length_m: 5.16
+      stick_length_m: 2.59
+      bucket_length_m: 1.33
+      boom_com_m: 2.71
+      stick_com_m: 0.64
+      bucket_com_m: 0.65
+      boom_com_angle_rad: 0.2566
+      stick_com_angle_rad: 0.3316
+      bucket_com_angle_rad: 0.3944
+      boom_friction_nms: 0.0     # not given in the paper
+      stick_friction_nms: 0.0
+      bucket_friction_nms: 0.0
+      gravity_m_s2: 9.81
+      payload_kg: 0.0
 
 excavator_plant:
   ros__parameters:
@@ -28,6 +51,34 @@ excavator_plant:
       wait_for_subscribers: 0    # start sampling once this many subscribers matched /machine/odom
       start_timeout_s: 10.0      # ... or after this long anyway (with a warning)
     tick_period_s: 0.002         # how often the node checks for due samples
+    arm:
+      payload_kg: 500.0          # the plant's truth: the paper's unknown 500 kg load
+    arm_plant:
+      integration_step_s: 0.001  # fixed RK4 substep
+      sample_period_s: 0.01      # clock-driven joint sampling (T_s = 10 ms)
+      initial_boom_rad: 0.9339   # the dig cycle's carry pose
+      initial_stick_rad: -2.1290
+      initial_bucket_rad: -0.0049
+      status_period_s: 0.1
+    soil:                        # (11)-(13) at the bucket tip; see SoilParams for the sources
+      specific_force_n_m2: 10000.0   # k1
+      cut_width_m: 1.0               # b
+      normal_ratio: 0.3              # Psi (paper: 0.1-0.45)
+      ground_y_m: -1.5               # ground line below the boom pivot
+      speed_epsilon_m_s: 0.05
+      enabled: true
+    arm_limits:                  # joint torque limits [N m]
+      boom_nm: 600000.0
+      stick_nm: 300000.0
+      bucket_nm: 150000.0
+    arm_hold:                    # machine-side fallback when arm commands stop (PD + gravity)
+      timeout_s: 0.1
+      boom_kp_nm_rad: 5.0e6
+      stick_kp_nm_rad: 2.0e6
+      bucket_kp_nm_rad: 4.0e5
+      boom_kd_nms_rad: 1.2e6
+      stick_kd_nms_rad: 2.1e5
+      bucket_kd_nms_rad: 2.5e4
 
 velocity_controller:
   ros__parameters:
@@ -61,10 +112,34 @@ position_controller:
       settle_timeout_s: 5.0
       reference_time: stamp      # 'stamp' (measurement sample time) or 'arrival'
 
+arm_controller:
+  ros__parameters:
+    controller: rc               # 'ctc' (23) or 'rc' (24)-(35)
+    placement: remote            # 'remote' (feedback over the network) or 'machine'
+    reference_time: stamp        # evaluate the reference at the sample's stamp, or 'arrival'
+    ctc:
+      kp: 150.0
+      kv: 100.0
+    rc:
+      p12: 40.0
+      mu: 3.5
+      kd: 82.5
+      kp: 3200.0
+      max_payload_kg: 1114.644   # M_max = V_b rho
+      bound_form: paper          # 'paper' (-(M_bu + M_max) sgn f) or 'centred'
+      boundary_layer: 1.0        # 0 = the paper's pure switching; 1.0 removes most chattering
+    limits:                      # goals outside these joint ranges are refused [rad]
+      boom_min_rad: -0.6
+      boom_max_rad: 1.2
+      stick_min_rad: -2.7
+      stick_max_rad: -0.3
+      bucket_min_rad: -2.8
+      bucket_max_rad: 0.6
+
 network_emulator:
   ros__parameters:
     uplink:                      # machine -> remote
-      topics: [odom]
+      topics: [odom, joint_states, arm_status]
       channel:
         model: netem
         delay_s: 0.005
@@ -72,7 +147,7 @@ network_emulator:
         loss_probability: 0.02
         seed: 1
     downlink:                    # remote -> machine
-      topics: [cmd_vel, estop]
+      topics: [cmd_vel, estop, arm_torque_cmd, arm_goal]
       channel:
         model: netem
         delay_s: 0.005
@@ -83,6 +158,13 @@ network_emulator:
 
 operator_console:
   ros__parameters:
+    arm_limits:                  # arm goals outside these joint ranges are refused [rad]
+      boom_min_rad: -0.6
+      boom_max_rad: 1.2
+      stick_min_rad: -2.7
+      stick_max_rad: -0.3
+      bucket_min_rad: -2.8
+      bucket_max_rad: 0.6
     workspace:                   # missions outside this rectangle are refused
       x_min: -10.0
       x_max: 10.0

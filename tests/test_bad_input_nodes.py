@@ -102,3 +102,66 @@ def test_console_refuses_bad_missions_and_sends_nothing(ros, tmp_path, body, mes
     assert message in stderr and "nothing was sent" in stderr
     assert "Traceback" not in stderr
     assert received == []
+
+
+def test_arm_controller_keeps_its_last_command_on_malformed_joint_states(ros, tmp_path):
+    node, env = ros
+    commands: list[JointState] = []
+    node.create_subscription(JointState, topics.remote(topics.ARM_TORQUE_CMD), commands.append, COMMAND_STREAM)
+    pub = node.create_publisher(JointState, topics.remote(topics.JOINT_STATES), SENSOR_STREAM)
+    log = open(tmp_path / "arm.log", "wb")
+    ctrl = subprocess.Popen([str(BIN / "excavator-arm-controller"), "--ros-args", "--params-file",
+                             str(REPO / "config" / "excavator.yaml")], env=env, stdout=log, stderr=subprocess.STDOUT)
+    good = m.joint_state(1, topics.ARM_JOINTS, (0.5, -1.2, -0.8), (0.0, 0.0, 0.0))
+    try:
+        _spin(node, 30.0, until=lambda: pub.get_subscription_count() > 0 and node.count_publishers(
+            topics.remote(topics.ARM_TORQUE_CMD)) > 0)
+        _spin(node, 1.0)
+        pub.publish(good)
+        _spin(node, 5.0, until=lambda: len(commands) == 1)
+        assert len(commands) == 1
+        bad = [m.joint_state(2, topics.ARM_JOINTS, (math.nan, -1.2, -0.8), (0.0, 0.0, 0.0)),
+               m.joint_state(3, topics.ARM_JOINTS, (0.5, -1.2), (0.0, 0.0)),
+               m.joint_state(4, ["boom_joint", "stick_joint", "wrist"], (0.5, -1.2, -0.8), (0.0, 0.0, 0.0)),
+               m.joint_state(5, [], (), ())]
+        for _ in range(25):
+            for msg in bad:
+                pub.publish(msg)
+            _spin(node, 0.01)
+        _spin(node, 1.0)
+        assert ctrl.poll() is None, "the arm controller died on a malformed joint state"
+        assert len(commands) == 1, "a malformed joint state produced a command"
+        pub.publish(m.joint_state(6, topics.ARM_JOINTS, (0.5, -1.2, -0.8), (0.0, 0.0, 0.0)))
+        _spin(node, 5.0, until=lambda: len(commands) == 2)
+        assert len(commands) == 2 and all(math.isfinite(t) for t in commands[-1].effort)
+    finally:
+        ctrl.send_signal(signal.SIGTERM)
+        ctrl.wait(timeout=10)
+        log.close()
+    text = (tmp_path / "arm.log").read_text()
+    assert 1 <= text.count("rejected joint state") <= 2, text
+
+
+@pytest.mark.parametrize("body, message", [
+    ("arm_goal:\n  key_poses:\n    - {time_s: 3.0, q: [1.5, -1.2, -0.8]}\n",
+     "boom_joint = 1.500 rad is outside its limits"),
+    ("arm_goal:\n  key_poses:\n    - {time_s: 3.0, q: [0.5, .nan, -0.8]}\n", "stick = nan is not finite"),
+    ("arm_goal:\n  key_poses:\n    - {time_s: 0.0, q: [0.5, -1.2, -0.8]}\n", "must be after the start"),
+    ("arm_goal:\n  key_poses: []\n", "non-empty 'key_poses:'"),
+])
+def test_console_refuses_bad_arm_goals_and_sends_nothing(ros, tmp_path, body, message):
+    node, env = ros
+    from trajectory_msgs.msg import JointTrajectory
+    received: list[JointTrajectory] = []
+    node.create_subscription(JointTrajectory, topics.remote(topics.ARM_GOAL), received.append, LATCHED_STATE)
+    goal = tmp_path / "goal.yaml"
+    goal.write_text(body)
+    proc = subprocess.Popen([str(BIN / "excavator-console"), "arm-goal", str(goal), "--ros-args",
+                             "--params-file", str(REPO / "config" / "excavator.yaml")],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    while proc.poll() is None:
+        _spin(node, 0.1)
+    _spin(node, 1.0)
+    stderr = proc.stderr.read()
+    assert proc.returncode == 2 and message in stderr and "Traceback" not in stderr, stderr
+    assert received == []

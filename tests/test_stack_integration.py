@@ -48,7 +48,7 @@ def test_mission_through_the_launch_scripts(stack):
     assert "done" in result.stdout
     pids = stack.started_pids()
     stack.stop()
-    assert len(pids) == 5 and not any(_alive(p) for p in pids), "a node outlived its launch script"
+    assert len(pids) == 6 and not any(_alive(p) for p in pids), "a node outlived its launch script"
 
     summary = summarize_bag(stack.bag)
     counts = summary["message_counts"]
@@ -61,7 +61,8 @@ def test_mission_through_the_launch_scripts(stack):
     odom = _stamps(stack.bag, topics.machine(topics.ODOM))
     stamp_steps = np.diff([s for s, _ in odom])
     assert set(stamp_steps.tolist()) == {50_000_000}
-    latency_ms = np.array([(t - s) / 1e6 for s, t in odom])
+    # Receive times of the recorder also show its own lag: skip its first 2 s of catching up.
+    latency_ms = np.array([(t - s) / 1e6 for s, t in odom if s >= odom[0][0] + 2 * NS])
     print(f"sample-to-record latency: median {np.median(latency_ms):.2f} ms, p99 {np.percentile(latency_ms, 99):.2f} ms")
     assert np.median(latency_ms) < 5.0 and np.percentile(latency_ms, 99) < 30.0
 
@@ -75,7 +76,7 @@ def test_mission_through_the_launch_scripts(stack):
         link, reported = summary["links"][name], summary["emulator"][name]
         print(f"{name}: bag sent {link['sent']} lost {link['lost']}; emulator sent {reported['sent']} "
               f"dropped {reported['dropped']} in flight {reported['in_flight']}")
-        assert link["unmatched_deliveries"] == 0
+        assert link["unmatched_deliveries"] == 0 and link["before_first_delivery"] == 0
         assert link["sent"] == int(reported["sent"])
         assert link["lost"] == int(reported["dropped"])
         assert link["delivered"] == int(reported["delivered"])
@@ -109,3 +110,35 @@ def test_killing_the_remote_controller_stops_the_base(stack):
     assert moving_before > 0.05, "the base was not moving when the controller was killed"
     speeds_after = [abs(float(v["v_m_s"])) for t, v in status if t > stopped_at + 1.0]
     assert speeds_after and max(speeds_after) < 0.005
+
+
+@pytest.mark.parametrize("network", ["ideal", "netem"])
+def test_arm_dig_cycle_through_the_emulator(tmp_path, network):
+    """The robust law at 100 Hz with its feedback through the emulator, for a full dig cycle."""
+    params = [REPO / "config" / "network" / "ideal.yaml"] if network == "ideal" else []
+    stack = Stack(tmp_path, *params)
+    try:
+        stack.start()
+        result = stack.console("dig", "--wait", "--timeout", "90")
+        assert result.returncode == 0, result.stdout + result.stderr
+        stack.stop()
+    finally:
+        stack.kill_everything()
+    summary = summarize_bag(stack.bag)
+    arm, link = summary["arm"], summary["links"]
+    print(f"{network}: arm O3 error mean {arm['o3_error_m']['mean'] * 1e3:.2f} mm max "
+          f"{arm['o3_error_m']['max'] * 1e3:.2f} mm, O4 mean {arm['o4_error_m']['mean'] * 1e3:.2f} mm; "
+          f"{arm['periods_without_fresh_command']} of {arm['samples']} periods without a fresh command; "
+          f"joint_states lost {link['joint_states']['lost']}, arm_torque_cmd lost {link['arm_torque_cmd']['lost']} "
+          f"(+{link['arm_torque_cmd']['before_first_delivery']} before the first delivery)")
+    assert arm["samples"] > 1500                        # the 16.5 s cycle at 100 Hz, plus start and stop
+    if network == "ideal":
+        assert arm["o3_error_m"]["mean"] < 0.01 and arm["o4_error_m"]["mean"] < 0.03
+    else:
+        # 5 +/- 2 ms each way plus the real local hops puts the paper's gains at the edge of their
+        # delay margin (see bench/arm_delay.py): the loop must stay bounded, not batch-accurate.
+        assert arm["o3_error_m"]["mean"] < 0.2 and arm["o3_error_m"]["max"] < 1.0
+    for name in ("joint_states", "arm_torque_cmd"):
+        assert link[name]["lost"] == int(summary["emulator"][name]["dropped"])
+    if network == "ideal":
+        assert link["joint_states"]["lost"] == 0

@@ -15,7 +15,7 @@ from typing import Sequence
 
 from excavator_plant.arm_model import ArmParams
 
-JOINT_NAMES = ("boom_joint", "stick_joint", "bucket_joint")
+from excavator_common.topics import ARM_JOINTS as JOINT_NAMES
 
 
 class ArmTrajectoryError(ValueError):
@@ -127,10 +127,26 @@ DIG_CYCLE = (
 )
 
 
-def dig_cycle(params: ArmParams, start_s: float = 1.0, limits: JointLimits = JointLimits()) -> QuinticTrajectory:
-    """The default dig cycle, starting at rest in the carry pose, moving from ``start_s``."""
-    knots, t = [(0.0, inverse_kinematics(params, *DIG_CYCLE[0][2:]))], start_s
+def dig_cycle_key_poses(params: ArmParams, start_s: float = 1.0) -> list[tuple[float, tuple[float, float, float]]]:
+    """Key poses (seconds from the goal's start, q) of the default dig cycle, reaching the carry
+    pose at ``start_s``."""
+    poses, t = [], start_s
     for _, seconds, x, y, angle in DIG_CYCLE:
         t += seconds
-        knots.append((t, inverse_kinematics(params, x, y, angle)))
-    return QuinticTrajectory(knots, limits)
+        poses.append((t, inverse_kinematics(params, x, y, angle)))
+    return poses
+
+
+def dig_cycle(params: ArmParams, start_s: float = 1.0, limits: JointLimits = JointLimits()) -> QuinticTrajectory:
+    """The default dig cycle, starting at rest in the carry pose, moving from ``start_s``."""
+    carry = inverse_kinematics(params, *DIG_CYCLE[0][2:])
+    return QuinticTrajectory([(0.0, carry), *dig_cycle_key_poses(params, start_s)], limits)
+
+
+def validate_key_poses(key_poses: Sequence[tuple[float, Sequence[float]]], limits: JointLimits) -> None:
+    """Check an operator goal before the start pose is known: key poses 1..n after time 0."""
+    if not key_poses:
+        raise ArmTrajectoryError("an arm goal needs at least one key pose")
+    if not key_poses[0][0] > 0.0:
+        raise ArmTrajectoryError(f"key pose 1: time {key_poses[0][0]} s must be after the start (> 0 s)")
+    QuinticTrajectory([(0.0, key_poses[0][1]), *key_poses], limits)

@@ -20,6 +20,7 @@ from rosbags.rosbag2.errors import ReaderError
 
 from excavator_bags.bag import BagError, typestore
 from excavator_common import topics
+from excavator_plant.arm_model import ArmModel, ArmParams
 
 NS = 1_000_000_000
 
@@ -59,8 +60,8 @@ def _percentiles(values: list[float]) -> dict[str, float]:
 def summarize_bag(path: Path | str) -> dict[str, Any]:
     """Metrics of a base-mission run as a JSON-serializable dict."""
     path = Path(path)
-    stamped_links = [(name, "uplink") for name in topics.UPLINK] + \
-                    [(name, "downlink") for name in topics.DOWNLINK if name != topics.ESTOP]
+    stamped_links = [(topics.ODOM, "uplink"), (topics.JOINT_STATES, "uplink"),
+                     (topics.CMD_VEL, "downlink"), (topics.ARM_TORQUE_CMD, "downlink")]
     sides: dict[str, dict[str, dict[int, int]]] = defaultdict(lambda: {"machine": {}, "remote": {}})
     odom: dict[int, tuple[float, float, float]] = {}
     errors: list[float] = []
@@ -69,6 +70,9 @@ def summarize_bag(path: Path | str) -> dict[str, Any]:
     emulator: dict[str, dict[str, str]] = {}
     mission: dict[str, str] = {}
     status_changes: list[tuple[float, str]] = []
+    joints: dict[int, tuple[float, ...]] = {}
+    arm_refs: list[tuple[int, tuple[float, ...]]] = []
+    arm_commands_ns: list[int] = []
     first_ns = last_ns = None
     link_topic = {topics.machine(n): (n, "machine") for n, _ in stamped_links}
     link_topic.update({topics.remote(n): (n, "remote") for n, _ in stamped_links})
@@ -82,6 +86,12 @@ def summarize_bag(path: Path | str) -> dict[str, Any]:
             if topic == topics.machine(topics.ODOM):
                 p = msg.pose.pose
                 odom[_stamp(msg)] = (p.position.x, p.position.y, _yaw(p.orientation))
+            elif topic == topics.machine(topics.JOINT_STATES):
+                joints[_stamp(msg)] = tuple(msg.position)
+            elif topic == topics.machine(topics.ARM_TORQUE_CMD):
+                arm_commands_ns.append(t_ns)
+        elif topic in (topics.remote(topics.ARM_REFERENCE), topics.machine(topics.ARM_REFERENCE)):
+            arm_refs.append((_stamp(msg), tuple(msg.position)))
         elif topic == topics.BASE_REFERENCE:
             p = msg.pose.pose.position
             references.append((_stamp(msg), p.x, p.y))
@@ -103,11 +113,16 @@ def summarize_bag(path: Path | str) -> dict[str, Any]:
         src, dst = ("machine", "remote") if direction == "uplink" else ("remote", "machine")
         sent, got = sides[name][src], sides[name][dst]
         delays_ms = [(got[s] - sent[s]) / 1e6 for s in sent if s in got]
+        # Before the first delivery the receiving endpoints may still be matching (DDS discovery):
+        # those samples are start-up losses, not network losses.
+        connected = min(got, default=None)
         links[name] = {"direction": direction, "sent": len(sent), "delivered": len(got),
-                       "lost": sum(1 for s in sent if s not in got),
+                       "lost": sum(1 for s in sent if s not in got and connected is not None and s >= connected),
+                       "before_first_delivery": sum(1 for s in sent if connected is None or s < connected),
                        "unmatched_deliveries": sum(1 for s in got if s not in sent),
                        "recorded_delay_ms": _percentiles(delays_ms)}
     return {
+        "arm": _arm_summary(joints, arm_refs, arm_commands_ns),
         "bag": str(path),
         "duration_s": ((last_ns or 0) - (first_ns or 0)) / NS,
         "message_counts": dict(sorted(counts.items())),
@@ -119,6 +134,28 @@ def summarize_bag(path: Path | str) -> dict[str, Any]:
         "mission": mission,
         "base_status_changes": [((t - (first_ns or 0)) / NS, state) for t, state in status_changes],
     }
+
+
+def _arm_summary(joints: dict[int, tuple[float, ...]], refs: list[tuple[int, tuple[float, ...]]],
+                 commands_ns: list[int]) -> dict[str, Any]:
+    """Arm O3/O4 tracking error (reference joined with the measured sample by stamp) and the
+    number of sample periods in which no fresh torque command reached the machine."""
+    if not joints:
+        return {}
+    model = ArmModel(ArmParams())
+    o3, o4 = [], []
+    for stamp, q_ref in refs:
+        if stamp in joints:
+            p, p_ref = model.points(joints[stamp]), model.points(q_ref)
+            o3.append(float(np.linalg.norm(p["O3"] - p_ref["O3"])))
+            o4.append(float(np.linalg.norm(p["O4"] - p_ref["O4"])))
+    samples = sorted(joints)
+    counts = np.histogram(commands_ns, bins=samples)[0] if len(samples) > 1 else np.zeros(0)
+    first = np.argmax(counts > 0) if counts.any() else len(counts)
+    return {"samples": len(samples), "commands": len(commands_ns),
+            "periods_without_fresh_command": int((counts[first:] == 0).sum()),
+            "o3_error_m": {"mean": float(np.mean(o3)) if o3 else math.nan, "max": max(o3, default=math.nan)},
+            "o4_error_m": {"mean": float(np.mean(o4)) if o4 else math.nan, "max": max(o4, default=math.nan)}}
 
 
 def format_summary(summary: dict[str, Any]) -> str:
@@ -142,6 +179,12 @@ def format_summary(summary: dict[str, Any]) -> str:
             lines.append(f"{'':8s} {'':8s} emulator reports sent {reported.get('sent')} delivered "
                          f"{reported.get('delivered')} dropped {reported.get('dropped')} "
                          f"in flight {reported.get('in_flight')}")
+    arm = summary.get("arm") or {}
+    if arm.get("samples"):
+        lines.append(f"arm: {arm['samples']} joint samples, {arm['commands']} commands at the machine, "
+                     f"{arm['periods_without_fresh_command']} periods without a fresh command; O3 error mean "
+                     f"{arm['o3_error_m']['mean'] * 1000:.2f} mm max {arm['o3_error_m']['max'] * 1000:.2f} mm, "
+                     f"O4 mean {arm['o4_error_m']['mean'] * 1000:.2f} mm max {arm['o4_error_m']['max'] * 1000:.2f} mm")
     if summary["base_status_changes"]:
         lines.append("machine supervision: " + ", ".join(
             f"{state} at {t:.2f} s" for t, state in summary["base_status_changes"]))

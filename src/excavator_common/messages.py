@@ -11,11 +11,12 @@ import importlib
 import math
 from typing import Any, Iterable, Sequence
 
-from builtin_interfaces.msg import Time
+from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from excavator_common.topics import WHEEL_JOINTS
 
@@ -104,18 +105,68 @@ def joint_state(t_ns: int, names: Sequence[str], position: Sequence[float] = (),
     return msg
 
 
+def efforts_by_name(msg: JointState, joints: Sequence[str]) -> tuple[float, ...]:
+    """Efforts of ``joints`` (in that order) from a ``JointState`` command, validated."""
+    if len(msg.effort) != len(msg.name):
+        raise MessageError(f"torque command has {len(msg.name)} names but {len(msg.effort)} efforts")
+    efforts = dict(zip(msg.name, msg.effort))
+    missing = [j for j in joints if j not in efforts]
+    if missing:
+        raise MessageError(f"torque command lacks joint(s) {missing}; got {list(msg.name)}")
+    tau = tuple(efforts[j] for j in joints)
+    require_finite("torque command", tau)
+    return tau
+
+
 def wheel_torques_from_msg(msg: JointState) -> tuple[float, float]:
     """(tau_R, tau_L) from a ``JointState`` effort command naming both wheel joints."""
-    if len(msg.effort) != len(msg.name):
-        raise MessageError(f"wheel torque command has {len(msg.name)} names but "
-                           f"{len(msg.effort)} efforts")
-    efforts = dict(zip(msg.name, msg.effort))
-    missing = [j for j in WHEEL_JOINTS if j not in efforts]
+    return efforts_by_name(msg, WHEEL_JOINTS)  # type: ignore[return-value]
+
+
+def joint_sample(msg: JointState, joints: Sequence[str]) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(positions, velocities) of ``joints`` from a ``JointState`` sample, validated."""
+    if len(msg.position) != len(msg.name) or len(msg.velocity) != len(msg.name):
+        raise MessageError(f"joint state has {len(msg.name)} names, {len(msg.position)} positions and "
+                           f"{len(msg.velocity)} velocities")
+    index = {name: i for i, name in enumerate(msg.name)}
+    missing = [j for j in joints if j not in index]
     if missing:
-        raise MessageError(f"wheel torque command lacks joint(s) {missing}; got {list(msg.name)}")
-    tau = (efforts[WHEEL_JOINTS[0]], efforts[WHEEL_JOINTS[1]])
-    require_finite("wheel torque command", tau)
-    return tau
+        raise MessageError(f"joint state lacks joint(s) {missing}; got {list(msg.name)}")
+    q = tuple(msg.position[index[j]] for j in joints)
+    dq = tuple(msg.velocity[index[j]] for j in joints)
+    require_finite("joint state", q + dq)
+    return q, dq
+
+
+def joint_trajectory(t_ns: int, joints: Sequence[str],
+                     key_poses: Sequence[tuple[float, Sequence[float]]]) -> JointTrajectory:
+    """``trajectory_msgs/JointTrajectory`` of (seconds from start, positions) key poses."""
+    msg = JointTrajectory()
+    msg.header.stamp = to_stamp(t_ns)
+    msg.joint_names = list(joints)
+    for t_s, q in key_poses:
+        point = JointTrajectoryPoint(positions=[float(v) for v in q])
+        ns = round(t_s * 1e9)
+        point.time_from_start = Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        msg.points.append(point)
+    return msg
+
+
+def key_poses_from_trajectory(msg: JointTrajectory, joints: Sequence[str]) -> list[tuple[float, tuple[float, ...]]]:
+    """(seconds from start, positions in ``joints`` order) of a goal; validated for shape and finiteness."""
+    if sorted(msg.joint_names) != sorted(joints):
+        raise MessageError(f"arm goal names joints {list(msg.joint_names)}; expected {list(joints)}")
+    if not msg.points:
+        raise MessageError("arm goal has no points")
+    order = [list(msg.joint_names).index(j) for j in joints]
+    poses = []
+    for i, point in enumerate(msg.points, start=1):
+        if len(point.positions) != len(joints):
+            raise MessageError(f"arm goal point {i} has {len(point.positions)} positions, expected {len(joints)}")
+        q = tuple(point.positions[k] for k in order)
+        require_finite(f"arm goal point {i}", q)
+        poses.append((point.time_from_start.sec + point.time_from_start.nanosec * 1e-9, q))
+    return poses
 
 
 def path(t_ns: int, points: Sequence[Sequence[float]], frame_id: str = ODOM_FRAME) -> Path:

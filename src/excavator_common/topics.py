@@ -14,8 +14,13 @@ REMOTE_NS = "/remote"
 ODOM = "odom"              # nav_msgs/Odometry, clock-driven base pose samples
 CMD_VEL = "cmd_vel"        # geometry_msgs/TwistStamped, backstepping output (u1, u2)
 ESTOP = "estop"            # std_msgs/Bool, True engages, False releases the latch
-UPLINK = (ODOM,)
-DOWNLINK = (CMD_VEL, ESTOP)
+JOINT_STATES = "joint_states"      # sensor_msgs/JointState, clock-driven arm samples (10 ms)
+ARM_TORQUE_CMD = "arm_torque_cmd"  # sensor_msgs/JointState (effort), the arm controller's output
+ARM_GOAL = "arm_goal"              # trajectory_msgs/JointTrajectory, operator goal (latched)
+ARM_STATUS = "arm_status"          # diagnostic_msgs/DiagnosticArray, arm controller status (latched)
+ARM_REFERENCE = "arm_reference"    # sensor_msgs/JointState, the reference of each command
+UPLINK = (ODOM, JOINT_STATES, ARM_STATUS)
+DOWNLINK = (CMD_VEL, ESTOP, ARM_TORQUE_CMD, ARM_GOAL)
 
 # Machine-local topics.
 WHEEL_STATES = f"{MACHINE_NS}/wheel_states"          # sensor_msgs/JointState, 100 Hz
@@ -28,12 +33,17 @@ MISSION_STATUS = f"{REMOTE_NS}/mission_status"       # diagnostic_msgs/Diagnosti
 BASE_REFERENCE = f"{REMOTE_NS}/base_reference"       # nav_msgs/Odometry, reference used per command
 PLANNED_PATH = f"{REMOTE_NS}/planned_path"           # nav_msgs/Path, the timed trajectory
 
+ARM_HOLD_STATUS = f"{MACHINE_NS}/arm_hold_status"    # diagnostic_msgs/DiagnosticArray
+
 NETWORK_STATISTICS = "/network/statistics"           # diagnostic_msgs/DiagnosticArray
 
 WHEEL_JOINTS = ("right_wheel_joint", "left_wheel_joint")
+ARM_JOINTS = ("boom_joint", "stick_joint", "bucket_joint")
 
 _LINK_TYPES = {ODOM: "nav_msgs/msg/Odometry", CMD_VEL: "geometry_msgs/msg/TwistStamped",
-               ESTOP: "std_msgs/msg/Bool"}
+               ESTOP: "std_msgs/msg/Bool", JOINT_STATES: "sensor_msgs/msg/JointState",
+               ARM_TORQUE_CMD: "sensor_msgs/msg/JointState", ARM_GOAL: "trajectory_msgs/msg/JointTrajectory",
+               ARM_STATUS: "diagnostic_msgs/msg/DiagnosticArray", ARM_REFERENCE: "sensor_msgs/msg/JointState"}
 KNOWN_TYPES: dict[str, str] = {
     **{f"{ns}/{name}": t for name, t in _LINK_TYPES.items() for ns in (MACHINE_NS, REMOTE_NS)},
     WHEEL_STATES: "sensor_msgs/msg/JointState",
@@ -44,9 +54,11 @@ KNOWN_TYPES: dict[str, str] = {
     BASE_REFERENCE: "nav_msgs/msg/Odometry",
     PLANNED_PATH: "nav_msgs/msg/Path",
     NETWORK_STATISTICS: "diagnostic_msgs/msg/DiagnosticArray",
+    ARM_HOLD_STATUS: "diagnostic_msgs/msg/DiagnosticArray",
 }
 """Type of every topic the stack publishes (the recorder subscribes to these from the start)."""
-LATCHED_TOPICS = frozenset({MISSION, MISSION_STATUS, PLANNED_PATH})
+LATCHED_TOPICS = frozenset({MISSION, MISSION_STATUS, PLANNED_PATH,
+                            *(f"{ns}/{n}" for ns in (MACHINE_NS, REMOTE_NS) for n in (ARM_GOAL, ARM_STATUS))})
 
 
 def machine(name: str) -> str:

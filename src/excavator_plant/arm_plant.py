@@ -76,3 +76,25 @@ class ArmPlant:
     def load_torque(self) -> tuple[float, float, float]:
         """F_L at the current state [N m]."""
         return soil_torque(self.model, self.soil, self.q, self.dq)
+
+
+@dataclass(frozen=True)
+class ArmPlantSettings:
+    """Arm integration and sampling; the initial pose is the dig cycle's carry pose."""
+
+    integration_step_s: float = 0.001
+    sample_period_s: float = 0.01
+    initial_boom_rad: float = 0.9339
+    initial_stick_rad: float = -2.1290
+    initial_bucket_rad: float = -0.0049
+    status_period_s: float = 0.1
+
+    def __post_init__(self) -> None:
+        for name in ("integration_step_s", "sample_period_s", "status_period_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ArmModelError(f"arm plant setting {name} must be finite and > 0, got {value!r}")
+
+    @property
+    def initial_q(self) -> tuple[float, float, float]:
+        return self.initial_boom_rad, self.initial_stick_rad, self.initial_bucket_rad

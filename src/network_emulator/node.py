@@ -120,8 +120,8 @@ class NetworkEmulatorNode(Node):
             if known is None and not discovered:
                 continue
             publishers = self.get_publishers_info_by_topic(fw.source)
-            latched = bool(publishers) and all(
-                p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers)
+            latched = fw.source in topics.LATCHED_TOPICS or (bool(publishers) and all(
+                p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers))
             self._bind(fw, known or discovered[0], LATCHED_STATE if latched else COMMAND_STREAM)
 
     def _bind(self, fw: Forwarder, type_name: str, qos: QoSProfile) -> None:

@@ -1,7 +1,9 @@
-"""Operator console: send a waypoint mission, engage or release the e-stop, watch progress.
+"""Operator console: send a waypoint mission or an arm goal, engage or release the e-stop.
 
     excavator-console mission config/missions/default.yaml --wait
     excavator-console mission --waypoints 2,0 3,1 --wait
+    excavator-console dig --wait     # the default dig cycle for the arm
+    excavator-console arm-goal config/arm/goal.yaml --wait
     excavator-console estop          # latched at the machine until:
     excavator-console release
 
@@ -23,12 +25,17 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
 from std_msgs.msg import Bool
+from trajectory_msgs.msg import JointTrajectory
 
 from excavator_common import messages as m
 from excavator_common import names, topics
 from excavator_common.qos import COMMAND_STREAM, LATCHED_STATE
 from excavator_common.ros import StartupError, declare_dataclass, now_ns
-from operator_console.mission import Mission, MissionFileError, Workspace, load_mission, parse_waypoint_args
+from excavator_arm_control.trajectory import (ArmTrajectoryError, JointLimits, dig_cycle_key_poses,
+                                              validate_key_poses)
+from excavator_plant.arm_model import ArmParams
+from operator_console.mission import (Mission, MissionFileError, Workspace, load_arm_goal, load_mission,
+                                      parse_waypoint_args)
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -45,12 +52,47 @@ class Operator:
         self.workspace = declare_dataclass(self.node, Workspace, "workspace")
         self._mission_pub = self.node.create_publisher(PathMsg, topics.MISSION, LATCHED_STATE)
         self._estop_pub = self.node.create_publisher(Bool, topics.remote(topics.ESTOP), COMMAND_STREAM)
+        self.arm_limits = declare_dataclass(self.node, JointLimits, "arm_limits")
+        self._goal_pub = self.node.create_publisher(JointTrajectory, topics.remote(topics.ARM_GOAL), LATCHED_STATE)
         self.status: dict[str, str] = {}
+        self.arm_status: dict[str, str] = {}
         self.node.create_subscription(DiagnosticArray, topics.MISSION_STATUS, self._on_status, LATCHED_STATE)
+        self.node.create_subscription(DiagnosticArray, topics.remote(topics.ARM_STATUS), self._on_arm_status,
+                                      LATCHED_STATE)
 
     def _on_status(self, msg: DiagnosticArray) -> None:
         if msg.status:
             self.status = m.diagnostic_values(msg.status[0]) | {"message": msg.status[0].message}
+
+    def _on_arm_status(self, msg: DiagnosticArray) -> None:
+        self._arm_controller_alive = True
+        if msg.status and m.diagnostic_values(msg.status[0]).get("goal_stamp_ns") == str(self._goal_stamp):
+            self.arm_status = m.diagnostic_values(msg.status[0]) | {"message": msg.status[0].message}
+
+    _goal_stamp = -1
+    _arm_controller_alive = False
+
+    def send_arm_goal(self, key_poses, connect_timeout_s: float = 15.0) -> int:
+        """Publish an arm goal (validated by the caller) once an arm controller has reported.
+
+        The controller's latched status arrives directly (remote placement) or through the
+        emulator (machine placement); either way the controller is up and will take the goal.
+        """
+        if not self._spin_until(lambda: self._arm_controller_alive, connect_timeout_s):
+            raise ConsoleError(f"no arm controller has reported on {topics.remote(topics.ARM_STATUS)} after "
+                               f"{connect_timeout_s:.0f} s: is it running (scripts/remote, or scripts/machine with "
+                               f"ARM_CONTROLLER_AT=machine) with the same ROS_DOMAIN_ID?")
+        self._spin_until(lambda: self._goal_pub.get_subscription_count() >= self.node.count_subscribers(
+            self._goal_pub.topic_name), 3.0)
+        stamp = now_ns(self.node)
+        self._goal_stamp = stamp
+        self._goal_pub.publish(m.joint_trajectory(stamp, topics.ARM_JOINTS, key_poses))
+        return stamp
+
+    def wait_for_arm_goal(self, timeout_s: float) -> dict[str, str]:
+        if not self._spin_until(lambda: self.arm_status.get("state") in ("done", "refused"), timeout_s):
+            raise ConsoleError(f"arm goal not finished after {timeout_s:.0f} s (last status: {self.arm_status or 'none'})")
+        return self.arm_status
 
     def _spin_until(self, done, timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
@@ -128,6 +170,12 @@ def _parser() -> argparse.ArgumentParser:
     mission.add_argument("--waypoints", nargs="+", metavar="X,Y", help="waypoints instead of a file")
     mission.add_argument("--wait", action="store_true", help="wait until the mission is done")
     mission.add_argument("--timeout", type=float, default=300.0, help="seconds to wait (default 300)")
+    dig = sub.add_parser("dig", help="send the default dig cycle to the arm")
+    goal = sub.add_parser("arm-goal", help="send arm key poses from a YAML file")
+    goal.add_argument("file", type=Path, help="arm goal YAML file")
+    for p in (dig, goal):
+        p.add_argument("--wait", action="store_true", help="wait until the goal is done")
+        p.add_argument("--timeout", type=float, default=120.0, help="seconds to wait (default 120)")
     for name, text in (("estop", "engage the e-stop (latched)"), ("release", "release the e-stop")):
         p = sub.add_parser(name, help=text)
         p.add_argument("--repeat", type=float, default=1.0, help="seconds to keep sending (default 1)")
@@ -155,11 +203,21 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"mission {status['mission_id']} {status['state']}: {status['message']}")
                 return EXIT_OK if status["state"] == "done" else EXIT_FAILED
             operator.linger()
+        elif options.command in ("dig", "arm-goal"):
+            key_poses = dig_cycle_key_poses(ArmParams()) if options.command == "dig" else load_arm_goal(options.file)
+            validate_key_poses(key_poses, operator.arm_limits)
+            operator.send_arm_goal(key_poses)
+            print(f"sent arm goal with {len(key_poses)} key poses over {key_poses[-1][0]:.1f} s", flush=True)
+            if options.wait:
+                status = operator.wait_for_arm_goal(options.timeout)
+                print(f"arm goal {status['goal_id']} {status['state']}: {status['message']}")
+                return EXIT_OK if status["state"] == "done" else EXIT_FAILED
+            operator.linger()
         else:
             operator.estop(options.command == "estop", options.repeat)
             print("e-stop engaged" if options.command == "estop" else "e-stop released")
         return EXIT_OK
-    except (MissionFileError, StartupError) as exc:
+    except (MissionFileError, StartupError, ArmTrajectoryError) as exc:
         print(f"error: {exc}; nothing was sent", file=sys.stderr)
         return EXIT_BAD_INPUT
     except ConsoleError as exc:

@@ -123,3 +123,35 @@ def parse_waypoint_args(args: Sequence[str], workspace: Workspace) -> Mission:
         except ValueError as exc:
             raise MissionFileError(f"command line: waypoint {i} {word!r} is not two numbers") from exc
     return validate_waypoints(raw, workspace, "command-line", source="command line")
+
+
+def load_arm_goal(path: Path | str) -> list[tuple[float, tuple[float, float, float]]]:
+    """Arm key poses from YAML::
+
+        arm_goal:
+          key_poses:                 # seconds after the goal starts, joint angles [rad]
+            - {time_s: 3.0, q: [0.5, -1.2, -0.8]}
+
+    Shape and finiteness are checked here; joint limits by the caller.
+    """
+    path = Path(path)
+    try:
+        document = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise MissionFileError(f"cannot read arm goal file {path}: {exc.strerror}") from exc
+    except yaml.YAMLError as exc:
+        raise MissionFileError(f"{path} is not valid YAML: {exc}") from exc
+    body = document.get("arm_goal") if isinstance(document, dict) else None
+    if not isinstance(body, dict) or not isinstance(body.get("key_poses"), list) or not body["key_poses"]:
+        raise MissionFileError(f"{path}: expected 'arm_goal:' with a non-empty 'key_poses:' list")
+    poses = []
+    for i, entry in enumerate(body["key_poses"], start=1):
+        where = f"{path}: key pose {i}"
+        if not isinstance(entry, dict) or set(entry) != {"time_s", "q"}:
+            raise MissionFileError(f"{where}: expected {{time_s: .., q: [boom, stick, bucket]}}, got {entry!r}")
+        q = entry["q"]
+        if not isinstance(q, list) or len(q) != 3:
+            raise MissionFileError(f"{where}: q must be three joint angles [rad], got {q!r}")
+        poses.append((_number(entry["time_s"], where, "time_s"),
+                      tuple(_number(v, where, name) for v, name in zip(q, ("boom", "stick", "bucket")))))
+    return poses  # type: ignore[return-value]
