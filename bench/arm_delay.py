@@ -17,7 +17,8 @@ from network_emulator.channels import NetemChannel, NetemParams
 
 LAWS = {"CTC": ("ctc", RobustGains()),
         "RC (paper bound, BL 1)": ("rc", RobustGains(boundary_layer=1.0)),
-        "RC (centred bound, BL 1)": ("rc", RobustGains(boundary_layer=1.0, bound_form="centred"))}
+        "RC (centred bound, BL 1)": ("rc", RobustGains(boundary_layer=1.0, bound_form="centred")),
+        "RC (centred bound, BL 50)": ("rc", RobustGains(boundary_layer=50.0, bound_form="centred"))}
 
 
 def main() -> None:

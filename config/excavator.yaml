@@ -115,7 +115,7 @@ position_controller:
 arm_controller:
   ros__parameters:
     controller: rc               # 'ctc' (23) or 'rc' (24)-(35)
-    placement: remote            # 'remote' (feedback over the network) or 'machine'
+    placement: remote            # 'remote' or 'machine'; scripts/machine overrides it to 'machine'
     reference_time: stamp        # evaluate the reference at the sample's stamp, or 'arrival'
     ctc:
       kp: 150.0
@@ -126,8 +126,12 @@ arm_controller:
       kd: 82.5
       kp: 3200.0
       max_payload_kg: 1114.644   # M_max = V_b rho
-      bound_form: paper          # 'paper' (-(M_bu + M_max) sgn f) or 'centred'
-      boundary_layer: 1.0        # 0 = the paper's pure switching; 1.0 removes most chattering
+      # The paper's law is bound_form: paper with boundary_layer: 0 (pure switching); it is what
+      # excavator-arm-compare reproduces. Over real processes and networks the loop needs delay
+      # margin: the centred bound with a 50-unit boundary layer tracks within 3 mm (batch) up to
+      # 10 ms one-way delay, where the paper's form with 1.0 reaches 0.1 m (bench/arm_delay.py).
+      bound_form: centred        # 'paper' (-(M_bu + M_max) sgn f) or 'centred'
+      boundary_layer: 50.0       # f in N m rad s^-1 kg^-1; 0 = pure switching
     limits:                      # goals outside these joint ranges are refused [rad]
       boom_min_rad: -0.6
       boom_max_rad: 1.2

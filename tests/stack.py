@@ -12,6 +12,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 SIDES = ("record", "network", "remote", "machine")
+READY = {"network_emulator": "forwarding", "position_controller": "ready", "arm_controller": "ready",
+         "velocity_controller": "ready", "plant": "base plant running"}
 
 
 def isolated_env(log_root: Path) -> dict[str, str]:
@@ -24,11 +26,12 @@ def isolated_env(log_root: Path) -> dict[str, str]:
 class Stack:
     """The four launch scripts as separate process groups, like ``scripts/demo`` starts them."""
 
-    def __init__(self, tmp: Path, *params: Path) -> None:
+    def __init__(self, tmp: Path, *params: Path, arm_controller_at: str = "machine") -> None:
         self.tmp = tmp
         self.bag = tmp / "bag"
         self.logs = tmp / "logs" / "run"
         self.env = isolated_env(tmp / "logs")
+        self.env["ARM_CONTROLLER_AT"] = arm_controller_at
         self.params = [a for p in (REPO / "config" / "stack.yaml", *params) for a in ("--params-file", str(p))]
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
 
@@ -42,6 +45,8 @@ class Stack:
                                                     stdout=log, stderr=subprocess.STDOUT)
             if side == "record":
                 self.wait_for_log("recorder", "recording to", 30.0)
+        for node, text in READY.items():
+            self.wait_for_log(node, text, 60.0)
 
     def wait_for_log(self, node: str, text: str, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s

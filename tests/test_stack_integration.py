@@ -116,7 +116,7 @@ def test_killing_the_remote_controller_stops_the_base(stack):
 def test_arm_dig_cycle_through_the_emulator(tmp_path, network):
     """The robust law at 100 Hz with its feedback through the emulator, for a full dig cycle."""
     params = [REPO / "config" / "network" / "ideal.yaml"] if network == "ideal" else []
-    stack = Stack(tmp_path, *params)
+    stack = Stack(tmp_path, *params, arm_controller_at="remote")
     try:
         stack.start()
         result = stack.console("dig", "--wait", "--timeout", "90")
@@ -142,3 +142,20 @@ def test_arm_dig_cycle_through_the_emulator(tmp_path, network):
         assert link[name]["lost"] == int(summary["emulator"][name]["dropped"])
     if network == "ideal":
         assert link["joint_states"]["lost"] == 0
+
+
+def test_arm_dig_cycle_with_the_controller_at_the_machine(tmp_path):
+    """Only the goal and the status cross the (netem) network; the loop itself is local."""
+    stack = Stack(tmp_path, arm_controller_at="machine")
+    try:
+        stack.start()
+        result = stack.console("dig", "--wait", "--timeout", "90")
+        assert result.returncode == 0, result.stdout + result.stderr
+        stack.stop()
+    finally:
+        stack.kill_everything()
+    arm = summarize_bag(stack.bag)["arm"]
+    print(f"machine placement: arm O3 error mean {arm['o3_error_m']['mean'] * 1e3:.2f} mm max "
+          f"{arm['o3_error_m']['max'] * 1e3:.2f} mm; {arm['periods_without_fresh_command']} of "
+          f"{arm['samples']} periods without a fresh command")
+    assert arm["o3_error_m"]["mean"] < 0.01

@@ -83,6 +83,21 @@ stop_all() {
     done
     PIDS=(); NAMES=()
 }
+# Wait until every LOG_DIR/NAME.log given as NAME=TEXT contains TEXT (at most TIMEOUT s).
+wait_for_logs() {
+    local timeout="$1"; shift
+    local deadline=$((SECONDS + timeout)) spec
+    for spec in "$@"; do
+        until grep -q -- "${spec#*=}" "$LOG_DIR/${spec%%=*}.log" 2>/dev/null; do
+            if [ $SECONDS -ge $deadline ]; then
+                echo "error: ${spec%%=*} not ready after ${timeout} s (see $LOG_DIR/${spec%%=*}.log)" >&2
+                return 1
+            fi
+            sleep 0.2
+        done
+    done
+}
+
 # Wait until any started process exits (then report which) or a signal arrives.
 wait_any() {
     local i
