@@ -42,6 +42,17 @@ def _spin(node: Node, seconds: float, until=lambda: False) -> None:
         rclpy.spin_once(node, timeout_sec=0.02)
 
 
+def _console_while_spinning(node: Node, env: dict[str, str], *args: str) -> tuple[int, str]:
+    """Run the console to completion while the probe keeps receiving; (exit code, stderr)."""
+    proc = subprocess.Popen([str(BIN / "excavator-console"), *args, "--ros-args",
+                             "--params-file", str(REPO / "config" / "excavator.yaml")],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    while proc.poll() is None:
+        _spin(node, 0.1)
+    _spin(node, 1.0)
+    return proc.returncode, proc.stderr.read()
+
+
 def test_nan_torque_does_not_disturb_the_plant(ros, tmp_path):
     node, env = ros
     poses: list[tuple[float, float, float]] = []
@@ -91,14 +102,8 @@ def test_console_refuses_bad_missions_and_sends_nothing(ros, tmp_path, body, mes
     node.create_subscription(Path, topics.MISSION, received.append, LATCHED_STATE)
     mission = tmp_path / "bad.yaml"
     mission.write_text(body)
-    proc = subprocess.Popen([str(BIN / "excavator-console"), "mission", str(mission), "--ros-args",
-                             "--params-file", str(REPO / "config" / "excavator.yaml")],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    while proc.poll() is None:
-        _spin(node, 0.1)
-    _spin(node, 1.0)
-    assert proc.returncode == 2
-    stderr = proc.stderr.read()
+    returncode, stderr = _console_while_spinning(node, env, "mission", str(mission))
+    assert returncode == 2
     assert message in stderr and "nothing was sent" in stderr
     assert "Traceback" not in stderr
     assert received == []
@@ -156,12 +161,6 @@ def test_console_refuses_bad_arm_goals_and_sends_nothing(ros, tmp_path, body, me
     node.create_subscription(JointTrajectory, topics.remote(topics.ARM_GOAL), received.append, LATCHED_STATE)
     goal = tmp_path / "goal.yaml"
     goal.write_text(body)
-    proc = subprocess.Popen([str(BIN / "excavator-console"), "arm-goal", str(goal), "--ros-args",
-                             "--params-file", str(REPO / "config" / "excavator.yaml")],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    while proc.poll() is None:
-        _spin(node, 0.1)
-    _spin(node, 1.0)
-    stderr = proc.stderr.read()
-    assert proc.returncode == 2 and message in stderr and "Traceback" not in stderr, stderr
+    returncode, stderr = _console_while_spinning(node, env, "arm-goal", str(goal))
+    assert returncode == 2 and message in stderr and "Traceback" not in stderr, stderr
     assert received == []

@@ -112,11 +112,8 @@ def test_killing_the_remote_controller_stops_the_base(stack):
     assert speeds_after and max(speeds_after) < 0.005
 
 
-@pytest.mark.parametrize("network", ["ideal", "netem"])
-def test_arm_dig_cycle_through_the_emulator(tmp_path, network):
-    """The robust law at 100 Hz with its feedback through the emulator, for a full dig cycle."""
-    params = [REPO / "config" / "network" / "ideal.yaml"] if network == "ideal" else []
-    stack = Stack(tmp_path, *params, arm_controller_at="remote")
+def _dig(stack: Stack) -> Stack:
+    """Start the stack, run the dig cycle from the console, stop in order."""
     try:
         stack.start()
         result = stack.console("dig", "--wait", "--timeout", "90")
@@ -124,6 +121,14 @@ def test_arm_dig_cycle_through_the_emulator(tmp_path, network):
         stack.stop()
     finally:
         stack.kill_everything()
+    return stack
+
+
+@pytest.mark.parametrize("network", ["ideal", "netem"])
+def test_arm_dig_cycle_through_the_emulator(tmp_path, network):
+    """The robust law at 100 Hz with its feedback through the emulator, for a full dig cycle."""
+    params = [REPO / "config" / "network" / "ideal.yaml"] if network == "ideal" else []
+    stack = _dig(Stack(tmp_path, *params, arm_controller_at="remote"))
     summary = summarize_bag(stack.bag)
     arm, link = summary["arm"], summary["links"]
     print(f"{network}: arm O3 error mean {arm['o3_error_m']['mean'] * 1e3:.2f} mm max "
@@ -146,15 +151,12 @@ def test_arm_dig_cycle_through_the_emulator(tmp_path, network):
 
 def test_arm_dig_cycle_with_the_controller_at_the_machine(tmp_path):
     """Only the goal and the status cross the (netem) network; the loop itself is local."""
-    stack = Stack(tmp_path, arm_controller_at="machine")
-    try:
-        stack.start()
-        result = stack.console("dig", "--wait", "--timeout", "90")
-        assert result.returncode == 0, result.stdout + result.stderr
-        stack.stop()
-    finally:
-        stack.kill_everything()
-    arm = summarize_bag(stack.bag)["arm"]
+    stack = _dig(Stack(tmp_path, arm_controller_at="machine"))
+    summary = summarize_bag(stack.bag)
+    arm, counts = summary["arm"], summary["message_counts"]
+    assert "at the machine side" in (stack.logs / "arm_controller.log").read_text()
+    assert counts.get(topics.remote(topics.ARM_TORQUE_CMD), 0) == 0, "the loop crossed the network"
+    assert counts[topics.machine(topics.ARM_GOAL)] == 1 and counts[topics.remote(topics.ARM_STATUS)] > 0
     print(f"machine placement: arm O3 error mean {arm['o3_error_m']['mean'] * 1e3:.2f} mm max "
           f"{arm['o3_error_m']['max'] * 1e3:.2f} mm; {arm['periods_without_fresh_command']} of "
           f"{arm['samples']} periods without a fresh command")

@@ -112,6 +112,8 @@ def summarize_bag(path: Path | str) -> dict[str, Any]:
     for name, direction in stamped_links:
         src, dst = ("machine", "remote") if direction == "uplink" else ("remote", "machine")
         sent, got = sides[name][src], sides[name][dst]
+        if not sent:
+            continue  # not carried over the link in this run (e.g. the arm loop ran at the machine)
         delays_ms = [(got[s] - sent[s]) / 1e6 for s in sent if s in got]
         # Before the first delivery the receiving endpoints may still be matching (DDS discovery):
         # those samples are start-up losses, not network losses.

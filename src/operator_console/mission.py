@@ -92,15 +92,19 @@ def validate_waypoints(raw: Sequence[Any], workspace: Workspace, name: str = "mi
     return Mission(tuple(points), name)
 
 
+def _read_yaml(path: Path, what: str) -> Any:
+    try:
+        return yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise MissionFileError(f"cannot read {what} file {path}: {exc.strerror}") from exc
+    except yaml.YAMLError as exc:
+        raise MissionFileError(f"{path} is not valid YAML: {exc}") from exc
+
+
 def load_mission(path: Path | str, workspace: Workspace) -> Mission:
     """Read and validate a mission YAML file."""
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise MissionFileError(f"cannot read mission file {path}: {exc.strerror}") from exc
-    except yaml.YAMLError as exc:
-        raise MissionFileError(f"{path} is not valid YAML: {exc}") from exc
+    document = _read_yaml(path, "mission")
     if not isinstance(document, dict) or not isinstance(document.get("mission"), dict):
         raise MissionFileError(f"{path}: expected a top-level 'mission:' mapping with 'waypoints:'")
     body = document["mission"]
@@ -135,12 +139,7 @@ def load_arm_goal(path: Path | str) -> list[tuple[float, tuple[float, float, flo
     Shape and finiteness are checked here; joint limits by the caller.
     """
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise MissionFileError(f"cannot read arm goal file {path}: {exc.strerror}") from exc
-    except yaml.YAMLError as exc:
-        raise MissionFileError(f"{path} is not valid YAML: {exc}") from exc
+    document = _read_yaml(path, "arm goal")
     body = document.get("arm_goal") if isinstance(document, dict) else None
     if not isinstance(body, dict) or not isinstance(body.get("key_poses"), list) or not body["key_poses"]:
         raise MissionFileError(f"{path}: expected 'arm_goal:' with a non-empty 'key_poses:' list")
