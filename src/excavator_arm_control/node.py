@@ -60,7 +60,7 @@ class ArmControllerNode(Node):
         self._status_pub.publish(m.diagnostics(t_ns, [(
             "arm", 0 if st.state is not GoalState.REFUSED else 1, st.message or st.state.value,
             {"goal_id": st.goal_id, "goal_stamp_ns": self._goal_stamp_ns, "state": st.state.value,
-             "progress": f"{st.progress:.3f}", "max_joint_error_rad": f"{st.o_error_rad:.5f}"})]))
+             "progress": f"{st.progress:.3f}", "max_joint_error_rad": f"{st.max_joint_error_rad:.5f}"})]))
 
     def _on_goal(self, msg: JointTrajectory) -> None:
         if m.stamp_ns(msg.header.stamp) < self._started_ns:

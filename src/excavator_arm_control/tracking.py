@@ -34,7 +34,7 @@ class GoalStatus:
     goal_id: int
     state: GoalState
     progress: float
-    o_error_rad: float      # largest joint error at the last sample
+    max_joint_error_rad: float      # largest joint error at the last sample
     message: str = ""
 
 
@@ -58,11 +58,11 @@ class ArmTracking:
             raise RuntimeError("no joint state has arrived yet")
         trajectory = QuinticTrajectory([(0.0, self.q), *key_poses], self.limits)
         self.trajectory, self._start_s = trajectory, now_s
-        self.status = GoalStatus(self.status.goal_id + 1, GoalState.RUNNING, 0.0, self.status.o_error_rad)
+        self.status = GoalStatus(self.status.goal_id + 1, GoalState.RUNNING, 0.0, self.status.max_joint_error_rad)
         return trajectory
 
     def refuse(self, reason: str) -> None:
-        self.status = GoalStatus(self.status.goal_id + 1, GoalState.REFUSED, 0.0, self.status.o_error_rad, reason)
+        self.status = GoalStatus(self.status.goal_id + 1, GoalState.REFUSED, 0.0, self.status.max_joint_error_rad, reason)
 
     def on_state(self, sample_s: float, q: Sequence[float], dq: Sequence[float],
                  arrival_s: float) -> tuple[np.ndarray, ArmReference]:
