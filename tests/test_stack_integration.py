@@ -161,3 +161,39 @@ def test_arm_dig_cycle_with_the_controller_at_the_machine(tmp_path):
           f"{arm['o3_error_m']['max'] * 1e3:.2f} mm; {arm['periods_without_fresh_command']} of "
           f"{arm['samples']} periods without a fresh command")
     assert arm["o3_error_m"]["mean"] < 0.01
+
+
+def test_estop_is_latched_until_released(stack):
+    stack.start()
+    console = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "mission",
+                                str(REPO / "config" / "missions" / "default.yaml"), "--wait", "--timeout", "120"],
+                               env=stack.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        stack.wait_for_log("position_controller", "mission 1: running", 60.0)
+        time.sleep(4.0)
+        engaged = time.time()
+        assert stack.console("estop").returncode == 0
+        time.sleep(2.0)
+        released = time.time()
+        assert stack.console("release").returncode == 0
+        time.sleep(1.5)
+        out, _ = console.communicate(timeout=10)
+    finally:
+        if console.poll() is None:
+            console.kill()
+            console.wait()
+    stack.stop()
+    assert "aborted" in out, out       # the remote side aborts the mission on the operator's e-stop
+    status = [(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, {kv.key: kv.value for kv in m.status[0].values})
+              for _, _, m in read_messages(stack.bag, {topics.BASE_STATUS})]
+    estop = [t for t, v in status if v["state"] == "estop"]
+    assert estop, "the machine never entered the e-stop state"
+    # The console repeats the e-stop for 1 s; the release comes from a second console at least 2 s
+    # later. Latched: the machine stays stopped well after the last e-stop message, until released.
+    engage_log = [t / NS for _, t, m in read_messages(stack.bag, {topics.remote(topics.ESTOP)}) if m.data]
+    print(f"e-stop held {estop[-1] - estop[0]:.2f} s on the machine; last e-stop message "
+          f"{estop[-1] - engage_log[-1]:.2f} s before the release took effect")
+    assert engaged < engage_log[0] < released
+    assert estop[-1] - estop[0] > 2.0 and estop[-1] > engage_log[-1] + 1.0
+    assert all(float(v["v_ref_m_s"]) == 0.0 for t, v in status if estop[0] <= t <= estop[-1])
+    assert any(v["state"] == "running" for t, v in status if t > estop[-1])

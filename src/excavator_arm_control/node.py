@@ -21,7 +21,7 @@ from excavator_common import messages as m
 from excavator_common import topics
 from excavator_common.qos import COMMAND_STREAM, LATCHED_STATE, SENSOR_STREAM
 from excavator_common.ros import NS, BurstLogger, StartupError, declare_dataclass, now_ns, spin_node
-from excavator_plant.arm_model import ArmModel, ArmParams
+from excavator_plant.arm_model import ArmModel, ArmParams, warm_up
 
 NODE_NAME = "arm_controller"
 
@@ -36,6 +36,7 @@ class ArmControllerNode(Node):
                 reference_time not in ("stamp", "arrival"):
             raise StartupError(f"controller must be ctc|rc, placement remote|machine and reference_time "
                                f"stamp|arrival; got {kind!r}, {placement!r}, {reference_time!r}")
+        warm_up()  # compile the arm core before the first joint state arrives
         nominal = declare_dataclass(self, ArmParams, "arm").with_payload(0.0)  # the payload is unknown
         law = ComputedTorqueController(ArmModel(nominal), declare_dataclass(self, CtcGains, "ctc")) \
             if kind == "ctc" else RobustController(nominal, declare_dataclass(self, RobustGains, "rc"))

@@ -12,6 +12,7 @@ from typing import Any, Callable, TypeVar
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -111,6 +112,11 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int
             close = getattr(node, "close", None)
             if callable(close) and rclpy.ok():
                 close()
+            if rclpy.ok():
+                # Reliable samples published just before shutdown (a last sample, final
+                # statistics) must reach every matched reader before the writers go away.
+                for publisher in node.publishers:
+                    publisher.wait_for_all_acked(Duration(seconds=0.5))
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

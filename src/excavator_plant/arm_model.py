@@ -316,6 +316,19 @@ class ArmModel:
         return float(0.5 * w @ self.mass_matrix(q) @ w + potential)
 
 
+def warm_up() -> None:
+    """Compile the scalar core now (a no-op without numba, fast once numba has cached it).
+
+    Nodes call this during start-up: compiling on first use would stall a running loop for
+    seconds on a fresh installation.
+    """
+    model, soil = ArmModel(ArmParams()), SoilParams(ground_y_m=10.0)
+    rk4_steps(model, soil, (0.5, -1.2, -0.8, 0.1, 0.1, 0.1), (1e5, 1e4, 1e3), 0.001, 1)
+    model.mass_matrix((0.5, -1.2, -0.8))
+    model.tip_kinematics((0.5, -1.2, -0.8))
+    soil_torque(model, soil, (0.5, -1.2, -0.8), (0.1, 0.1, 0.1))
+
+
 def soil_constants(soil: SoilParams) -> tuple[float, float, float, float, float]:
     """S of the scalar core."""
     return (soil.specific_force_n_m2 * soil.cut_width_m, soil.normal_ratio, soil.ground_y_m,

@@ -20,7 +20,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from excavator_base_control.supervisor import SupervisorState
 from excavator_plant.arm_actuator import ArmActuator, HoldSettings
-from excavator_plant.arm_model import ArmModel, ArmModelError, ArmParams, SoilParams
+from excavator_plant.arm_model import ArmModel, ArmModelError, ArmParams, SoilParams, warm_up
 from excavator_plant.arm_plant import ArmActuatorLimits, ArmPlant, ArmPlantSettings
 from excavator_plant.base_model import BaseParams, BasePlant
 from excavator_plant.sampling import PlantSettings, SampleClock
@@ -37,6 +37,7 @@ class PlantNode(Node):
         self.plant = BasePlant(params, step_s=settings.integration_step_s,
                                initial_pose=(settings.initial_x_m, settings.initial_y_m,
                                              settings.initial_theta_rad))
+        warm_up()  # compile the arm core before anything is sampled
         arm_params = declare_dataclass(self, ArmParams, "arm")
         self.arm_settings = declare_dataclass(self, ArmPlantSettings, "arm_plant")
         self.arm = ArmPlant(ArmModel(arm_params), declare_dataclass(self, SoilParams, "soil"),
