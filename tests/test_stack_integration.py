@@ -82,11 +82,16 @@ def test_mission_through_the_launch_scripts(stack):
         assert link["delivered"] == int(reported["delivered"])
 
 
+def _mission_in_background(stack: Stack) -> subprocess.Popen[str]:
+    """The default mission from a console that waits for it, while the test acts on the stack."""
+    return subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "mission",
+                             str(REPO / "config" / "missions" / "default.yaml"), "--wait", "--timeout", "120"],
+                            env=stack.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
 def test_killing_the_remote_controller_stops_the_base(stack):
     stack.start()
-    console = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "mission",
-                                str(REPO / "config" / "missions" / "default.yaml"), "--wait", "--timeout", "120"],
-                               env=stack.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    console = _mission_in_background(stack)
     try:
         stack.wait_for_log("position_controller", "mission 1: running", 60.0)
         time.sleep(5.0)
@@ -165,9 +170,7 @@ def test_arm_dig_cycle_with_the_controller_at_the_machine(tmp_path):
 
 def test_estop_is_latched_until_released(stack):
     stack.start()
-    console = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "mission",
-                                str(REPO / "config" / "missions" / "default.yaml"), "--wait", "--timeout", "120"],
-                               env=stack.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    console = _mission_in_background(stack)
     try:
         stack.wait_for_log("position_controller", "mission 1: running", 60.0)
         time.sleep(4.0)
