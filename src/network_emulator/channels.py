@@ -85,6 +85,7 @@ class NetemChannel:
 _MODEL_PARAMETERS: dict[str, frozenset[str]] = {
     "ideal": frozenset(),
     "netem": frozenset(NetemParams.__dataclass_fields__),
+    "trace": frozenset({"trace_file", "flow", "loop"}),   # see network_emulator.traces
 }
 MODEL_NAMES = tuple(_MODEL_PARAMETERS)
 
@@ -108,4 +109,9 @@ def make_channel(spec: Mapping[str, Any]) -> ChannelModel:
     own = {k: v for k, v in options.items() if k in _MODEL_PARAMETERS[model]}
     if model == "netem":
         return NetemChannel(NetemParams(**own))
+    if model == "trace":
+        if "trace_file" not in own:
+            raise ChannelConfigError("the trace channel needs trace_file (a trace CSV) and flow (state|control)")
+        from network_emulator.traces import trace_channel  # traces builds on this module
+        return trace_channel(**own)
     return IdealChannel()

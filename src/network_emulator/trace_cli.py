@@ -1,0 +1,65 @@
+"""``excavator-trace``: record a per-packet trace from any channel model, or summarise a trace.
+
+    excavator-trace record --params-file config/excavator.yaml --packets 2400 -o my.csv
+    excavator-trace info ../shared/reference/ns3-traces/fixed30_ray_n3_arpstatic_r11_s1.csv
+
+``record`` runs the reference protocol (a state packet every 0.05 s from t = 1 s, answered at once
+by a control packet) through the emulator's uplink and downlink channels as configured in the
+parameter files, and writes the reference CSV format; replay it with the channel model
+``trace`` (``trace_file``, ``flow: state`` on the uplink, ``flow: control`` on the downlink).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from excavator_batch.config import DEFAULT_PARAMS, load_stack_config
+from excavator_common.params import ParameterFileError
+from network_emulator.channels import ChannelConfigError, make_channel
+from network_emulator.traces import PacketTrace, load_trace, record_trace, write_trace
+
+
+def summary(trace: PacketTrace) -> str:
+    lines = []
+    for flow in ("state", "control"):
+        delays = trace.delays(flow)  # type: ignore[arg-type]
+        got = np.array([d for d in delays if d is not None]) * 1e3
+        lost = 100.0 * (len(delays) - len(got)) / max(len(delays), 1)
+        stats = (f"delay min/med/p95/p99/max {got.min():.2f}/{np.median(got):.2f}/{np.percentile(got, 95):.2f}/"
+                 f"{np.percentile(got, 99):.2f}/{got.max():.2f} ms" if len(got) else "nothing delivered")
+        lines.append(f"{flow:8s} {len(delays):5d} packets, {lost:5.1f} % lost, {stats}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="excavator-trace", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    rec = sub.add_parser("record", help="record a trace from the configured channel models")
+    rec.add_argument("--params-file", type=Path, action="append", help="ROS parameter file, repeatable")
+    rec.add_argument("--packets", type=int, default=2400, help="state packets (default 2400 = 120 s)")
+    rec.add_argument("-o", "--output", type=Path, required=True, help="trace CSV to write")
+    info = sub.add_parser("info", help="loss and delay figures of a trace")
+    info.add_argument("trace", type=Path)
+    options = parser.parse_args(argv)
+    try:
+        if options.command == "record":
+            config = load_stack_config(options.params_file or [DEFAULT_PARAMS])
+            trace = record_trace(make_channel(config.uplink.channel), make_channel(config.downlink.channel),
+                                 packets=options.packets)
+            write_trace(trace, options.output)
+            print(f"wrote {len(trace.records)} packets to {options.output}")
+        else:
+            trace = load_trace(options.trace)
+        print(summary(trace))
+    except (ChannelConfigError, ParameterFileError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
