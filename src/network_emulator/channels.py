@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import random
+import statistics
 from dataclasses import dataclass
 from typing import Any, Mapping, Protocol
 
@@ -35,47 +36,125 @@ class IdealChannel:
         return send_time_s
 
 
+_DISTRIBUTIONS = ("uniform", "normal", "pareto")
+_LOSS_MODELS = ("bernoulli", "gilbert_elliott")
+_PARETO_SHAPE = 4.5  # heavy right tail (skewness about 5.5) with finite fourth moment
+_NORMAL = statistics.NormalDist()
+
+
 @dataclass(frozen=True)
 class NetemParams:
-    """netem-style parameters: ``delay +/- jitter`` (uniform), Bernoulli loss, seeded.
+    """netem-style parameters, all seeded; times in seconds, probabilities per packet.
 
-    ``allow_reorder=False`` holds a packet until the previous one is delivered (as a FIFO link
-    does); ``True`` lets jitter reorder packets, as netem does by default.
+    Delay: ``delay_s`` plus a zero-mean variation of spread ``jitter_s`` from
+    ``delay_distribution``: ``uniform`` on [-jitter, +jitter]; ``normal`` with standard deviation
+    ``jitter_s``; ``pareto`` a standardised Pareto (shape 4.5, heavy right tail) with standard
+    deviation ``jitter_s``. Delays are clipped at zero. ``delay_correlation`` rho (0..1) drives the
+    variations by an AR(1) Gaussian process mapped through the distribution's quantile function:
+    the marginal distribution stays exactly as configured (unlike Linux netem, correlation does not
+    shrink the spread) and successive delays have rank correlation (6/pi) asin(rho/2), about rho.
+
+    Loss: ``bernoulli`` with ``loss_probability``, or ``gilbert_elliott``: a two-state chain moving
+    good -> bad with ``ge_p`` and bad -> good with ``ge_r`` per packet, losing with
+    ``ge_loss_good`` / ``ge_loss_bad`` in each state (netem's ``gemodel p r 1-h 1-k``); mean loss
+    (p h_bad + r h_good) / (p + r), mean bad-state sojourn 1/r packets.
+
+    ``rate_bps`` > 0 serialises packets on a link of that rate, each ``size + overhead_bytes`` long
+    (queueing behind earlier packets). ``outages_s`` = [start, end, start, end, ...] loses every
+    packet sent inside those windows (channel clock). ``allow_reorder=False`` holds a packet until
+    the previous one is delivered (as a FIFO link does); ``True`` lets jitter reorder packets.
     """
 
     delay_s: float = 0.005
     jitter_s: float = 0.0
+    delay_distribution: str = "uniform"
+    delay_correlation: float = 0.0
+    loss_model: str = "bernoulli"
     loss_probability: float = 0.0
+    ge_p: float = 0.0
+    ge_r: float = 1.0
+    ge_loss_good: float = 0.0
+    ge_loss_bad: float = 1.0
+    rate_bps: float = 0.0
+    overhead_bytes: int = 0
+    outages_s: tuple[float, ...] = ()
     seed: int = 0
     allow_reorder: bool = False
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.delay_s) and self.delay_s >= 0.0):
             raise ChannelConfigError(f"netem delay_s must be finite and >= 0, got {self.delay_s!r}")
-        if not (math.isfinite(self.jitter_s) and 0.0 <= self.jitter_s <= self.delay_s):
-            raise ChannelConfigError(f"netem jitter_s must be in [0, delay_s={self.delay_s}], "
-                                     f"got {self.jitter_s!r}")
-        if not (math.isfinite(self.loss_probability) and 0.0 <= self.loss_probability <= 1.0):
-            raise ChannelConfigError(f"netem loss_probability must be in [0, 1], "
-                                     f"got {self.loss_probability!r}")
+        if not (math.isfinite(self.jitter_s) and self.jitter_s >= 0.0):
+            raise ChannelConfigError(f"netem jitter_s must be finite and >= 0, got {self.jitter_s!r}")
+        if self.delay_distribution == "uniform" and self.jitter_s > self.delay_s:
+            raise ChannelConfigError(f"netem jitter_s must be in [0, delay_s={self.delay_s}] for the uniform "
+                                     f"distribution, got {self.jitter_s!r}")
+        if self.delay_distribution not in _DISTRIBUTIONS:
+            raise ChannelConfigError(f"netem delay_distribution must be one of {list(_DISTRIBUTIONS)}, "
+                                     f"got {self.delay_distribution!r}")
+        if self.loss_model not in _LOSS_MODELS:
+            raise ChannelConfigError(f"netem loss_model must be one of {list(_LOSS_MODELS)}, got {self.loss_model!r}")
+        for name in ("loss_probability", "ge_p", "ge_r", "ge_loss_good", "ge_loss_bad"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+                raise ChannelConfigError(f"netem {name} must be in [0, 1], got {value!r}")
+        if not (0.0 <= self.delay_correlation < 1.0):
+            raise ChannelConfigError(f"netem delay_correlation must be in [0, 1), got {self.delay_correlation!r}")
+        if not (math.isfinite(self.rate_bps) and self.rate_bps >= 0.0) or self.overhead_bytes < 0:
+            raise ChannelConfigError("netem rate_bps and overhead_bytes must be >= 0 (rate 0 = unlimited)")
+        windows = self.outages_s
+        if len(windows) % 2 or any(not math.isfinite(w) for w in windows) or \
+                any(windows[i] >= windows[i + 1] for i in range(0, len(windows), 2)):
+            raise ChannelConfigError(f"netem outages_s must be [start, end, ...] pairs with start < end, got {list(windows)!r}")
 
 
 class NetemChannel:
-    """Fixed delay, uniform jitter and Bernoulli loss (a subset of Linux netem)."""
+    """A model of Linux netem: delay distributions with correlation, Bernoulli or
+    Gilbert-Elliott loss, rate limit with overhead, scheduled outages, FIFO or reordering."""
 
     def __init__(self, params: NetemParams) -> None:
         self.params = params
         self._rng = random.Random(params.seed)
         self._last_delivery_s = -math.inf
+        self._link_free_s = -math.inf
+        self._bad_state = False
+        self._z = 0.0
+
+    def _lost(self) -> bool:
+        p, u = self.params, self._rng.random()
+        if p.loss_model == "bernoulli":
+            return u < p.loss_probability
+        if self._rng.random() < (p.ge_r if self._bad_state else p.ge_p):
+            self._bad_state = not self._bad_state
+        return u < (p.ge_loss_bad if self._bad_state else p.ge_loss_good)
+
+    def _variation(self) -> float:
+        """Zero-mean delay variation [s] of the configured distribution and correlation."""
+        p, u = self.params, self._rng.random()
+        if p.delay_correlation > 0.0:
+            rho = p.delay_correlation
+            self._z = rho * self._z + math.sqrt(1.0 - rho * rho) * _NORMAL.inv_cdf(min(max(u, 1e-12), 1.0 - 1e-12))
+            u = _NORMAL.cdf(self._z)
+        if p.delay_distribution == "uniform":
+            return (2.0 * u - 1.0) * p.jitter_s
+        if p.delay_distribution == "normal":
+            return _NORMAL.inv_cdf(min(max(u, 1e-12), 1.0 - 1e-12)) * p.jitter_s
+        a = _PARETO_SHAPE   # Pareto(a, x_m = 1): mean a/(a-1), std sqrt(a / ((a-1)^2 (a-2)))
+        z = (1.0 - u) ** (-1.0 / a)
+        return (z - a / (a - 1.0)) / math.sqrt(a / ((a - 1.0) ** 2 * (a - 2.0))) * p.jitter_s
 
     def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
         p = self.params
-        # Draw both numbers for every packet so the loss pattern does not depend on jitter.
-        lost = self._rng.random() < p.loss_probability
-        jitter = (2.0 * self._rng.random() - 1.0) * p.jitter_s
-        if lost:
+        # The same draws for every packet, so the loss pattern does not depend on the delays.
+        lost = self._lost()
+        variation = self._variation()
+        if lost or any(p.outages_s[i] <= send_time_s < p.outages_s[i + 1] for i in range(0, len(p.outages_s), 2)):
             return None
-        delivery = send_time_s + p.delay_s + jitter
+        departure = send_time_s
+        if p.rate_bps > 0.0:
+            departure = max(send_time_s, self._link_free_s) + (size_bytes + p.overhead_bytes) * 8.0 / p.rate_bps
+            self._link_free_s = departure
+        delivery = departure + max(0.0, p.delay_s + variation)
         if not p.allow_reorder:
             delivery = max(delivery, self._last_delivery_s)
             self._last_delivery_s = delivery
@@ -108,6 +187,8 @@ def make_channel(spec: Mapping[str, Any]) -> ChannelModel:
                                  f"known: {sorted(_MODEL_PARAMETERS[model])}")
     own = {k: v for k, v in options.items() if k in _MODEL_PARAMETERS[model]}
     if model == "netem":
+        if "outages_s" in own:
+            own["outages_s"] = tuple(float(v) for v in own["outages_s"])
         return NetemChannel(NetemParams(**own))
     if model == "trace":
         if "trace_file" not in own:
