@@ -73,11 +73,13 @@ class ReleaseScheduler(threading.Thread):
                     self._cv.wait(timeout)
                 if not self._running:
                     return
-                _, _, forwarder, data, received_s = heapq.heappop(self._heap)
+                release_s, _, forwarder, data, received_s = heapq.heappop(self._heap)
+            late = time.monotonic() - release_s
             assert forwarder.publisher is not None
             forwarder.publisher.publish(data)
             with self._stats_lock:
                 forwarder.stats.on_delivered(time.monotonic() - received_s)
+                forwarder.stats.on_released_late(late)
 
 
 class NetworkEmulatorNode(Node):

@@ -17,6 +17,7 @@ class FlowStatistics:
     delivered: int = 0
     dropped: int = 0
     _delays_s: deque[float] = field(default_factory=deque, repr=False)
+    _late_s: deque[float] = field(default_factory=deque, repr=False)
 
     def on_sent(self) -> None:
         self.sent += 1
@@ -29,6 +30,12 @@ class FlowStatistics:
         self._delays_s.append(delay_s)
         if len(self._delays_s) > self.window:
             self._delays_s.popleft()
+
+    def on_released_late(self, late_s: float) -> None:
+        """Achieved minus scheduled release time of one packet (emulator precision)."""
+        self._late_s.append(late_s)
+        if len(self._late_s) > self.window:
+            self._late_s.popleft()
 
     @property
     def in_flight(self) -> int:
@@ -43,6 +50,11 @@ class FlowStatistics:
             p50, p95, p99 = np.percentile(d, [50, 95, 99])
             values.update(delay_p50_ms=f"{p50:.3f}", delay_p95_ms=f"{p95:.3f}",
                           delay_p99_ms=f"{p99:.3f}", delay_max_ms=f"{d.max():.3f}")
+        if self._late_s:
+            late = np.asarray(self._late_s) * 1e3
+            l50, l99 = np.percentile(late, [50, 99])
+            values.update(release_late_p50_ms=f"{l50:.3f}", release_late_p99_ms=f"{l99:.3f}",
+                          release_late_max_ms=f"{late.max():.3f}")
         return values
 
 
