@@ -163,3 +163,47 @@ def test_console_refuses_bad_arm_goals_and_sends_nothing(ros, tmp_path, body, me
     returncode, stderr = _console_while_spinning(node, env, "arm-goal", str(goal))
     assert returncode == 2 and message in stderr and "Traceback" not in stderr, stderr
     assert received == []
+
+
+def test_live_link_reconfiguration_rejects_bad_values_and_applies_good_ones(ros, tmp_path):
+    node, env = ros
+    got: list[float] = []
+    node.create_subscription(Odometry, topics.remote(topics.ODOM), lambda _m: got.append(time.monotonic()),
+                             SENSOR_STREAM)
+    pub = node.create_publisher(Odometry, topics.machine(topics.ODOM), SENSOR_STREAM)
+    log = open(tmp_path / "emulator.log", "wb")
+    emulator = subprocess.Popen([str(BIN / "excavator-network-emulator"), "--ros-args", "--params-file",
+                                 str(REPO / "config" / "excavator.yaml"), "--params-file",
+                                 str(REPO / "config" / "network" / "ideal.yaml")],
+                                env=env, stdout=log, stderr=subprocess.STDOUT)
+
+    def traffic(seconds: float) -> int:
+        before, end = len(got), time.monotonic() + seconds
+        while time.monotonic() < end:
+            pub.publish(m.odometry(0, (0.0, 0.0, 0.0), 0.0, 0.0))
+            _spin(node, 0.01)
+        _spin(node, 0.3)
+        return len(got) - before
+
+    def link(*settings: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([str(BIN / "excavator-console"), "link", *settings], env=env,
+                              capture_output=True, text=True, timeout=60)
+    try:
+        _spin(node, 30.0, until=lambda: pub.get_subscription_count() > 0 and node.count_publishers(
+            topics.remote(topics.ODOM)) > 0)
+        assert traffic(1.0) > 20
+        bad = link("uplink.channel.model=netem", "uplink.channel.loss_probability=1.5")
+        assert bad.returncode == 2 and "loss_probability must be in [0, 1]" in bad.stderr, bad.stderr
+        assert traffic(1.0) > 20, "a refused change disturbed the running channel"
+        frozen = link("statistics_period_s=2.0")
+        assert frozen.returncode == 2 and "cannot change while running" in frozen.stderr
+        good = link("uplink.channel.model=netem", "uplink.channel.loss_probability=1.0")
+        assert good.returncode == 0, good.stderr
+        assert traffic(1.0) == 0, "loss_probability 1.0 still delivered packets"
+        assert link("uplink.channel.model=ideal").returncode == 0
+        assert traffic(1.0) > 20
+    finally:
+        emulator.send_signal(signal.SIGTERM)
+        emulator.wait(timeout=10)
+        log.close()
+    assert "uplink channel reconfigured" in (tmp_path / "emulator.log").read_text()

@@ -17,7 +17,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, QoSProfile
 
@@ -88,10 +90,12 @@ class NetworkEmulatorNode(Node):
                          automatically_declare_parameters_from_overrides=True)
         self._lock = threading.Lock()
         self.forwarders: list[Forwarder] = []
+        self._specs = {d: {k: p.value for k, p in self.get_parameters_by_prefix(f"{d}.channel").items()}
+                       for d in ("uplink", "downlink")}
         for direction, default_topics, src, dst in (("uplink", topics.UPLINK, topics.machine, topics.remote),
                                                     ("downlink", topics.DOWNLINK, topics.remote, topics.machine)):
             names_ = self._param(f"{direction}.topics", list(default_topics))
-            spec = {k: p.value for k, p in self.get_parameters_by_prefix(f"{direction}.channel").items()}
+            spec = self._specs[direction]
             for name in names_:
                 try:
                     channel = make_channel(spec)
@@ -99,6 +103,7 @@ class NetworkEmulatorNode(Node):
                     raise StartupError(f"{direction}.channel: {exc}") from exc
                 self.forwarders.append(Forwarder(name, direction, src(name), dst(name), channel))
             self.get_logger().info(f"{direction}: {list(names_)} over {spec.get('model', 'ideal')} {spec}")
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self._t0 = time.monotonic()
         self._scheduler = ReleaseScheduler(self._lock)
         self._scheduler.start()
@@ -106,6 +111,33 @@ class NetworkEmulatorNode(Node):
         self.create_timer(self._param("statistics_period_s", 1.0), self._publish_statistics)
         self.create_timer(0.2, self._bind_discovered_topics)
         self._bind_discovered_topics()
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Live reconfiguration of a direction's channel (``uplink.channel.*``, ``downlink.channel.*``).
+
+        The new channel is built before anything changes; a bad value is rejected with the
+        reason and the previous channel keeps running. Other parameters need a restart.
+        """
+        specs = {d: dict(spec) for d, spec in self._specs.items()}
+        for param in params:
+            direction, _, rest = param.name.partition(".channel.")
+            if direction not in specs or not rest:
+                return SetParametersResult(successful=False, reason=f"{param.name} cannot change while running; "
+                                                                    "only uplink.channel.* and downlink.channel.* can")
+            specs[direction][rest] = param.value
+        changed = [d for d in specs if specs[d] != self._specs[d]]
+        try:
+            channels = {fw.name: make_channel(specs[fw.direction]) for fw in self.forwarders if fw.direction in changed}
+        except ChannelConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        with self._lock:
+            for fw in self.forwarders:
+                if fw.name in channels:
+                    fw.channel = channels[fw.name]
+        for direction in changed:
+            self._specs[direction] = specs[direction]
+            self.get_logger().info(f"{direction} channel reconfigured: {specs[direction]}")
+        return SetParametersResult(successful=True)
 
     def _param(self, name: str, default: Any) -> Any:
         return self.get_parameter(name).value if self.has_parameter(name) else default

@@ -6,6 +6,7 @@
     excavator-console arm-goal config/arm/goal.yaml --wait
     excavator-console estop          # latched at the machine until:
     excavator-console release
+    excavator-console link uplink.channel.loss_probability=0.1   # reconfigure the network live
 
 ROS arguments follow ``--ros-args`` (e.g. ``--params-file config/excavator.yaml`` for the
 workspace bounds). A mission is validated completely before anything is sent; a bad one is
@@ -21,9 +22,12 @@ import time
 from pathlib import Path
 
 import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from std_msgs.msg import Bool
 from trajectory_msgs.msg import JointTrajectory
 
@@ -42,6 +46,21 @@ EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 class ConsoleError(RuntimeError):
     """The console could not do what was asked (nobody listening, timeout, mission aborted)."""
+
+
+class RefusedError(ConsoleError):
+    """The receiving node refused the request as invalid (exit code 2, like bad input)."""
+
+
+def parse_settings(words: list[str]) -> dict[str, object]:
+    """``NAME=VALUE`` words as a dict, values read as YAML scalars."""
+    settings: dict[str, object] = {}
+    for word in words:
+        name, sep, text = word.partition("=")
+        if not sep or not name:
+            raise MissionFileError(f"setting {word!r} is not of the form NAME=VALUE")
+        settings[name] = yaml.safe_load(text)
+    return settings
 
 
 class Operator:
@@ -146,6 +165,19 @@ class Operator:
                                f"(last status: {self.status or 'none received'})")
         return self.status
 
+    def reconfigure_link(self, settings: dict[str, object], timeout_s: float = 10.0) -> None:
+        """Set emulator parameters; raises ConsoleError with the emulator's reason if refused."""
+        client = AsyncParameterClient(self.node, names.NETWORK_EMULATOR)
+        if not client.wait_for_services(timeout_sec=timeout_s):
+            raise ConsoleError(f"the network emulator's parameter services did not answer within {timeout_s:.0f} s: "
+                               "is scripts/network running with the same ROS_DOMAIN_ID?")
+        future = client.set_parameters([Parameter(k, value=v) for k, v in settings.items()])
+        if not self._spin_until(future.done, timeout_s):
+            raise ConsoleError("the network emulator did not answer the parameter change")
+        refused = [r.reason for r in future.result().results if not r.successful]
+        if refused:
+            raise RefusedError(f"the network emulator refused the change and keeps its channel: {'; '.join(refused)}")
+
     def estop(self, engage: bool, repeat_s: float = 1.0, connect_timeout_s: float = 10.0) -> None:
         """Engage or release the e-stop; repeated at 10 Hz for ``repeat_s`` against packet loss."""
         self._wait_for_listener(self._estop_pub, names.NETWORK_EMULATOR, "scripts/network", connect_timeout_s)
@@ -176,6 +208,9 @@ def _parser() -> argparse.ArgumentParser:
     for p in (dig, goal):
         p.add_argument("--wait", action="store_true", help="wait until the goal is done")
         p.add_argument("--timeout", type=float, default=120.0, help="seconds to wait (default 120)")
+    link = sub.add_parser("link", help="reconfigure the network emulator's channels while it runs")
+    link.add_argument("settings", nargs="+", metavar="NAME=VALUE",
+                      help="e.g. uplink.channel.loss_probability=0.1 (values are YAML: 0.1, true, netem)")
     for name, text in (("estop", "engage the e-stop (latched)"), ("release", "release the e-stop")):
         p = sub.add_parser(name, help=text)
         p.add_argument("--repeat", type=float, default=1.0, help="seconds to keep sending (default 1)")
@@ -203,6 +238,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"mission {status['mission_id']} {status['state']}: {status['message']}")
                 return EXIT_OK if status["state"] == "done" else EXIT_FAILED
             operator.linger()
+        elif options.command == "link":
+            operator.reconfigure_link(parse_settings(options.settings))
+            print("network emulator reconfigured")
         elif options.command in ("dig", "arm-goal"):
             key_poses = dig_cycle_key_poses(ArmParams()) if options.command == "dig" else load_arm_goal(options.file)
             validate_key_poses(key_poses, operator.arm_limits)
@@ -219,6 +257,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK
     except (MissionFileError, StartupError, ArmTrajectoryError) as exc:
         print(f"error: {exc}; nothing was sent", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except RefusedError as exc:
+        print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except ConsoleError as exc:
         print(f"error: {exc}", file=sys.stderr)
