@@ -279,10 +279,8 @@ class ArmModel:
             [(h34 + h4) * w2 + h4 * w3, h4 * (w2 + w3), 0.0]])
 
     def gravity(self, q: Sequence[float]) -> np.ndarray:
-        """G(q), (8) [N m]."""
-        p = self.params
-        frictionless = replace(p, boom_friction_nms=0.0, stick_friction_nms=0.0, bucket_friction_nms=0.0)
-        return np.array(ArmModel(frictionless).terms(q, (0.0, 0.0, 0.0))[1])
+        """G(q), (8) [N m]: at rest, C q' and B q' vanish and the core's bias term is G alone."""
+        return np.array(self.terms(q, (0.0, 0.0, 0.0))[1])
 
     def friction(self, dq: Sequence[float]) -> np.ndarray:
         """B q', (9) [N m]."""
