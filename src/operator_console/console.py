@@ -75,6 +75,8 @@ class Operator:
         self._goal_pub = self.node.create_publisher(JointTrajectory, topics.remote(topics.ARM_GOAL), LATCHED_STATE)
         self.status: dict[str, str] = {}
         self.arm_status: dict[str, str] = {}
+        self._goal_stamp = -1                 # stamp of the arm goal this console sent, if any
+        self._arm_controller_alive = False    # an arm controller's status has been seen
         self.node.create_subscription(DiagnosticArray, topics.MISSION_STATUS, self._on_status, LATCHED_STATE)
         self.node.create_subscription(DiagnosticArray, topics.remote(topics.ARM_STATUS), self._on_arm_status,
                                       LATCHED_STATE)
@@ -87,9 +89,6 @@ class Operator:
         self._arm_controller_alive = True
         if msg.status and m.diagnostic_values(msg.status[0]).get("goal_stamp_ns") == str(self._goal_stamp):
             self.arm_status = m.diagnostic_values(msg.status[0]) | {"message": msg.status[0].message}
-
-    _goal_stamp = -1
-    _arm_controller_alive = False
 
     def send_arm_goal(self, key_poses, connect_timeout_s: float = 15.0) -> int:
         """Publish an arm goal (validated by the caller) once an arm controller has reported.
