@@ -58,6 +58,8 @@ class BatchResult:
     position_errors_m: list[float] = field(default_factory=list)
     flows: dict[str, FlowStatistics] = field(default_factory=dict)
     bag_path: Path | None = None
+    path: list[tuple[float, float, float]] = field(default_factory=list)        # machine (t, x, y) [s, m]
+    reference: list[tuple[float, float, float]] = field(default_factory=list)   # remote (t, x_ref, y_ref)
 
     @property
     def mean_error_m(self) -> float:
@@ -111,12 +113,15 @@ class BaseMissionRun:
         self.controller = PositionController(config.backstepping, config.limits, config.mission)
         self.channels: dict[str, ChannelModel] = {}
         self.flows: dict[str, FlowStatistics] = {}
-        for link in (config.uplink, config.downlink):
+        networks: dict[object, object] = {}        # one radio network shared by all manet channels
+        for direction, link in (("uplink", config.uplink), ("downlink", config.downlink)):
             for name in link.topics:
-                self.channels[name] = make_channel(link.channel)
+                self.channels[name] = make_channel(link.channel, direction, networks)
                 self.flows[name] = FlowStatistics()
         self.queue = _EventQueue()
         self.errors: list[float] = []
+        self.path: list[tuple[float, float, float]] = []
+        self.reference: list[tuple[float, float, float]] = []
         self._bag: BagWriter | None = None
         self._end_ns: int | None = None
         self._last_status: MissionStatus | None = None
@@ -185,6 +190,7 @@ class BaseMissionRun:
     def _pose_sample(self, t_ns: int, clock: SampleClock) -> None:
         self.plant.advance_to(t_ns / NS)
         pose = self.plant.pose
+        self.path.append((t_ns / NS, pose[0], pose[1]))
         data = cdr.odometry(t_ns, pose, *self.plant.body_velocity, ODOM_FRAME, BASE_FRAME)
         self._emit(topics.machine(topics.ODOM), ODOMETRY, data, t_ns)
         self._send(topics.ODOM, t_ns, data, (t_ns, pose), self._state_arrives)
@@ -206,6 +212,7 @@ class BaseMissionRun:
         if cmd.reference is not None:
             ref = cmd.reference
             self.errors.append(math.hypot(ref.x - pose[0], ref.y - pose[1]))
+            self.reference.append((sample_ns / NS, ref.x, ref.y))
             self._emit(topics.BASE_REFERENCE, ODOMETRY, cdr.odometry(
                 sample_ns, (ref.x, ref.y, ref.theta), ref.v, ref.omega, ODOM_FRAME, BASE_FRAME), t_ns)
         self._emit_status(t_ns)
@@ -251,4 +258,5 @@ class BaseMissionRun:
         finally:
             if self._bag is not None:
                 self._bag.close()
-        return BatchResult(self.controller.status, t_ns / NS, self.errors, self.flows, self.bag_path)
+        return BatchResult(self.controller.status, t_ns / NS, self.errors, self.flows, self.bag_path,
+                           self.path, self.reference)

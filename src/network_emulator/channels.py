@@ -161,31 +161,45 @@ class NetemChannel:
         return delivery
 
 
-_MODEL_PARAMETERS: dict[str, frozenset[str]] = {
-    "ideal": frozenset(),
-    "netem": frozenset(NetemParams.__dataclass_fields__),
-    "trace": frozenset({"trace_file", "flow", "loop"}),   # see network_emulator.traces
-}
-MODEL_NAMES = tuple(_MODEL_PARAMETERS)
+DIRECTIONS = ("uplink", "downlink")
 
 
-def make_channel(spec: Mapping[str, Any]) -> ChannelModel:
-    """Build a channel from a mapping such as ``{"model": "netem", "delay_s": 0.005, ...}``.
+def _model_parameters() -> dict[str, frozenset[str]]:
+    from network_emulator.manet import ManetParams   # manet builds on this module
+    return {
+        "ideal": frozenset(),
+        "netem": frozenset(NetemParams.__dataclass_fields__),
+        "trace": frozenset({"trace_file", "flow", "loop"}),   # see network_emulator.traces
+        "manet": frozenset(ManetParams.__dataclass_fields__),
+    }
+
+
+MODEL_NAMES = ("ideal", "netem", "trace", "manet")
+
+
+def make_channel(spec: Mapping[str, Any], direction: str = "uplink",
+                 networks: dict[Any, Any] | None = None) -> ChannelModel:
+    """Build one direction's channel from a mapping such as ``{"model": "netem", "delay_s": 0.005}``.
 
     Parameters of the other known models are ignored (a parameter file overlay that switches
     the model cannot remove the previous model's values); unknown names are refused, so a typo
-    never silently falls back to a default.
+    never silently falls back to a default. The ``manet`` model is one network carrying both
+    directions (uplink: machine to controller); channels built with the same ``networks`` dict
+    and equal parameters share it, so all topics contend for the same radio medium.
     """
+    if direction not in DIRECTIONS:
+        raise ChannelConfigError(f"direction must be one of {list(DIRECTIONS)}, got {direction!r}")
+    parameters = _model_parameters()
     model = spec.get("model", "ideal")
-    if model not in _MODEL_PARAMETERS:
+    if model not in parameters:
         raise ChannelConfigError(f"unknown channel model {model!r}; choose one of {list(MODEL_NAMES)}")
     options = {k: v for k, v in spec.items() if k != "model"}
-    every_known = frozenset().union(*_MODEL_PARAMETERS.values())
+    every_known = frozenset().union(*parameters.values())
     unknown = sorted(set(options) - every_known)
     if unknown:
         raise ChannelConfigError(f"unknown {model} channel parameter(s) {unknown}; "
-                                 f"known: {sorted(_MODEL_PARAMETERS[model])}")
-    own = {k: v for k, v in options.items() if k in _MODEL_PARAMETERS[model]}
+                                 f"known: {sorted(parameters[model])}")
+    own = {k: v for k, v in options.items() if k in parameters[model]}
     if model == "netem":
         if "outages_s" in own:
             own["outages_s"] = tuple(float(v) for v in own["outages_s"])
@@ -195,4 +209,14 @@ def make_channel(spec: Mapping[str, Any]) -> ChannelModel:
             raise ChannelConfigError("the trace channel needs trace_file (a trace CSV) and flow (state|control)")
         from network_emulator.traces import trace_channel  # traces builds on this module
         return trace_channel(**own)
+    if model == "manet":
+        from network_emulator.manet import CONTROLLER, MACHINE, ManetChannel, ManetNetwork, manet_params
+        params = manet_params(own)
+        network = networks.get(params) if networks is not None else None
+        if network is None:
+            network = ManetNetwork(params)
+            if networks is not None:
+                networks[params] = network
+        ends = (MACHINE, CONTROLLER) if direction == "uplink" else (CONTROLLER, MACHINE)
+        return ManetChannel(network, *ends)
     return IdealChannel()

@@ -90,6 +90,7 @@ class NetworkEmulatorNode(Node):
                          automatically_declare_parameters_from_overrides=True)
         self._lock = threading.Lock()
         self.forwarders: list[Forwarder] = []
+        self._networks: dict[object, object] = {}   # manet networks shared by the topics of both directions
         self._specs = {d: {k: p.value for k, p in self.get_parameters_by_prefix(f"{d}.channel").items()}
                        for d in ("uplink", "downlink")}
         for direction, default_topics, src, dst in (("uplink", topics.UPLINK, topics.machine, topics.remote),
@@ -98,7 +99,7 @@ class NetworkEmulatorNode(Node):
             spec = self._specs[direction]
             for name in names_:
                 try:
-                    channel = make_channel(spec)
+                    channel = make_channel(spec, direction, self._networks)
                 except ChannelConfigError as exc:
                     raise StartupError(f"{direction}.channel: {exc}") from exc
                 self.forwarders.append(Forwarder(name, direction, src(name), dst(name), channel))
@@ -126,14 +127,17 @@ class NetworkEmulatorNode(Node):
                                                                     "only uplink.channel.* and downlink.channel.* can")
             specs[direction][rest] = param.value
         changed = [d for d in specs if specs[d] != self._specs[d]]
+        networks = dict(self._networks)
         try:
-            channels = {fw.name: make_channel(specs[fw.direction]) for fw in self.forwarders if fw.direction in changed}
+            channels = {fw.name: make_channel(specs[fw.direction], fw.direction, networks)
+                        for fw in self.forwarders if fw.direction in changed}
         except ChannelConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         with self._lock:
             for fw in self.forwarders:
                 if fw.name in channels:
                     fw.channel = channels[fw.name]
+            self._networks = networks
         for direction in changed:
             self._specs[direction] = specs[direction]
             self.get_logger().info(f"{direction} channel reconfigured: {specs[direction]}")

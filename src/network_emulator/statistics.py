@@ -37,6 +37,10 @@ class FlowStatistics:
         if len(self._late_s) > self.window:
             self._late_s.popleft()
 
+    def delays_s(self) -> list[float]:
+        """One-way delays [s] of the last ``window`` delivered packets, oldest first."""
+        return list(self._delays_s)
+
     @property
     def in_flight(self) -> int:
         return self.sent - self.delivered - self.dropped

@@ -1,7 +1,7 @@
 """``excavator-trace``: record a per-packet trace from any channel model, or summarise a trace.
 
     excavator-trace record --params-file config/excavator.yaml --packets 2400 -o my.csv
-    excavator-trace info ../shared/reference/ns3-traces/fixed30_ray_n3_arpstatic_r11_s1.csv
+    excavator-trace info ../shared/reference/ns3-traces/fixed30_ray_n3_arpstatic_r11_s*.csv
 
 ``record`` runs the reference protocol (a state packet every 0.05 s from t = 1 s, answered at once
 by a control packet) through the emulator's uplink and downlink channels as configured in the
@@ -20,7 +20,7 @@ import numpy as np
 from excavator_batch.config import DEFAULT_PARAMS, load_stack_config
 from excavator_common.params import ParameterFileError
 from network_emulator.channels import ChannelConfigError, make_channel
-from network_emulator.traces import PacketTrace, load_trace, record_trace, write_trace
+from network_emulator.traces import PacketTrace, load_trace, record_trace, trace_figures, write_trace
 
 
 def summary(trace: PacketTrace) -> str:
@@ -42,19 +42,26 @@ def main(argv: list[str] | None = None) -> int:
     rec.add_argument("--params-file", type=Path, action="append", help="ROS parameter file, repeatable")
     rec.add_argument("--packets", type=int, default=2400, help="state packets (default 2400 = 120 s)")
     rec.add_argument("-o", "--output", type=Path, required=True, help="trace CSV to write")
-    info = sub.add_parser("info", help="loss and delay figures of a trace")
-    info.add_argument("trace", type=Path)
+    info = sub.add_parser("info", help="loss and delay figures of one or more traces (pooled)")
+    info.add_argument("trace", type=Path, nargs="+")
     options = parser.parse_args(argv)
     try:
         if options.command == "record":
             config = load_stack_config(options.params_file or [DEFAULT_PARAMS])
-            trace = record_trace(make_channel(config.uplink.channel), make_channel(config.downlink.channel),
+            networks: dict[object, object] = {}
+            trace = record_trace(make_channel(config.uplink.channel, "uplink", networks),
+                                 make_channel(config.downlink.channel, "downlink", networks),
                                  packets=options.packets)
             write_trace(trace, options.output)
             print(f"wrote {len(trace.records)} packets to {options.output}")
+            print(summary(trace))
         else:
-            trace = load_trace(options.trace)
-        print(summary(trace))
+            traces = [load_trace(path) for path in options.trace]
+            for path, trace in zip(options.trace, traces):
+                print(f"{path}:\n{summary(trace)}")
+            print("pooled, as the reference table (state one-way min/med/p95/p99/max ms | loss % state/ctrl/"
+                  "round trip | round trip min/med/p95/p99/max ms):")
+            print(trace_figures(traces).row())
     except (ChannelConfigError, ParameterFileError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -134,12 +134,14 @@ def record_trace(uplink: ChannelModel, downlink: ChannelModel, *, packets: int, 
                  start_s: float = 1.0, size_bytes: int = 98) -> PacketTrace:
     """Run the reference protocol through two channel models: a state packet every ``period_s``
     from ``start_s``, answered by a control packet the moment it arrives."""
+    network = getattr(uplink, "network", None)       # a manet channel knows the machine-controller distance
     records = []
     for seq in range(packets):
         sent = start_s + seq * period_s
         arrived = uplink.transmit(sent, size_bytes)
         answered = None if arrived is None else downlink.transmit(arrived, size_bytes)
-        records.append(TraceRecord(seq, sent, arrived, arrived, answered, math.nan))
+        distance = network.distance(0, 1, sent) if network is not None else math.nan
+        records.append(TraceRecord(seq, sent, arrived, arrived, answered, distance))
     return PacketTrace(tuple(records))
 
 
@@ -152,3 +154,61 @@ def write_trace(trace: PacketTrace, path: Path | str) -> None:
                            f"{cell(r.ctrl_recv)},{'nan' if math.isnan(r.dist_m) else f'{r.dist_m:.3f}'}"
                            for r in trace.records)
     Path(path).write_text(",".join(COLUMNS) + "\n" + "\n".join(rows) + "\n")
+
+
+@dataclass(frozen=True)
+class TraceFigures:
+    """The reference table's figures for one or more pooled traces (delays in ms, loss in %).
+
+    ``state_ms`` and ``round_trip_ms`` are (min, median, p95, p99, max); state loss is per state
+    packet sent, control loss per control packet sent (one per delivered state packet), round-trip
+    loss per state packet whose control answer never arrived.
+    """
+
+    packets: int
+    state_ms: tuple[float, ...]
+    round_trip_ms: tuple[float, ...]
+    state_loss_pct: float
+    control_loss_pct: float
+    round_trip_loss_pct: float
+
+    def row(self) -> str:
+        def five(values: tuple[float, ...]) -> str:
+            return "/".join(f"{v:.3g}" for v in values) if values else "-"
+        return (f"{five(self.state_ms)} | {self.state_loss_pct:.1f}/{self.control_loss_pct:.1f}/"
+                f"{self.round_trip_loss_pct:.1f} | {five(self.round_trip_ms)}")
+
+
+def _five(values: list[float]) -> tuple[float, ...]:
+    if not values:
+        return ()
+    ordered = sorted(values)
+    def quantile(q: float) -> float:   # linear interpolation, as numpy's default
+        position = q * (len(ordered) - 1)
+        low = int(position)
+        high = min(low + 1, len(ordered) - 1)
+        return ordered[low] + (ordered[high] - ordered[low]) * (position - low)
+    return tuple(1e3 * v for v in (ordered[0], quantile(0.5), quantile(0.95), quantile(0.99), ordered[-1]))
+
+
+def trace_figures(traces: Iterable[PacketTrace]) -> TraceFigures:
+    """Pool traces (e.g. the seeds of one scenario) into the reference table's figures."""
+    state: list[float] = []
+    round_trip: list[float] = []
+    sent = state_lost = ctrl_sent = ctrl_lost = 0
+    for trace in traces:
+        for r in trace.records:
+            sent += 1
+            if r.state_recv is None:
+                state_lost += 1
+                continue
+            state.append(r.state_recv - r.state_send)
+            if r.ctrl_send is None:
+                continue
+            ctrl_sent += 1
+            if r.ctrl_recv is None:
+                ctrl_lost += 1
+            else:
+                round_trip.append(r.ctrl_recv - r.state_send)
+    return TraceFigures(sent, _five(state), _five(round_trip), 100.0 * state_lost / max(sent, 1),
+                        100.0 * ctrl_lost / max(ctrl_sent, 1), 100.0 * (sent - len(round_trip)) / max(sent, 1))

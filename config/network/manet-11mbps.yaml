@@ -1,0 +1,19 @@
+# Overlay: the paper's wireless network (Table 3) at 11 Mbps: 13 nodes with random way-point
+# mobility in 174 m x 174 m, 802.11b DCF, DSR routing, Rayleigh fading, 98-byte packets. Both
+# directions name the same parameters, so they are one network (see network_emulator.manet).
+network_emulator:
+  ros__parameters:
+    uplink:
+      channel:
+        model: manet
+        data_rate_mbps: 11.0
+        fading: rayleigh
+        scenario: mobile
+        seed: 1
+    downlink:
+      channel:
+        model: manet
+        data_rate_mbps: 11.0
+        fading: rayleigh
+        scenario: mobile
+        seed: 1

@@ -1,0 +1,167 @@
+"""``excavator-data-rates``: the paper's Figure 13 experiment, the base mission over the wireless
+network at 802.11b's four data rates.
+
+For each data rate and seed the default base mission runs in batch over the ``manet`` channel
+model (the paper's Table 3 scenario: 13 mobile nodes, DSR, fading; one network carries both
+directions), and the tracking error, packet loss and delay percentiles are collected. Writes
+``table.md``, ``metrics.json`` and ``trajectories.png`` (actual trajectories against the
+reference, one panel per rate, as the paper's Figure 13) into the output folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from excavator_base_control.trajectory import TrajectoryError
+from excavator_batch.base_mission import BaseMissionRun, BatchResult
+from excavator_batch.config import DEFAULT_PARAMS, REPO_ROOT, LinkConfig, StackConfig, load_stack_config
+from excavator_common import names, topics
+from excavator_common.params import (ParameterFileError, dataclass_from_parameters, load_parameter_files,
+                                     node_parameters)
+from network_emulator.channels import ChannelConfigError
+from network_emulator.manet import DATA_RATES_MBPS
+from operator_console.mission import MissionFileError, Workspace, load_mission
+
+
+@dataclass(frozen=True)
+class RateRun:
+    """One mission at one data rate and seed."""
+
+    rate_mbps: float
+    seed: int
+    result: BatchResult
+
+    def metrics(self) -> dict[str, Any]:
+        r = self.result
+        values: dict[str, Any] = {"rate_mbps": self.rate_mbps, "seed": self.seed, "state": r.status.state.value,
+                                  "simulated_s": r.simulated_s, "mean_error_m": r.mean_error_m,
+                                  "max_error_m": r.max_error_m}
+        for direction, name in (("uplink", topics.ODOM), ("downlink", topics.CMD_VEL)):
+            flow = r.flows[name]
+            delays = np.asarray(flow.delays_s()) * 1e3
+            values[direction] = {
+                "topic": name, "sent": flow.sent, "dropped": flow.dropped,
+                "loss_pct": 100.0 * flow.dropped / max(flow.sent, 1),
+                "delay_ms": dict(zip(("p50", "p95", "p99", "max"),
+                                     (float(v) for v in np.percentile(delays, [50, 95, 99, 100])))) if len(delays)
+                else {}}
+        return values
+
+
+def manet_config(config: StackConfig, rate_mbps: float, seed: int, fading: str) -> StackConfig:
+    """The stack's configuration with both directions over one paper-scenario network."""
+    spec = {"model": "manet", "data_rate_mbps": rate_mbps, "seed": seed, "fading": fading}
+    return replace(config, uplink=LinkConfig(config.uplink.topics, spec),
+                   downlink=LinkConfig(config.downlink.topics, spec))
+
+
+def run_rates(config: StackConfig, waypoints: Sequence[tuple[float, float]], rates: Sequence[float],
+              seeds: Sequence[int], fading: str = "rayleigh", progress: bool = True) -> list[RateRun]:
+    runs = []
+    for rate in rates:
+        for seed in seeds:
+            started = time.perf_counter()
+            result = BaseMissionRun(manet_config(config, rate, seed, fading), waypoints=waypoints).run()
+            runs.append(RateRun(rate, seed, result))
+            if progress:
+                m = runs[-1].metrics()
+                print(f"  {rate:4.1f} Mbps seed {seed}: {m['state']}, mean error {m['mean_error_m'] * 1e3:6.2f} mm, "
+                      f"loss {m['uplink']['loss_pct']:4.1f} % / {m['downlink']['loss_pct']:4.1f} % "
+                      f"({time.perf_counter() - started:.1f} s)", flush=True)
+    return runs
+
+
+def table(runs: Sequence[RateRun]) -> str:
+    """Per rate, over its seeds: tracking error, loss and delay percentiles (seed mean; max of max)."""
+    lines = ["| data rate [Mbps] | seeds | done | tracking error mean / max [mm] | loss odom / cmd_vel [%] "
+             "| odom delay p50 / p95 / p99 / max [ms] | cmd_vel delay p50 / p95 / p99 / max [ms] |",
+             "|---|---|---|---|---|---|---|"]
+    for rate in sorted({r.rate_mbps for r in runs}):
+        ms = [r.metrics() for r in runs if r.rate_mbps == rate]
+        def delays(direction: str) -> str:
+            d = [m[direction]["delay_ms"] for m in ms if m[direction]["delay_ms"]]
+            if not d:
+                return "-"
+            return " / ".join(f"{np.mean([x[k] for x in d]):.2f}" for k in ("p50", "p95", "p99")) + \
+                f" / {max(x['max'] for x in d):.0f}"
+        done = sum(m["state"] == "done" for m in ms)
+        lines.append(f"| {rate:g} | {len(ms)} | {done}/{len(ms)} | {np.mean([m['mean_error_m'] for m in ms]) * 1e3:.2f} / "
+                     f"{max(m['max_error_m'] for m in ms) * 1e3:.1f} | "
+                     f"{np.mean([m['uplink']['loss_pct'] for m in ms]):.2f} / "
+                     f"{np.mean([m['downlink']['loss_pct'] for m in ms]):.2f} | {delays('uplink')} | {delays('downlink')} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(runs: Sequence[RateRun], path: Path) -> None:
+    """Actual trajectories against the reference, one panel per data rate (the paper's Figure 13)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rates = sorted({r.rate_mbps for r in runs})
+    fig, axes = plt.subplots(1, len(rates), figsize=(4.2 * len(rates), 4.2), squeeze=False)
+    for ax, rate in zip(axes[0], rates):
+        chosen = [r for r in runs if r.rate_mbps == rate]
+        ref = np.asarray(chosen[0].result.reference)
+        if len(ref):
+            ax.plot(ref[:, 1], ref[:, 2], "k--", lw=1.2, label="reference")
+        for r in chosen:
+            xy = np.asarray(r.result.path)
+            ax.plot(xy[:, 1], xy[:, 2], lw=0.9, label=f"seed {r.seed} ({r.result.mean_error_m * 1e3:.1f} mm)")
+        ax.set_title(f"{rate:g} Mbps")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("Actual trajectories of the excavator base under various data rates")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="excavator-data-rates", description=__doc__.splitlines()[0])
+    parser.add_argument("--params-file", type=Path, action="append",
+                        help=f"ROS parameter file, repeatable (default {DEFAULT_PARAMS.relative_to(REPO_ROOT)})")
+    parser.add_argument("--mission", type=Path, default=REPO_ROOT / "config" / "missions" / "default.yaml")
+    parser.add_argument("--rates", type=float, nargs="+", default=list(DATA_RATES_MBPS), help="data rates [Mbps]")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5], help="network seeds per rate")
+    parser.add_argument("--fading", choices=("rayleigh", "nakagami", "none"), default="rayleigh")
+    parser.add_argument("--out", type=Path, default=REPO_ROOT / "reports" / "data-rates")
+    options = parser.parse_args(argv)
+    bad = [r for r in options.rates if r not in DATA_RATES_MBPS]
+    if bad:
+        parser.error(f"--rates {bad} are not 802.11b data rates; choose from {list(DATA_RATES_MBPS)}")
+    files = options.params_file or [DEFAULT_PARAMS]
+    try:
+        config = load_stack_config(files)
+        console = node_parameters(load_parameter_files(files), names.OPERATOR_CONSOLE)
+        workspace = dataclass_from_parameters(Workspace, console, "workspace", ", ".join(map(str, files)))
+        mission = load_mission(options.mission, workspace)
+        print(f"base mission {mission.name!r} over the MANET model, {len(options.rates)} rates x "
+              f"{len(options.seeds)} seeds, fading {options.fading}:", flush=True)
+        runs = run_rates(config, mission.waypoints, options.rates, options.seeds, options.fading)
+    except (ParameterFileError, MissionFileError, ChannelConfigError, TrajectoryError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    options.out.mkdir(parents=True, exist_ok=True)
+    text = table(runs)
+    (options.out / "table.md").write_text(text)
+    (options.out / "metrics.json").write_text(json.dumps([r.metrics() for r in runs], indent=2))
+    plot(runs, options.out / "trajectories.png")
+    print(text)
+    print(f"wrote {options.out}/table.md, metrics.json, trajectories.png")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,438 @@
+"""An 802.11b ad hoc network with DSR routing: a per-packet model of the paper's wireless link.
+
+The paper's co-simulation (its Table 3) carries the state and control packets over a mobile ad
+hoc network: 13 nodes with random way-point mobility in 174 m x 174 m, IEEE 802.11b DSSS with
+CSMA/CA, 15 dBm transmit power, -82 dBm receive sensitivity, DSR source routing and UDP. This
+module computes, for every packet, when it arrives or that it is lost, from a discrete-event
+model of that network:
+
+* **Radio.** Log-distance path loss ``PL(d) = PL0 + 10 n log10(d)`` (n = 3, PL0 = 40.05 dB at
+  1 m: about 79 m range at 15 dBm / -82 dBm), optionally Rayleigh or Nakagami-m fading drawn
+  for every frame and receiver. A frame is received when its power reaches the sensitivity; at
+  that power the SNR is 11.6 dB over the thermal floor, where the DSSS/CCK error rate of a
+  short frame is negligible, so the threshold alone decides.
+* **802.11b DCF per hop.** Long PLCP preamble and header (192 us), DIFS (50 us) before access,
+  SIFS (10 us) and an ACK at the data rate, an ACK timeout, random back-off from a contention
+  window that doubles from 31 to 1023 slots of 20 us after every failed attempt, and a retry
+  limit (7 attempts). The first attempt goes a DIFS after the medium is idle without a back-off
+  draw, as the reference simulator does (its per-hop floors are exactly DIFS + preamble + frame).
+  One shared medium: every exchange reserves the air time of data, SIFS and ACK, so the state and
+  control flows (and relays forwarding them) defer to each other; the reply to a state packet
+  waits for the ACK the controller's radio is still sending.
+* **DSR.** Source routes from route discovery: a route request flooded at the broadcast rate
+  (each node rebroadcasts once after a random jitter), answered by the destination with a route
+  reply unicast back along the reversed path; a non-propagating request to the neighbours first.
+  The source caches the route, the destination caches its reverse. A packet without a route waits
+  in the send buffer while discovery retries (request period doubling up to a maximum). Route
+  maintenance: when the MAC gives up on a hop, the hop is retried after the maintenance timeout
+  up to the maintenance retry count; then the link is declared broken, a route error removes the
+  route from the source's cache, and the packet is rerouted if the break is at the source or
+  dropped if it is at a relay (salvaging from relay caches is not modelled).
+* **Mobility.** Random way-point (uniform destination in the area, uniform speed, pause), seeded
+  per node so positions do not depend on the traffic; the ``fixed`` scenario keeps the machine
+  (node 0) and the controller (node 1) standing ``fixed_distance_m`` apart while relays move.
+
+Packets delivered later than ``lost_after_s`` count as lost, as in the reference figures.
+
+Where the model departs from the packet-level reference: route request floods do not occupy the
+medium or collide with each other; there are no collisions between data frames (a transmission
+defers to every exchange already scheduled); relays never salvage; a route is always repaired
+once the network is connected again (the reference has runs where DSR never recovers); the
+machine's position is its own random way-point, not the simulated base's.
+"""
+
+from __future__ import annotations
+
+import bisect
+import heapq
+import math
+import random
+from dataclasses import dataclass
+from typing import Any
+
+from network_emulator.channels import ChannelConfigError
+
+SLOT_S = 20e-6
+SIFS_S = 10e-6
+DIFS_S = SIFS_S + 2 * SLOT_S
+PLCP_S = 192e-6            # long preamble (144 bits) and PLCP header (48 bits) at 1 Mbps
+ACK_BYTES = 14
+MAC_BYTES = 24 + 4         # MAC header and FCS
+LLC_BYTES = 8
+IP_UDP_BYTES = 20 + 8
+DSR_FIXED_BYTES = 4 + 8    # DSR fixed header and the source-route option without addresses
+DSR_REQUEST_BYTES = 4 + 8  # DSR fixed header and the route request/reply option without addresses
+ADDRESS_BYTES = 4
+SPEED_OF_LIGHT_MPS = 299_792_458.0
+DATA_RATES_MBPS = (1.0, 2.0, 5.5, 11.0)
+_FADING = ("none", "rayleigh", "nakagami")
+_SCENARIOS = ("mobile", "fixed")
+MACHINE, CONTROLLER = 0, 1
+
+
+@dataclass(frozen=True)
+class ManetParams:
+    """The network's parameters; defaults are the paper's scenario (Table 3) at 11 Mbps.
+
+    Times in seconds, powers in dBm, distances in metres. ``payload_bytes`` > 0 sends every
+    packet with that UDP payload (the paper's 98 bytes); 0 uses each message's own size.
+    ``ack_rate_mbps`` 0 sends ACKs at the data rate (802.11b's control-response rule with all
+    four rates in the basic set). DSR timers are ns-3's defaults.
+    """
+
+    data_rate_mbps: float = 11.0
+    scenario: str = "mobile"
+    fixed_distance_m: float = 30.0
+    nodes: int = 13
+    area_m: float = 174.0
+    speed_min_mps: float = 0.5
+    speed_max_mps: float = 2.0
+    pause_s: float = 1.0
+    tx_power_dbm: float = 15.0
+    sensitivity_dbm: float = -82.0
+    path_loss_exponent: float = 3.0
+    reference_loss_db: float = 40.05
+    fading: str = "none"
+    nakagami_m: float = 1.0
+    ack_rate_mbps: float = 0.0
+    broadcast_rate_mbps: float = 1.0
+    retry_limit: int = 7
+    cw_min: int = 31
+    cw_max: int = 1023
+    payload_bytes: int = 98
+    broadcast_jitter_s: float = 0.01
+    nonprop_request_timeout_s: float = 0.03
+    request_period_s: float = 0.5
+    max_request_period_s: float = 10.0
+    maintenance_timeout_s: float = 0.1
+    maintenance_retries: int = 2
+    mac_queue_max_delay_s: float = 0.5
+    send_buffer_timeout_s: float = 30.0
+    lost_after_s: float = 3.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.data_rate_mbps not in DATA_RATES_MBPS:
+            raise ChannelConfigError(f"manet data_rate_mbps must be one of {list(DATA_RATES_MBPS)} (802.11b), "
+                                     f"got {self.data_rate_mbps!r}")
+        for name in ("ack_rate_mbps",):
+            value = getattr(self, name)
+            if value != 0.0 and value not in DATA_RATES_MBPS:
+                raise ChannelConfigError(f"manet {name} must be 0 (= data rate) or one of {list(DATA_RATES_MBPS)}, "
+                                         f"got {value!r}")
+        if self.broadcast_rate_mbps not in DATA_RATES_MBPS:
+            raise ChannelConfigError(f"manet broadcast_rate_mbps must be one of {list(DATA_RATES_MBPS)}, "
+                                     f"got {self.broadcast_rate_mbps!r}")
+        if self.scenario not in _SCENARIOS:
+            raise ChannelConfigError(f"manet scenario must be one of {list(_SCENARIOS)}, got {self.scenario!r}")
+        if self.fading not in _FADING:
+            raise ChannelConfigError(f"manet fading must be one of {list(_FADING)}, got {self.fading!r}")
+        if self.nodes < 2:
+            raise ChannelConfigError(f"manet nodes must be >= 2 (machine and controller), got {self.nodes!r}")
+        positive = ("area_m", "speed_min_mps", "speed_max_mps", "path_loss_exponent", "nakagami_m",
+                    "request_period_s", "max_request_period_s", "lost_after_s", "send_buffer_timeout_s")
+        non_negative = ("fixed_distance_m", "pause_s", "broadcast_jitter_s", "nonprop_request_timeout_s",
+                        "maintenance_timeout_s", "mac_queue_max_delay_s")
+        for name in positive + non_negative:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)) or value < 0.0 or \
+                    (name in positive and value == 0.0):
+                bound = "> 0" if name in positive else ">= 0"
+                raise ChannelConfigError(f"manet {name} must be finite and {bound}, got {value!r}")
+        if self.speed_min_mps > self.speed_max_mps:
+            raise ChannelConfigError(f"manet speed_min_mps {self.speed_min_mps} exceeds speed_max_mps "
+                                     f"{self.speed_max_mps}")
+        if self.fixed_distance_m > self.area_m:
+            raise ChannelConfigError(f"manet fixed_distance_m {self.fixed_distance_m} does not fit the area "
+                                     f"{self.area_m} m")
+        if self.retry_limit < 1 or self.maintenance_retries < 0 or self.payload_bytes < 0:
+            raise ChannelConfigError("manet retry_limit must be >= 1, maintenance_retries and payload_bytes >= 0")
+        if not (1 <= self.cw_min <= self.cw_max):
+            raise ChannelConfigError(f"manet needs 1 <= cw_min <= cw_max, got {self.cw_min}, {self.cw_max}")
+
+    @property
+    def range_m(self) -> float:
+        """Distance at which the mean received power equals the sensitivity [m]."""
+        budget = self.tx_power_dbm - self.sensitivity_dbm - self.reference_loss_db
+        return 10.0 ** (budget / (10.0 * self.path_loss_exponent))
+
+
+def paper_scenario(data_rate_mbps: float = 11.0, *, fading: str = "rayleigh", scenario: str = "mobile",
+                   seed: int = 0) -> ManetParams:
+    """The paper's network (Table 3) at one of 802.11b's data rates."""
+    return ManetParams(data_rate_mbps=data_rate_mbps, fading=fading, scenario=scenario, seed=seed)
+
+
+class RandomWaypoint:
+    """Random way-point mobility of one node: move to a uniform destination at a uniform speed,
+    pause, repeat. Legs are generated lazily; :meth:`position` is valid for any ``t >= 0``."""
+
+    def __init__(self, params: ManetParams, rng: random.Random, start: tuple[float, float] | None = None) -> None:
+        self._p = params
+        self._rng = rng
+        x0 = start if start is not None else (rng.uniform(0, params.area_m), rng.uniform(0, params.area_m))
+        self._ends = [0.0]                 # leg end times; leg i runs from _ends[i-1] (or 0)
+        self._legs: list[tuple[float, float, float, float, float]] = [(0.0, *x0, *x0)]  # (t0, x0, y0, x1, y1)
+        self._static = start is not None
+
+    def _extend(self) -> None:
+        t0, _, _, x, y = self._legs[-1]
+        t = self._ends[-1]
+        if len(self._legs) % 2 == 0:       # a pause
+            self._legs.append((t, x, y, x, y))
+            self._ends.append(t + self._p.pause_s)
+            return
+        area = self._p.area_m
+        nx, ny = self._rng.uniform(0, area), self._rng.uniform(0, area)
+        speed = self._rng.uniform(self._p.speed_min_mps, self._p.speed_max_mps)
+        self._legs.append((t, x, y, nx, ny))
+        self._ends.append(t + max(math.hypot(nx - x, ny - y) / speed, 1e-9))
+
+    def position(self, t: float) -> tuple[float, float]:
+        if self._static:
+            return self._legs[0][1], self._legs[0][2]
+        while self._ends[-1] < t:
+            self._extend()
+        i = bisect.bisect_left(self._ends, t)
+        t0, x0, y0, x1, y1 = self._legs[i]
+        span = self._ends[i] - t0
+        f = 0.0 if span <= 0.0 else min(max((t - t0) / span, 0.0), 1.0)
+        return x0 + f * (x1 - x0), y0 + f * (y1 - y0)
+
+
+class _Medium:
+    """Air-time reservations [start, end) of the one shared channel, non-overlapping, sorted."""
+
+    def __init__(self) -> None:
+        self._starts: list[float] = []
+        self._ends: list[float] = []
+
+    def earliest_idle(self, t: float, duration: float) -> float:
+        """Earliest time >= ``t`` from which the medium is idle for ``duration`` seconds."""
+        i = bisect.bisect_right(self._ends, t)
+        x = t
+        while i < len(self._starts) and self._starts[i] < x + duration:
+            x = max(x, self._ends[i])
+            i += 1
+        return x
+
+    def reserve(self, start: float, end: float) -> None:
+        i = bisect.bisect_left(self._starts, start)
+        self._starts.insert(i, start)
+        self._ends.insert(i, end)
+
+    def forget_before(self, t: float) -> None:
+        i = bisect.bisect_left(self._ends, t)
+        if i > 256:
+            del self._starts[:i], self._ends[:i]
+
+
+@dataclass
+class _Route:
+    path: tuple[int, ...]
+    valid_from: float
+    valid_until: float = math.inf
+
+
+class ManetNetwork:
+    """The whole network; :meth:`send` gives one packet's delivery time or ``None`` (lost).
+
+    Deterministic for a given seed and sequence of calls. Calls need not be in time order (the
+    control packet answering a state packet is computed after the next state packet was sent),
+    but air time is granted in call order: a packet defers to every exchange computed before it.
+    """
+
+    def __init__(self, params: ManetParams) -> None:
+        self.params = params
+        p = params
+        self._rng = random.Random(f"manet-{p.seed}")
+        centre = p.area_m / 2.0
+        fixed = {MACHINE: (centre - p.fixed_distance_m / 2.0, centre),
+                 CONTROLLER: (centre + p.fixed_distance_m / 2.0, centre)} if p.scenario == "fixed" else {}
+        self._mobility = [RandomWaypoint(p, random.Random(f"mobility-{p.seed}-{n}"), fixed.get(n))
+                          for n in range(p.nodes)]
+        self._medium = _Medium()
+        self._routes: dict[tuple[int, int], list[_Route]] = {}
+        self._data_bps = p.data_rate_mbps * 1e6
+        self._ack_s = PLCP_S + ACK_BYTES * 8 / ((p.ack_rate_mbps or p.data_rate_mbps) * 1e6)
+        self._ack_timeout_s = SIFS_S + SLOT_S + self._ack_s
+        self._mean_rx_cache: dict[tuple[int, int, float], float] = {}
+        self._fading_threshold = 10.0 ** (p.sensitivity_dbm / 10.0)
+
+    # -- radio --------------------------------------------------------------------------------
+    def distance(self, a: int, b: int, t: float) -> float:
+        (xa, ya), (xb, yb) = self._mobility[a].position(t), self._mobility[b].position(t)
+        return math.hypot(xa - xb, ya - yb)
+
+    def _mean_rx_dbm(self, d: float) -> float:
+        p = self.params
+        return p.tx_power_dbm - p.reference_loss_db - 10.0 * p.path_loss_exponent * math.log10(max(d, 1.0))
+
+    def _received(self, a: int, b: int, t: float) -> bool:
+        """Whether one frame from ``a`` reaches ``b`` at time ``t`` (fading drawn per frame)."""
+        p = self.params
+        mean_dbm = self._mean_rx_dbm(self.distance(a, b, t))
+        if p.fading == "none":
+            return mean_dbm >= p.sensitivity_dbm
+        ratio = 10.0 ** ((p.sensitivity_dbm - mean_dbm) / 10.0)   # needed power / mean power
+        gain = self._rng.expovariate(1.0) if p.fading == "rayleigh" else \
+            self._rng.gammavariate(p.nakagami_m, 1.0 / p.nakagami_m)
+        return gain >= ratio
+
+    # -- MAC ----------------------------------------------------------------------------------
+    def _unicast(self, a: int, b: int, t: float, frame_bytes: int) -> tuple[float | None, bool, float]:
+        """One 802.11 DCF exchange ``a -> b`` queued at ``t``: (first reception at ``b`` or None,
+        whether an ACK came back, time the sender is done with the frame). The receiver may hold
+        the frame although every ACK was lost; the sender then sees a failure all the same."""
+        p = self.params
+        data_s = PLCP_S + frame_bytes * 8 / self._data_bps
+        exchange_s = data_s + SIFS_S + self._ack_s
+        cw, backoff, ready = p.cw_min, 0, t
+        received: float | None = None
+        for attempt in range(p.retry_limit):
+            wait = DIFS_S + backoff * SLOT_S
+            start = self._medium.earliest_idle(ready, wait + exchange_s) + wait
+            if attempt == 0 and start - t > p.mac_queue_max_delay_s:
+                return None, True, t              # expired in the MAC queue: dropped, the link is fine
+            self._medium.reserve(start, start + exchange_s)
+            end = start + data_s
+            if self._received(a, b, start):
+                if received is None:
+                    received = end + self.distance(a, b, start) / SPEED_OF_LIGHT_MPS
+                if self._received(b, a, end + SIFS_S):
+                    return received, True, start + exchange_s
+            cw = min(2 * cw + 1, p.cw_max)
+            backoff = self._rng.randint(0, cw)
+            ready = end + self._ack_timeout_s
+        return received, False, ready
+
+    # -- DSR ----------------------------------------------------------------------------------
+    def _flood(self, src: int, dst: int, t: float, propagate: bool) -> list[tuple[tuple[int, ...], float]]:
+        """A route request from ``src`` at ``t``: (path, arrival at ``dst``) of every copy that
+        reaches it, earliest first. Every other node rebroadcasts the first copy it hears once,
+        after a random jitter; the destination answers each copy (DSR's target replies to all)."""
+        p = self.params
+        rate_bps = p.broadcast_rate_mbps * 1e6
+        heard: set[int] = {src}
+        copies: list[tuple[tuple[int, ...], float]] = []
+        queue: list[tuple[float, int, tuple[int, ...]]] = [(t, src, (src,))]
+        while queue:
+            when, node, path = heapq.heappop(queue)
+            airtime = DIFS_S + PLCP_S + (MAC_BYTES + LLC_BYTES + 20 + DSR_REQUEST_BYTES
+                                         + ADDRESS_BYTES * len(path)) * 8 / rate_bps
+            arrival = when + airtime
+            for other in range(p.nodes):
+                if (other in heard and other != dst) or not self._received(node, other, when):
+                    continue
+                route = path + (other,)
+                if other == dst:
+                    copies.append((route, arrival))
+                    continue
+                heard.add(other)
+                if propagate:
+                    heapq.heappush(queue, (arrival + self._rng.uniform(0.0, p.broadcast_jitter_s), other, route))
+        return sorted(copies, key=lambda copy: copy[1])
+
+    def _reply(self, route: tuple[int, ...], t: float) -> float | None:
+        """The route reply from the route's destination back to its source; arrival or None."""
+        frame = MAC_BYTES + LLC_BYTES + 20 + DSR_REQUEST_BYTES + ADDRESS_BYTES * len(route)
+        at = t
+        back = route[::-1]
+        for a, b in zip(back, back[1:]):
+            received, _, _ = self._unicast(a, b, at, frame)
+            if received is None:
+                return None
+            at = received
+        return at
+
+    def _discover(self, src: int, dst: int, t: float) -> list[_Route]:
+        """Route discovery starting at ``t``: the replied routes, cached at the source (and their
+        reverses at the destination), or [] if none came within the send buffer timeout."""
+        p = self.params
+        attempt_at, period, propagate = t, p.request_period_s, False
+        while attempt_at - t <= p.send_buffer_timeout_s:
+            routes: list[_Route] = []
+            for path, at_dst in self._flood(src, dst, attempt_at, propagate):
+                self._routes.setdefault((dst, src), []).append(_Route(path[::-1], at_dst))
+                replied = self._reply(path, at_dst)
+                if replied is not None:
+                    routes.append(_Route(path, replied))
+            if routes:
+                self._routes[(src, dst)] = sorted(routes, key=lambda r: r.valid_from)
+                return self._routes[(src, dst)]
+            if not propagate:
+                attempt_at += p.nonprop_request_timeout_s
+                propagate = True
+            else:
+                attempt_at += period
+                period = min(2.0 * period, p.max_request_period_s)
+        return []
+
+    def _route(self, src: int, dst: int, t: float) -> _Route | None:
+        """The cached route to use at ``t`` (valid now, or the first to become valid), discovering
+        one when the cache holds none."""
+        cache = [r for r in self._routes.get((src, dst), []) if t < r.valid_until]
+        if not cache:
+            cache = [r for r in self._discover(src, dst, t) if t < r.valid_until]
+        self._routes[(src, dst)] = cache
+        return min(cache, key=lambda r: max(r.valid_from, t)) if cache else None
+
+    def _break(self, src: int, dst: int, a: int, b: int, hop: int, t: float) -> None:
+        """Link ``a -> b`` failed at ``t``: the route error reaches the source after crossing
+        ``hop`` hops back and removes every cached route that uses the link."""
+        learned = t + hop * (DIFS_S + PLCP_S + 60 * 8 / self._data_bps)
+        for route in self._routes.get((src, dst), []):
+            if any(link == (a, b) for link in zip(route.path, route.path[1:])):
+                route.valid_until = min(route.valid_until, max(learned, route.valid_from))
+
+    def send(self, src: int, dst: int, t: float, size_bytes: int) -> float | None:
+        """Delivery time [s] at ``dst`` of a packet ``src`` sends at ``t`` [s], or None (lost)."""
+        p = self.params
+        self._medium.forget_before(t - 10.0)
+        payload = p.payload_bytes or size_bytes
+        route = self._route(src, dst, t)
+        if route is None:
+            return None
+        at = max(t, route.valid_from)
+        frame = payload + IP_UDP_BYTES + LLC_BYTES + MAC_BYTES + DSR_FIXED_BYTES + ADDRESS_BYTES * len(route.path)
+        for hop, (a, b) in enumerate(zip(route.path, route.path[1:])):
+            queued = at
+            received, acked, done = self._unicast(a, b, queued, frame)
+            for retry in range(1, p.maintenance_retries + 1):
+                if acked:
+                    break
+                again, acked, done = self._unicast(a, b, max(done, queued + retry * p.maintenance_timeout_s), frame)
+                received = again if received is None else received
+            if not acked:                         # route maintenance gives up: the link is broken
+                self._break(src, dst, a, b, hop, done)
+            if received is None:
+                return None
+            at = received
+        return at if at - t <= p.lost_after_s else None
+
+
+class ManetChannel:
+    """One direction (a flow between two nodes) of a :class:`ManetNetwork`."""
+
+    def __init__(self, network: ManetNetwork, source: int, destination: int) -> None:
+        self.network = network
+        self.source = source
+        self.destination = destination
+
+    def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
+        return self.network.send(self.source, self.destination, send_time_s, size_bytes)
+
+
+def manet_params(options: dict[str, Any]) -> ManetParams:
+    """:class:`ManetParams` from a parameter mapping, with types checked."""
+    fields = ManetParams.__dataclass_fields__
+    values: dict[str, Any] = {}
+    for name, value in options.items():
+        kind = fields[name].type
+        if kind == "float" and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        expected = {"float": float, "int": int, "str": str}[str(kind)]
+        if not isinstance(value, expected) or isinstance(value, bool):
+            raise ChannelConfigError(f"manet {name} must be a {expected.__name__}, got {value!r}")
+        values[name] = value
+    return ManetParams(**values)

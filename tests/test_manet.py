@@ -1,0 +1,188 @@
+"""The 802.11b/DSR MANET channel model against the packet-level reference figures of the paper's
+scenario (../shared/spec/network-reference.md), plus its mechanics and its input checks."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from excavator_batch.config import load_stack_config
+from excavator_batch.data_rates import manet_config, run_rates, table
+from network_emulator.channels import ChannelConfigError, make_channel
+from network_emulator.manet import (DIFS_S, PLCP_S, SIFS_S, ManetChannel, ManetNetwork, ManetParams, RandomWaypoint,
+                                    paper_scenario)
+from network_emulator.traces import record_trace, trace_figures
+
+SEEDS = range(1, 6)
+# The reference table (5 seeds pooled): state one-way (min, median) [ms], round-trip min [ms],
+# round-trip loss [%], and the per-seed round-trip loss range [%] with fading.
+REFERENCE = {
+    ("mobile", "rayleigh", 1.0): ((1.70, 4.16), 3.71, 23.2, (0.1, 71.0)),
+    ("mobile", "rayleigh", 2.0): ((0.97, 3.20), 2.20, 9.9, (0.1, 17.5)),
+    ("mobile", "rayleigh", 5.5): ((0.51, 2.26), 1.24, 11.5, (0.1, 18.5)),
+    ("mobile", "rayleigh", 11.0): ((0.37, 1.57), 0.96, 28.7, (0.1, 73.6)),
+    ("mobile", "none", 1.0): ((1.70, 3.77), 3.71, 1.7, None),
+    ("mobile", "none", 2.0): ((0.97, 2.23), 2.20, 1.6, None),
+    ("mobile", "none", 5.5): ((0.51, 1.25), 1.24, 1.6, None),
+    ("mobile", "none", 11.0): ((0.38, 0.97), 0.96, 1.6, None),
+    ("fixed", "rayleigh", 1.0): ((1.70, 1.70), 3.71, 0.0, None),
+    ("fixed", "rayleigh", 11.0): ((0.38, 0.38), 0.96, 0.0, None),
+}
+
+
+def scenario_figures(scenario: str, fading: str, rate: float):
+    traces = []
+    for seed in SEEDS:
+        network = ManetNetwork(paper_scenario(rate, fading=fading, scenario=scenario, seed=seed))
+        traces.append(record_trace(ManetChannel(network, 0, 1), ManetChannel(network, 1, 0), packets=2400))
+    return trace_figures(traces)
+
+
+@pytest.fixture(scope="module")
+def figures():
+    return {key: scenario_figures(*key) for key in REFERENCE}
+
+
+@pytest.mark.parametrize("key", list(REFERENCE), ids=lambda k: "-".join(map(str, k)))
+def test_per_hop_delay_floor_matches_the_reference_within_15_percent(figures, key):
+    (state_min, _), round_trip_min, _, _ = REFERENCE[key]
+    got = figures[key]
+    assert got.state_ms[0] == pytest.approx(state_min, rel=0.15)
+    # the answer defers to the ACK the controller's radio is still sending: the round trip floor
+    assert got.round_trip_ms[0] == pytest.approx(round_trip_min, rel=0.15)
+
+
+@pytest.mark.parametrize("rate", [1.0, 11.0])
+def test_one_hop_fixed30_median_matches_the_reference_and_loses_nothing(figures, rate):
+    got = figures[("fixed", "rayleigh", rate)]
+    assert got.state_ms[1] == pytest.approx(REFERENCE[("fixed", "rayleigh", rate)][0][1], rel=0.15)
+    assert got.round_trip_loss_pct == 0.0
+    assert got.state_ms[3] < 3 * got.state_ms[1] + 3.0       # fading retries: a short tail, no outage
+
+
+@pytest.mark.parametrize("rate", [1.0, 2.0, 5.5, 11.0])
+def test_round_trip_loss_without_fading_within_a_factor_of_two(figures, rate):
+    reference = REFERENCE[("mobile", "none", rate)][2]
+    assert reference / 2 <= figures[("mobile", "none", rate)].round_trip_loss_pct <= 2 * reference
+
+
+@pytest.mark.parametrize("rate", [1.0, 2.0, 5.5, 11.0])
+def test_round_trip_loss_with_fading_within_the_reference_seed_range(figures, rate):
+    low, high = REFERENCE[("mobile", "rayleigh", rate)][3]
+    got = figures[("mobile", "rayleigh", rate)]
+    assert low <= got.round_trip_loss_pct <= high
+    # fading makes the tail: route repairs and retries far above the floor
+    assert got.state_ms[2] > 5 * got.state_ms[0]
+
+
+def test_the_data_rate_sets_the_floor_but_barely_changes_loss(figures):
+    floors = [figures[("mobile", "none", r)].state_ms[0] for r in (1.0, 2.0, 5.5, 11.0)]
+    assert floors == sorted(floors, reverse=True)
+    losses = [figures[("mobile", "none", r)].round_trip_loss_pct for r in (1.0, 2.0, 5.5, 11.0)]
+    assert max(losses) - min(losses) < 1.5
+
+
+def test_floor_is_difs_preamble_and_frame():
+    network = ManetNetwork(paper_scenario(1.0, fading="none", scenario="fixed"))
+    sent = 10.0
+    arrived = network.send(0, 1, sent, 98)
+    frame_bytes = 98 + 28 + 8 + 28 + 12 + 4 * 2          # UDP/IP, LLC, MAC, DSR with a two-address route
+    expected = DIFS_S + PLCP_S + frame_bytes * 8 / 1e6
+    # the first packet needs a route: discovery first, then the packet
+    later = network.send(0, 1, sent + 1.0, 98)
+    assert arrived is not None and arrived > sent + expected
+    assert later - (sent + 1.0) == pytest.approx(expected, abs=1e-6)
+    answer = network.send(1, 0, later, 98)
+    assert answer - later == pytest.approx(SIFS_S + PLCP_S + 14 * 8 / 1e6 + expected, abs=1e-6)
+
+
+def test_same_seed_same_outcome_different_seed_different():
+    def outcomes(seed):
+        network = ManetNetwork(paper_scenario(11.0, seed=seed))
+        return [record.state_recv for record in
+                record_trace(ManetChannel(network, 0, 1), ManetChannel(network, 1, 0), packets=600).records]
+    assert outcomes(3) == outcomes(3)
+    assert outcomes(3) != outcomes(4)
+
+
+def test_out_of_range_without_relays_loses_everything_and_relays_carry_it():
+    far = ManetParams(nodes=2, scenario="fixed", fixed_distance_m=120.0, send_buffer_timeout_s=2.0)
+    assert far.range_m == pytest.approx(79.3, abs=0.2)
+    alone = ManetNetwork(far)
+    assert all(alone.send(0, 1, 1.0 + 0.05 * k, 98) is None for k in range(20))
+    relayed = ManetNetwork(dataclasses.replace(far, nodes=13, seed=2))
+
+    def connected(t):                                     # a multi-hop path exists in the range graph
+        reached, frontier = {0}, [0]
+        while frontier:
+            a = frontier.pop()
+            for b in set(range(13)) - reached:
+                if relayed.distance(a, b, t) <= far.range_m:
+                    reached.add(b)
+                    frontier.append(b)
+        return 1 in reached
+    times = [1.0 + 0.05 * k for k in range(600)]
+    delivered = {t: relayed.send(0, 1, t, 98) for t in times}
+    reachable = [t for t in times if connected(t)]
+    assert 100 < len(reachable) < len(times)              # this seed starts partitioned, then connects
+    assert sum(delivered[t] is not None for t in reachable) > 0.9 * len(reachable)
+    assert min(delivered[t] - t for t in reachable if delivered[t] is not None) > 2 * 0.37e-3   # >= two hops
+
+
+def test_random_waypoint_stays_in_the_area_at_the_configured_speeds():
+    import random
+    params = ManetParams()
+    node = RandomWaypoint(params, random.Random(5))
+    points = [node.position(0.1 * k) for k in range(20000)]
+    assert all(0.0 <= x <= params.area_m and 0.0 <= y <= params.area_m for x, y in points)
+    speeds = [math.dist(a, b) / 0.1 for a, b in zip(points, points[1:])]
+    assert max(speeds) <= params.speed_max_mps + 1e-9
+    assert sum(s == 0.0 for s in speeds) > 0               # pauses
+
+
+def test_channels_built_together_share_one_network():
+    networks: dict = {}
+    spec = {"model": "manet", "data_rate_mbps": 2.0, "seed": 4}
+    up = make_channel(spec, "uplink", networks)
+    down = make_channel(spec, "downlink", networks)
+    assert up.network is down.network and (up.source, up.destination) == (0, 1) == (down.destination, down.source)
+    assert make_channel(dict(spec, seed=5), "uplink", networks).network is not up.network
+
+
+@pytest.mark.parametrize("spec, words", [
+    ({"data_rate_mbps": 3.0}, "data_rate_mbps"),
+    ({"fading": "rician"}, "fading"),
+    ({"scenario": "static"}, "scenario"),
+    ({"pause_s": -1.0}, "pause_s"),
+    ({"speed_min_mps": 3.0}, "speed_min_mps"),
+    ({"data_rate_mbps": "fast"}, "data_rate_mbps"),
+    ({"retry_limit": 0}, "retry_limit"),
+    ({"lost_after_s": math.inf}, "lost_after_s"),
+    ({"hops": 3}, "hops"),
+])
+def test_bad_manet_parameters_are_refused_naming_the_field(spec, words):
+    with pytest.raises(ChannelConfigError, match=words):
+        make_channel({"model": "manet", **spec}, "uplink")
+
+
+def test_unknown_direction_is_refused():
+    with pytest.raises(ChannelConfigError, match="direction"):
+        make_channel({"model": "ideal"}, "sideways")
+
+
+def test_data_rate_experiment_runs_the_mission_at_every_rate(repo):
+    from operator_console.mission import Workspace, load_mission
+    config = load_stack_config([repo / "config" / "excavator.yaml"])
+    mission = load_mission(repo / "config" / "missions" / "short.yaml", Workspace())
+    runs = run_rates(config, mission.waypoints, [1.0, 11.0], [1, 2], progress=False)
+    assert [r.result.status.state.value for r in runs] == ["done"] * 4
+    for r in runs:
+        assert r.result.mean_error_m < 0.01
+        assert r.result.flows["odom"].sent > 100
+    slow, fast = (sorted(r.metrics()["uplink"]["delay_ms"]["p50"] for r in runs if r.rate_mbps == rate)
+                  for rate in (1.0, 11.0))
+    assert min(slow) > max(fast)                          # the rate sets the delay
+    assert table(runs).count("\n") == 4
+    assert manet_config(config, 2.0, 7, "none").uplink.channel["seed"] == 7
