@@ -200,6 +200,11 @@ def test_live_link_reconfiguration_rejects_bad_values_and_applies_good_ones(ros,
         good = link("uplink.channel.model=netem", "uplink.channel.loss_probability=1.0")
         assert good.returncode == 0, good.stderr
         assert traffic(1.0) == 0, "loss_probability 1.0 still delivered packets"
+        wrong_rate = link("uplink.channel.model=manet", "uplink.channel.data_rate_mbps=3.0")
+        assert wrong_rate.returncode == 2 and "data_rate_mbps must be one of" in wrong_rate.stderr
+        radio = link("uplink.channel.model=manet", "uplink.channel.scenario=fixed", "uplink.channel.data_rate_mbps=2.0")
+        assert radio.returncode == 0, radio.stderr
+        assert traffic(1.0) > 20, "one hop over the MANET model at 30 m should deliver"
         assert link("uplink.channel.model=ideal").returncode == 0
         assert traffic(1.0) > 20
     finally:

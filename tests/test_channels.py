@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
+import statistics
+
 import numpy as np
 import pytest
 
@@ -138,7 +141,37 @@ def test_scheduled_outages_lose_exactly_the_packets_inside():
     ({"model": "netem", "outages_s": [2.0, 1.0]}, "start < end"),
     ({"model": "netem", "outages_s": [1.0]}, "pairs"),
     ({"model": "netem", "rate_bps": -5.0}, "must be >= 0"),
+    ({"model": "netem", "duplicate_probability": 1.5}, r"duplicate_probability must be in \[0, 1\]"),
 ])
 def test_bad_netem_controls_are_refused(spec, message):
     with pytest.raises(ChannelConfigError, match=message):
         make_channel(spec)
+
+
+def test_duplication_delivers_a_second_copy_with_its_own_delay():
+    from network_emulator.channels import deliveries
+    channel = NetemChannel(NetemParams(delay_s=0.010, jitter_s=0.004, duplicate_probability=0.2,
+                                       loss_probability=0.1, allow_reorder=True, seed=9))
+    outcomes = [deliveries(channel, 0.01 * k, 100) for k in range(20000)]
+    lost = sum(not o for o in outcomes) / len(outcomes)
+    doubled = [o for o in outcomes if len(o) == 2]
+    assert lost == pytest.approx(0.1, abs=0.01)
+    assert len(doubled) / (len(outcomes) * 0.9) == pytest.approx(0.2, abs=0.015)
+    assert all(len(o) <= 2 for o in outcomes)
+    copy_delays = [o[1] - 0.01 * k for k, o in enumerate(outcomes) if len(o) == 2]
+    assert statistics.mean(copy_delays) == pytest.approx(0.010, abs=3e-4)
+    assert statistics.pstdev(copy_delays) == pytest.approx(0.004 / 3 ** 0.5, rel=0.08)   # uniform +/- 4 ms
+    assert sum(a == b for a, b in doubled) == 0                                             # independent draws
+
+
+def test_batch_counts_duplicates(repo):
+    from excavator_batch.base_mission import BaseMissionRun
+    from excavator_batch.config import LinkConfig, load_stack_config
+    config = load_stack_config([repo / "config" / "excavator.yaml"])
+    spec = {"model": "netem", "delay_s": 0.004, "duplicate_probability": 0.3, "seed": 3}
+    config = dataclasses.replace(config, uplink=LinkConfig(config.uplink.topics, spec))
+    result = BaseMissionRun(config, waypoints=[(1.0, 0.0), (1.5, 0.5)]).run()
+    odom = result.flows["odom"]
+    assert result.status.state.value == "done"
+    assert odom.duplicated == pytest.approx(0.3 * odom.sent, rel=0.25)
+    assert odom.delivered == odom.sent - odom.dropped + odom.duplicated - odom.in_flight

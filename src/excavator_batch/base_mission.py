@@ -34,7 +34,7 @@ from excavator_common.messages import BASE_FRAME, ODOM_FRAME
 from excavator_common import topics
 from excavator_plant.base_model import BasePlant
 from excavator_plant.sampling import SampleClock
-from network_emulator.channels import ChannelModel, make_channel
+from network_emulator.channels import ChannelModel, deliveries, make_channel
 from network_emulator.statistics import FlowStatistics, flow_status_entry
 
 NS = 1_000_000_000
@@ -146,16 +146,18 @@ class BaseMissionRun:
               deliver: Callable[[int, bytes, Any], None]) -> None:
         flow = self.flows[name]
         flow.on_sent()
-        arrival_s = self.channels[name].transmit(t_ns / NS, len(data))
+        copies = deliveries(self.channels[name], t_ns / NS, len(data))
         if name in topics.DOWNLINK and self.downlink_outage is not None:
             start, end = self.downlink_outage
             if start <= t_ns / NS < end:
-                arrival_s = None
-        if arrival_s is None:
+                copies = []
+        if not copies:
             flow.on_dropped()
             return
-        arrival_ns = max(t_ns, _ns(arrival_s))
-        self.queue.at(arrival_ns, self._deliver, name, t_ns, data, payload, deliver)
+        for copy, arrival_s in enumerate(copies):
+            if copy:
+                flow.on_duplicated()
+            self.queue.at(max(t_ns, _ns(arrival_s)), self._deliver, name, t_ns, data, payload, deliver)
 
     def _deliver(self, t_ns: int, name: str, sent_ns: int, data: bytes, payload: Any,
                  deliver: Callable[[int, bytes, Any], None]) -> None:

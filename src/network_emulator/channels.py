@@ -29,6 +29,19 @@ class ChannelModel(Protocol):
         ...
 
 
+def deliveries(channel: ChannelModel, send_time_s: float, size_bytes: int) -> list[float]:
+    """Delivery times of every copy of one packet: [] if lost, two if the channel duplicated it.
+
+    Channels that can duplicate implement ``transmit_copies``; for the others this is
+    ``transmit``'s one outcome.
+    """
+    copies = getattr(channel, "transmit_copies", None)
+    if copies is not None:
+        return list(copies(send_time_s, size_bytes))
+    delivery = channel.transmit(send_time_s, size_bytes)
+    return [] if delivery is None else [delivery]
+
+
 class IdealChannel:
     """Pass-through: every packet delivered at once."""
 
@@ -59,6 +72,9 @@ class NetemParams:
     ``ge_loss_good`` / ``ge_loss_bad`` in each state (netem's ``gemodel p r 1-h 1-k``); mean loss
     (p h_bad + r h_good) / (p + r), mean bad-state sojourn 1/r packets.
 
+    ``duplicate_probability``: a delivered packet is also delivered a second time, the copy with
+    its own delay draw (netem's ``duplicate``); see :meth:`NetemChannel.transmit_copies`.
+
     ``rate_bps`` > 0 serialises packets on a link of that rate, each ``size + overhead_bytes`` long
     (queueing behind earlier packets). ``outages_s`` = [start, end, start, end, ...] loses every
     packet sent inside those windows (channel clock). ``allow_reorder=False`` holds a packet until
@@ -75,6 +91,7 @@ class NetemParams:
     ge_r: float = 1.0
     ge_loss_good: float = 0.0
     ge_loss_bad: float = 1.0
+    duplicate_probability: float = 0.0
     rate_bps: float = 0.0
     overhead_bytes: int = 0
     outages_s: tuple[float, ...] = ()
@@ -94,7 +111,7 @@ class NetemParams:
                                      f"got {self.delay_distribution!r}")
         if self.loss_model not in _LOSS_MODELS:
             raise ChannelConfigError(f"netem loss_model must be one of {list(_LOSS_MODELS)}, got {self.loss_model!r}")
-        for name in ("loss_probability", "ge_p", "ge_r", "ge_loss_good", "ge_loss_bad"):
+        for name in ("loss_probability", "ge_p", "ge_r", "ge_loss_good", "ge_loss_bad", "duplicate_probability"):
             value = getattr(self, name)
             if not (math.isfinite(value) and 0.0 <= value <= 1.0):
                 raise ChannelConfigError(f"netem {name} must be in [0, 1], got {value!r}")
@@ -159,6 +176,19 @@ class NetemChannel:
             delivery = max(delivery, self._last_delivery_s)
             self._last_delivery_s = delivery
         return delivery
+
+    def transmit_copies(self, send_time_s: float, size_bytes: int) -> list[float]:
+        """Delivery times of the packet and, with ``duplicate_probability``, of its duplicate."""
+        first = self.transmit(send_time_s, size_bytes)
+        if first is None:
+            return []
+        if self.params.duplicate_probability <= 0.0 or self._rng.random() >= self.params.duplicate_probability:
+            return [first]
+        copy = send_time_s + max(0.0, self.params.delay_s + self._variation())
+        if not self.params.allow_reorder:
+            copy = max(copy, self._last_delivery_s)
+            self._last_delivery_s = copy
+        return [first, copy]
 
 
 DIRECTIONS = ("uplink", "downlink")

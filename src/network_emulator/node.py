@@ -27,7 +27,7 @@ from excavator_common import messages as m
 from excavator_common import names, topics
 from excavator_common.qos import COMMAND_STREAM, LATCHED_STATE
 from excavator_common.ros import StartupError, now_ns, spin_node
-from network_emulator.channels import ChannelConfigError, ChannelModel, make_channel
+from network_emulator.channels import ChannelConfigError, ChannelModel, deliveries, make_channel
 from network_emulator.statistics import FlowStatistics, flow_status_entry
 
 
@@ -172,11 +172,14 @@ class NetworkEmulatorNode(Node):
         received = time.monotonic()
         with self._lock:
             fw.stats.on_sent()
-            delivery = fw.channel.transmit(received - self._t0, len(data))
-            if delivery is None:
+            copies = deliveries(fw.channel, received - self._t0, len(data))
+            if not copies:
                 fw.stats.on_dropped()
                 return
-        self._scheduler.push(self._t0 + delivery, fw, data, received)
+            for _ in copies[1:]:
+                fw.stats.on_duplicated()
+        for delivery in copies:
+            self._scheduler.push(self._t0 + delivery, fw, data, received)
 
     def _publish_statistics(self) -> None:
         with self._lock:

@@ -16,6 +16,7 @@ class FlowStatistics:
     sent: int = 0
     delivered: int = 0
     dropped: int = 0
+    duplicated: int = 0
     _delays_s: deque[float] = field(default_factory=deque, repr=False)
     _late_s: deque[float] = field(default_factory=deque, repr=False)
 
@@ -24,6 +25,9 @@ class FlowStatistics:
 
     def on_dropped(self) -> None:
         self.dropped += 1
+
+    def on_duplicated(self) -> None:
+        self.duplicated += 1
 
     def on_delivered(self, delay_s: float) -> None:
         self.delivered += 1
@@ -43,12 +47,13 @@ class FlowStatistics:
 
     @property
     def in_flight(self) -> int:
-        return self.sent - self.delivered - self.dropped
+        return self.sent + self.duplicated - self.delivered - self.dropped
 
     def summary(self) -> dict[str, object]:
         """Counters and delay percentiles [ms] as a flat dict (for diagnostics and reports)."""
         values: dict[str, object] = {"sent": self.sent, "delivered": self.delivered,
-                                     "dropped": self.dropped, "in_flight": self.in_flight}
+                                     "dropped": self.dropped, "duplicated": self.duplicated,
+                                     "in_flight": self.in_flight}
         if self._delays_s:
             d = np.asarray(self._delays_s) * 1e3
             p50, p95, p99 = np.percentile(d, [50, 95, 99])
