@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -42,6 +43,9 @@ class Forwarder:
     channel: ChannelModel
     stats: FlowStatistics = field(default_factory=FlowStatistics)
     publisher: Publisher | None = None
+
+
+RELEASE_SWITCH_INTERVAL_S = 0.0002
 
 
 class ReleaseScheduler(threading.Thread):
@@ -194,6 +198,9 @@ class NetworkEmulatorNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
+    # The release thread must get the interpreter promptly when a packet is due, not after the
+    # default 5 ms switch interval of a busy subscription thread.
+    sys.setswitchinterval(RELEASE_SWITCH_INTERVAL_S)
     return spin_node(NetworkEmulatorNode, args)
 
 
