@@ -175,7 +175,7 @@ operator_console:
       y_min: -10.0
       y_max: 10.0
 
-recorder:
+recorder:                        # topic selection, compression and splitting: excavator-record --help
   ros__parameters:
-    exclude_regex: "^/parameter_events$"
-    discovery_period_s: 0.5
+    discovery_period_s: 0.5      # how often the graph is searched for new topics
+    statistics_period_s: 10.0    # a statistics line this often

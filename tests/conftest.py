@@ -18,3 +18,20 @@ def repo() -> Path:
 def stack_config():
     from excavator_batch.config import load_stack_config
     return load_stack_config([REPO / "config" / "excavator.yaml"])
+
+
+@pytest.fixture
+def ros(tmp_path, monkeypatch):
+    """An rclpy context in a domain of its own; yields (probe node, env for child processes)."""
+    import rclpy
+    from rclpy.node import Node
+
+    from stack import isolated_env
+    env = isolated_env(tmp_path)
+    monkeypatch.setenv("ROS_DOMAIN_ID", env["ROS_DOMAIN_ID"])
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init()
+    node = Node("test_probe")
+    yield node, env
+    node.destroy_node()
+    rclpy.try_shutdown()

@@ -104,3 +104,11 @@ class Stack:
                 pass
         for proc in self.procs.values():
             proc.wait()
+
+
+def spin(node, seconds: float, until=lambda: False) -> None:
+    """Spin a probe node for ``seconds`` or until ``until()`` holds."""
+    import rclpy
+    end = time.monotonic() + seconds
+    while time.monotonic() < end and not until():
+        rclpy.spin_once(node, timeout_sec=0.02)

@@ -16,29 +16,10 @@ from sensor_msgs.msg import JointState
 from excavator_common import messages as m
 from excavator_common import topics
 from excavator_common.qos import COMMAND_STREAM, LATCHED_STATE, SENSOR_STREAM
-from stack import REPO, isolated_env
+from stack import REPO, spin as _spin
 
 pytestmark = pytest.mark.integration
 BIN = REPO / ".venv" / "bin"
-
-
-@pytest.fixture
-def ros(tmp_path, monkeypatch):
-    """An rclpy context in a domain of its own; yields (node, env for child processes)."""
-    env = isolated_env(tmp_path)
-    monkeypatch.setenv("ROS_DOMAIN_ID", env["ROS_DOMAIN_ID"])
-    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    rclpy.init()
-    node = Node("test_probe")
-    yield node, env
-    node.destroy_node()
-    rclpy.try_shutdown()
-
-
-def _spin(node: Node, seconds: float, until=lambda: False) -> None:
-    end = time.monotonic() + seconds
-    while time.monotonic() < end and not until():
-        rclpy.spin_once(node, timeout_sec=0.02)
 
 
 def _console_while_spinning(node: Node, env: dict[str, str], *args: str) -> tuple[int, str]:

@@ -37,7 +37,7 @@ def test_default_mission_over_netem_completes(repo, stack_config, tmp_path):
 def test_same_seed_gives_identical_bags(repo, stack_config, tmp_path):
     for name in ("a", "b"):
         BaseMissionRun(stack_config, waypoints=_waypoints(repo, "short"), bag_path=tmp_path / name / "run").run()
-    for part in ("run.mcap", "metadata.yaml"):
+    for part in ("run_0.mcap", "metadata.yaml"):
         assert filecmp.cmp(tmp_path / "a" / "run" / part, tmp_path / "b" / "run" / part, shallow=False)
 
 

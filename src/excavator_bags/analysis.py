@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterator
 
 import numpy as np
-from rosbags.rosbag2 import Reader
-from rosbags.rosbag2.errors import ReaderError
 
-from excavator_bags.bag import BagError, typestore
+from excavator_bags.bag import BagError, BagReader
 from excavator_common import topics
 from excavator_plant.arm_model import ArmModel, ArmParams
 
@@ -26,19 +25,8 @@ NS = 1_000_000_000
 
 
 def read_messages(path: Path, wanted: set[str] | None = None) -> Iterator[tuple[str, int, Any]]:
-    """(topic, log time [ns], decoded message) for every message, in log-time order."""
-    try:
-        reader = Reader(path)
-        reader.open()
-    except ReaderError as exc:
-        raise BagError(f"cannot open bag {path}: {exc}") from exc
-    try:
-        store = typestore()
-        connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
-        for connection, t_ns, raw in reader.messages(connections=connections):
-            yield connection.topic, t_ns, store.deserialize_cdr(raw, connection.msgtype)
-    finally:
-        reader.close()
+    """(topic, log time [ns], decoded message) for every decodable message (see :class:`BagReader`)."""
+    yield from BagReader(path).decoded(wanted)
 
 
 def _stamp(msg: Any) -> int:
@@ -57,101 +45,159 @@ def _percentiles(values: list[float]) -> dict[str, float]:
     return {"p50": float(p50), "p95": float(p95), "p99": float(p99), "max": float(a.max())}
 
 
-def summarize_bag(path: Path | str) -> dict[str, Any]:
-    """Metrics of a base-mission run as a JSON-serializable dict."""
-    path = Path(path)
-    stamped_links = [(topics.ODOM, "uplink"), (topics.JOINT_STATES, "uplink"),
-                     (topics.CMD_VEL, "downlink"), (topics.ARM_TORQUE_CMD, "downlink")]
-    sides: dict[str, dict[str, dict[int, int]]] = defaultdict(lambda: {"machine": {}, "remote": {}})
-    odom: dict[int, tuple[float, float, float]] = {}
-    errors: list[float] = []
-    references: list[tuple[int, float, float]] = []
-    counts: dict[str, int] = defaultdict(int)
-    emulator: dict[str, dict[str, str]] = {}
-    mission: dict[str, str] = {}
-    status_changes: list[tuple[float, str]] = []
-    joints: dict[int, tuple[float, ...]] = {}
-    arm_refs: list[tuple[int, tuple[float, ...]]] = []
-    arm_commands_ns: list[int] = []
-    first_ns = last_ns = None
-    link_topic = {topics.machine(n): (n, "machine") for n, _ in stamped_links}
-    link_topic.update({topics.remote(n): (n, "remote") for n, _ in stamped_links})
-    for topic, t_ns, msg in read_messages(path):
-        counts[topic] += 1
-        first_ns = t_ns if first_ns is None else first_ns
-        last_ns = t_ns
+STAMPED_LINKS = ((topics.ODOM, "uplink"), (topics.JOINT_STATES, "uplink"),
+                 (topics.CMD_VEL, "downlink"), (topics.ARM_TORQUE_CMD, "downlink"))
+
+
+@dataclass
+class Run:
+    """Everything the reports need from one bag, read in one pass (times are log times [ns])."""
+
+    path: Path
+    first_ns: int = 0
+    last_ns: int = 0
+    counts: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    sides: dict[str, dict[str, dict[int, int]]] = field(
+        default_factory=lambda: defaultdict(lambda: {"machine": {}, "remote": {}}))
+    odom: dict[int, tuple[float, float, float]] = field(default_factory=dict)        # stamp -> x, y, theta
+    references: list[tuple[int, float, float]] = field(default_factory=list)       # stamp, x_ref, y_ref
+    wheel_torques: list[tuple[int, float, float]] = field(default_factory=list)    # t, right, left [N m]
+    joints: dict[int, tuple[float, ...]] = field(default_factory=dict)              # stamp -> q
+    arm_refs: list[tuple[int, tuple[float, ...]]] = field(default_factory=list)
+    arm_torques: list[tuple[int, tuple[float, ...]]] = field(default_factory=list)  # t at the machine, tau
+    emulator: dict[str, dict[str, str]] = field(default_factory=dict)
+    emulator_series: list[tuple[int, str, dict[str, str]]] = field(default_factory=list)
+    mission: dict[str, str] = field(default_factory=dict)
+    status_changes: list[tuple[int, str]] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+
+    def tracking_errors(self) -> list[tuple[int, float]]:
+        """(sample stamp, position error [m]) where the reference and the machine pose of the same
+        sample are both in the bag."""
+        return [(stamp, math.hypot(x - self.odom[stamp][0], y - self.odom[stamp][1]))
+                for stamp, x, y in self.references if stamp in self.odom]
+
+    def arm_errors(self) -> list[tuple[int, float, float]]:
+        """(sample stamp, O3 error, O4 error [m]): the arm reference joined with the measured sample."""
+        if not self.arm_refs:
+            return []
+        model = ArmModel(ArmParams())
+        out = []
+        for stamp, q_ref in self.arm_refs:
+            if stamp in self.joints:
+                p, p_ref = model.points(self.joints[stamp]), model.points(q_ref)
+                out.append((stamp, float(np.linalg.norm(p["O3"] - p_ref["O3"])),
+                            float(np.linalg.norm(p["O4"] - p_ref["O4"]))))
+        return out
+
+    def link_packets(self, name: str, direction: str) -> tuple[list[tuple[int, float]], list[int]]:
+        """([(sent, delay ms)], [sent times of lost packets]) of one link topic, after the first delivery."""
+        src, dst = ("machine", "remote") if direction == "uplink" else ("remote", "machine")
+        sent, got = self.sides[name][src], self.sides[name][dst]
+        connected = min(got, default=None)
+        delivered = [(sent[s], (got[s] - sent[s]) / 1e6) for s in sent if s in got]
+        lost = [sent[s] for s in sent if s not in got and connected is not None and s >= connected]
+        return sorted(delivered), sorted(lost)
+
+
+def load_run(path: Path | str) -> Run:
+    """Read a run's bag once into a :class:`Run`."""
+    run = Run(Path(path))
+    reader = BagReader(run.path)
+    link_topic = {topics.machine(n): (n, "machine") for n, _ in STAMPED_LINKS}
+    link_topic.update({topics.remote(n): (n, "remote") for n, _ in STAMPED_LINKS})
+    first = True
+    for topic, t_ns, msg in reader.decoded():
+        run.counts[topic] += 1
+        if first:
+            run.first_ns, first = t_ns, False
+        run.last_ns = t_ns
         if topic in link_topic:
             name, side = link_topic[topic]
-            sides[name][side][_stamp(msg)] = t_ns
+            run.sides[name][side][_stamp(msg)] = t_ns
             if topic == topics.machine(topics.ODOM):
                 p = msg.pose.pose
-                odom[_stamp(msg)] = (p.position.x, p.position.y, _yaw(p.orientation))
+                run.odom[_stamp(msg)] = (p.position.x, p.position.y, _yaw(p.orientation))
             elif topic == topics.machine(topics.JOINT_STATES):
-                joints[_stamp(msg)] = tuple(msg.position)
+                run.joints[_stamp(msg)] = tuple(msg.position)
             elif topic == topics.machine(topics.ARM_TORQUE_CMD):
-                arm_commands_ns.append(t_ns)
+                run.arm_torques.append((t_ns, tuple(msg.effort)))
+        elif topic == topics.WHEEL_TORQUE_CMD and len(msg.effort) == 2:
+            run.wheel_torques.append((t_ns, float(msg.effort[0]), float(msg.effort[1])))
         elif topic in (topics.remote(topics.ARM_REFERENCE), topics.machine(topics.ARM_REFERENCE)):
-            arm_refs.append((_stamp(msg), tuple(msg.position)))
+            run.arm_refs.append((_stamp(msg), tuple(msg.position)))
         elif topic == topics.BASE_REFERENCE:
             p = msg.pose.pose.position
-            references.append((_stamp(msg), p.x, p.y))
+            run.references.append((_stamp(msg), p.x, p.y))
         elif topic == topics.NETWORK_STATISTICS:
             for status in msg.status:
-                emulator[status.name.removeprefix("link ")] = {kv.key: kv.value for kv in status.values}
+                values = {kv.key: kv.value for kv in status.values}
+                run.emulator[status.name.removeprefix("link ")] = values
+                run.emulator_series.append((t_ns, status.name.removeprefix("link "), values))
         elif topic == topics.MISSION_STATUS and msg.status:
-            mission = {kv.key: kv.value for kv in msg.status[0].values}
-            mission["message"] = msg.status[0].message
+            run.mission = {kv.key: kv.value for kv in msg.status[0].values}
+            run.mission["message"] = msg.status[0].message
         elif topic == topics.BASE_STATUS and msg.status:
             state = {kv.key: kv.value for kv in msg.status[0].values}.get("state", "")
-            if not status_changes or status_changes[-1][1] != state:
-                status_changes.append((_stamp(msg), state))
-    for stamp, x, y in references:
-        if stamp in odom:
-            errors.append(math.hypot(x - odom[stamp][0], y - odom[stamp][1]))
+            if not run.status_changes or run.status_changes[-1][1] != state:
+                run.status_changes.append((_stamp(msg), state))
+    run.problems = reader.problems
+    if not run.counts:
+        raise BagError(f"bag {run.path} holds no readable messages" +
+                       (f" ({'; '.join(reader.problems)})" if reader.problems else ""))
+    return run
+
+
+def summarize(run: Run) -> dict[str, Any]:
+    """Metrics of a run as a JSON-serializable dict."""
+    errors = [e for _, e in run.tracking_errors()]
     links: dict[str, Any] = {}
-    for name, direction in stamped_links:
+    for name, direction in STAMPED_LINKS:
         src, dst = ("machine", "remote") if direction == "uplink" else ("remote", "machine")
-        sent, got = sides[name][src], sides[name][dst]
+        sent, got = run.sides[name][src], run.sides[name][dst]
         if not sent:
             continue  # not carried over the link in this run (e.g. the arm loop ran at the machine)
-        delays_ms = [(got[s] - sent[s]) / 1e6 for s in sent if s in got]
+        delivered, lost = run.link_packets(name, direction)
         # Before the first delivery the receiving endpoints may still be matching (DDS discovery):
         # those samples are start-up losses, not network losses.
         connected = min(got, default=None)
-        links[name] = {"direction": direction, "sent": len(sent), "delivered": len(got),
-                       "lost": sum(1 for s in sent if s not in got and connected is not None and s >= connected),
+        links[name] = {"direction": direction, "sent": len(sent), "delivered": len(got), "lost": len(lost),
                        "before_first_delivery": sum(1 for s in sent if connected is None or s < connected),
                        "unmatched_deliveries": sum(1 for s in got if s not in sent),
-                       "recorded_delay_ms": _percentiles(delays_ms)}
+                       "recorded_delay_ms": _percentiles([d for _, d in delivered])}
+    wheel = np.asarray([(r, l) for _, r, l in run.wheel_torques]) if run.wheel_torques else np.zeros((0, 2))
     return {
-        "arm": _arm_summary(joints, arm_refs, arm_commands_ns),
-        "bag": str(path),
-        "duration_s": ((last_ns or 0) - (first_ns or 0)) / NS,
-        "message_counts": dict(sorted(counts.items())),
+        "arm": _arm_summary(run),
+        "bag": str(run.path),
+        "duration_s": (run.last_ns - run.first_ns) / NS,
+        "message_counts": dict(sorted(run.counts.items())),
         "position_error_m": {"mean": float(np.mean(errors)) if errors else math.nan,
                              "max": max(errors, default=math.nan),
                              "final": errors[-1] if errors else math.nan, "samples": len(errors)},
+        "wheel_torque_nm": {"rms_right_left": [float(v) for v in np.sqrt(np.mean(wheel ** 2, axis=0))]
+                            if len(wheel) else [], "peak_abs": float(np.abs(wheel).max()) if len(wheel) else math.nan},
         "links": links,
-        "emulator": emulator,
-        "mission": mission,
-        "base_status_changes": [((t - (first_ns or 0)) / NS, state) for t, state in status_changes],
+        "emulator": run.emulator,
+        "mission": run.mission,
+        "base_status_changes": [((t - run.first_ns) / NS, state) for t, state in run.status_changes],
+        "problems": run.problems,
     }
 
 
-def _arm_summary(joints: dict[int, tuple[float, ...]], refs: list[tuple[int, tuple[float, ...]]],
-                 commands_ns: list[int]) -> dict[str, Any]:
+def summarize_bag(path: Path | str) -> dict[str, Any]:
+    """Metrics of a run's bag as a JSON-serializable dict."""
+    return summarize(load_run(path))
+
+
+def _arm_summary(run: Run) -> dict[str, Any]:
     """Arm O3/O4 tracking error (reference joined with the measured sample by stamp) and the
     number of sample periods in which no fresh torque command reached the machine."""
-    if not joints:
+    if not run.joints:
         return {}
-    model = ArmModel(ArmParams())
-    o3, o4 = [], []
-    for stamp, q_ref in refs:
-        if stamp in joints:
-            p, p_ref = model.points(joints[stamp]), model.points(q_ref)
-            o3.append(float(np.linalg.norm(p["O3"] - p_ref["O3"])))
-            o4.append(float(np.linalg.norm(p["O4"] - p_ref["O4"])))
-    samples = sorted(joints)
+    errors = run.arm_errors()
+    o3, o4 = [e[1] for e in errors], [e[2] for e in errors]
+    commands_ns = [t for t, _ in run.arm_torques]
+    samples = sorted(run.joints)
     counts = np.histogram(commands_ns, bins=samples)[0] if len(samples) > 1 else np.zeros(0)
     first = np.argmax(counts > 0) if counts.any() else len(counts)
     return {"samples": len(samples), "commands": len(commands_ns),

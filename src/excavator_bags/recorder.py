@@ -1,9 +1,16 @@
-"""Recorder node: every topic of the run, as received, into a rosbag2 folder (MCAP storage).
+"""Recorder node: topics of the run, as received, into a rosbag2 folder (MCAP storage).
 
-Topics known to the stack are subscribed at start-up so that nothing early is missed; any other
-topic is picked up by graph discovery. Messages are stored as the serialized bytes received,
-with the receive time as log time and the publishers' QoS in ``metadata.yaml``. The bag is
-closed cleanly on SIGINT and SIGTERM.
+    excavator-record -o bags/run1 [--topics /a /b] [--regex '^/machine/'] [--exclude REGEX]
+                     [--compression zstd] [--max-file-size BYTES] [--max-file-duration S]
+
+Without a topic list or regex every topic is recorded: the stack's own are subscribed at
+start-up so that nothing early is missed, any other is picked up by graph discovery. Messages
+are stored as the serialized bytes received with the receive time as log time; a topic's
+``offered_qos_profiles`` are its publishers' QoS, read when its first message arrives. The
+pending MCAP chunk is flushed every 0.5 s, so a recorder killed without warning loses about that
+much (``excavator-bag recover`` makes such a bag readable again). A statistics line every
+``statistics_period_s`` and at the end gives the messages per topic and any the middleware
+reported lost before the recorder got them. The bag is closed cleanly on SIGINT and SIGTERM.
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -22,68 +30,127 @@ from excavator_bags.bag import BagError, BagWriter, qos
 from excavator_common import names, topics
 from excavator_common.messages import message_class
 from excavator_common.qos import LATCHED_STATE
+from excavator_common.ros import StartupError, spin_node
 
-# A deep reliable queue: a recorder starved of CPU for a few seconds still loses nothing.
+# A deep reliable queue: a recorder starved of CPU for a few seconds still loses nothing. A
+# reliable reader does not match best-effort writers, so topics with one are read best-effort.
 RECORDER_QUEUE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
                             reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-from excavator_common.ros import StartupError, spin_node
+BEST_EFFORT_QUEUE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=2000,
+                               reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+
+
+def offered_qos(profile: QoSProfile) -> Any:
+    """A publisher's rclpy QoS as a rosbag2 ``offered_qos_profiles`` entry. Discovery does not
+    carry the history depth, so it is stored as 0 (unknown), as rosbag2 does."""
+    return qos(reliable=profile.reliability != ReliabilityPolicy.BEST_EFFORT,
+               transient_local=profile.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+               depth=int(profile.depth))
 
 
 class RecorderNode(Node):
     drain_s = 2.0  # at shutdown, keep writing what is already queued for up to this long
 
-    def __init__(self, bag_path: Path) -> None:
+    def __init__(self, bag_path: Path, *, topic_list: list[str] | None = None, regex: str = "",
+                 exclude: str = "^/parameter_events$", compression: str = "none", max_file_bytes: int = 0,
+                 max_file_duration_s: float = 0.0) -> None:
         super().__init__(names.RECORDER)
-        self.exclude = re.compile(self.declare_parameter("exclude_regex", "^/parameter_events$").value)
-        period = self.declare_parameter("discovery_period_s", 0.5).value
+        self.topic_list = set(topic_list or [])
         try:
-            self.bag = BagWriter(bag_path)
+            self.include = re.compile(regex) if regex else None
+            self.exclude = re.compile(exclude) if exclude else None
+        except re.error as exc:
+            raise StartupError(f"bad topic regex: {exc}") from exc
+        period = self.declare_parameter("discovery_period_s", 0.5).value
+        statistics_period = self.declare_parameter("statistics_period_s", 10.0).value
+        try:
+            self.bag = BagWriter(bag_path, compression=compression, max_file_bytes=max_file_bytes,
+                                 max_file_duration_s=max_file_duration_s)
             self.bag.open()
         except (BagError, OSError) as exc:
             raise StartupError(str(exc)) from exc
         self._subscribed: set[str] = set()
+        self._reliable: dict[str, Any] = {}   # topic -> its reliable subscription (None once read best-effort)
+        self._types: dict[str, str] = {}
+        self.lost: dict[str, int] = {}
         self._started = time.monotonic()
         for topic, type_name in topics.KNOWN_TYPES.items():
-            self._subscribe(topic, type_name, latched=topic in topics.LATCHED_TOPICS)
+            if self._wanted(topic):
+                self._subscribe(topic, type_name, latched=topic in topics.LATCHED_TOPICS)
         self.create_timer(period, self._discover)
+        self.create_timer(BagWriter.flush_period_s, self.bag.flush)
+        self.create_timer(statistics_period, lambda: self.get_logger().info(self.statistics()))
         self.get_logger().info(f"recording to {bag_path}")
 
-    def _subscribe(self, topic: str, type_name: str, *, latched: bool) -> None:
-        profile: QoSProfile = LATCHED_STATE if latched else RECORDER_QUEUE
+    def _wanted(self, topic: str) -> bool:
+        if self.exclude is not None and self.exclude.search(topic):
+            return False
+        if not self.topic_list and self.include is None:
+            return True
+        return topic in self.topic_list or (self.include is not None and bool(self.include.search(topic)))
+
+    def _subscribe(self, topic: str, type_name: str, *, latched: bool, best_effort: bool = False) -> None:
+        profile: QoSProfile = BEST_EFFORT_QUEUE if best_effort else LATCHED_STATE if latched else RECORDER_QUEUE
+        self._subscribed.add(topic)
         try:
             cls = message_class(type_name)
-            self.bag.add_topic(topic, type_name, [qos(reliable=True, transient_local=latched,
-                                                      depth=profile.depth)])
-        except (BagError, ImportError, AttributeError) as exc:
-            self.get_logger().warning(f"not recording {topic}: {exc}")
-            self._subscribed.add(topic)
+        except (ImportError, AttributeError, ValueError) as exc:
+            self.get_logger().warning(f"not recording {topic}: its type {type_name} is not installed ({exc})")
             return
-        self.create_subscription(cls, topic, lambda data, t=topic, n=type_name: self._write(t, n, data),
-                                 profile, raw=True)
-        self._subscribed.add(topic)
+        self._types[topic] = type_name
+        events = SubscriptionEventCallbacks(message_lost=lambda info, t=topic: self._on_lost(t, info))
+        subscription = self.create_subscription(cls, topic, lambda data, t=topic: self._write(t, data), profile,
+                                                raw=True, event_callbacks=events)
+        self._reliable[topic] = subscription if not best_effort else None
+
+    def _on_lost(self, topic: str, info: Any) -> None:
+        self.lost[topic] = self.lost.get(topic, 0) + int(info.total_count_change)
 
     def _discover(self) -> None:
         for topic, types in self.get_topic_names_and_types():
-            if topic in self._subscribed or self.exclude.search(topic):
+            if not self._wanted(topic):
                 continue
             publishers = self.get_publishers_info_by_topic(topic)
+            best_effort = any(p.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for p in publishers)
+            reliable = self._reliable.get(topic)
+            if topic in self._subscribed and not (best_effort and reliable is not None):
+                continue
+            if reliable is not None:          # a best-effort publisher appeared: read the topic best-effort
+                self.destroy_subscription(reliable)
+                self.get_logger().info(f"{topic} has a best-effort publisher: recording it best-effort")
             latched = bool(publishers) and all(
                 p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL and
                 p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in publishers)
-            self._subscribe(topic, types[0], latched=latched)
+            self._subscribe(topic, types[0], latched=latched, best_effort=best_effort)
 
     @property
     def handled_messages(self) -> int:
         return sum(self.bag.counts.values())
 
-    def _write(self, topic: str, type_name: str, data: Any) -> None:
-        self.bag.write(topic, type_name, self.get_clock().now().nanoseconds, bytes(data))
+    def _write(self, topic: str, data: Any) -> None:
+        t_ns = self.get_clock().now().nanoseconds
+        if topic not in self.bag.counts:
+            profiles = [offered_qos(p.qos_profile) for p in self.get_publishers_info_by_topic(topic)]
+            try:
+                self.bag.add_topic(topic, self._types[topic], profiles)
+            except BagError as exc:
+                self.get_logger().warning(f"not recording {topic}: {exc}")
+                self._types.pop(topic)
+                return
+        self.bag.write(topic, self._types[topic], t_ns, bytes(data))
+
+    def statistics(self) -> str:
+        total = sum(self.bag.counts.values())
+        elapsed = max(time.monotonic() - self._started, 1e-9)
+        per_topic = ", ".join(f"{t} {n}" for t, n in sorted(self.bag.counts.items()) if n)
+        missed = sum(self.lost.values())
+        missed_text = ", ".join(f"{t} {n}" for t, n in sorted(self.lost.items()) if n) or "none"
+        return (f"{total} messages in {elapsed:.0f} s ({total / elapsed:.0f}/s) on {len(self.bag.counts)} topics, "
+                f"{len(self.bag.files)} file(s); missed {missed} ({missed_text}); {per_topic}")
 
     def close(self) -> None:
         self.bag.close()
-        total = sum(self.bag.counts.values())
-        per_topic = ", ".join(f"{t} {n}" for t, n in sorted(self.bag.counts.items()) if n)
-        self.get_logger().info(f"bag closed: {self.bag.path} ({total} messages; {per_topic})")
+        self.get_logger().info(f"bag closed: {self.bag.path}; {self.statistics()}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -93,9 +160,21 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="excavator-record", description=__doc__.splitlines()[0])
     parser.add_argument("-o", "--output", type=Path, default=None,
                         help="bag folder to create (default: bags/run-YYYYmmdd-HHMMSS)")
+    parser.add_argument("--topics", nargs="+", default=[], help="record only these topics (and --regex matches)")
+    parser.add_argument("--regex", default="", help="record only topics matching this regex (and --topics)")
+    parser.add_argument("--exclude", default="^/parameter_events$", help="never record topics matching this regex")
+    parser.add_argument("--compression", choices=("none", "zstd"), default="none", help="MCAP chunk compression")
+    parser.add_argument("--max-file-size", type=int, default=0, help="start a new file after this many bytes")
+    parser.add_argument("--max-file-duration", type=float, default=0.0, help="start a new file after this many seconds")
     options = parser.parse_args(own)
+    if options.max_file_size < 0 or options.max_file_duration < 0:
+        parser.error("--max-file-size and --max-file-duration must be >= 0 (0 = no split)")
     output = options.output or Path("bags") / time.strftime("run-%Y%m%d-%H%M%S")
-    return spin_node(lambda: RecorderNode(output), [argv[0], *ros_args])
+    return spin_node(lambda: RecorderNode(output, topic_list=options.topics, regex=options.regex,
+                                          exclude=options.exclude, compression=options.compression,
+                                          max_file_bytes=options.max_file_size,
+                                          max_file_duration_s=options.max_file_duration),
+                     [argv[0], *ros_args])
 
 
 if __name__ == "__main__":

@@ -180,6 +180,8 @@ class Operator:
     def estop(self, engage: bool, repeat_s: float = 1.0, connect_timeout_s: float = 10.0) -> None:
         """Engage or release the e-stop; repeated at 10 Hz for ``repeat_s`` against packet loss."""
         self._wait_for_listener(self._estop_pub, names.NETWORK_EMULATOR, "scripts/network", connect_timeout_s)
+        if names.POSITION_CONTROLLER in self.node.get_node_names():   # it aborts the mission on an e-stop
+            self._wait_for_listener(self._estop_pub, names.POSITION_CONTROLLER, "scripts/remote", connect_timeout_s)
         end = time.monotonic() + repeat_s
         while time.monotonic() < end:
             self._estop_pub.publish(Bool(data=engage))

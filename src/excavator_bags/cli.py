@@ -1,0 +1,101 @@
+"""``excavator-bag``: inspect, replay, repair, analyse and export rosbag2 (MCAP) bags.
+
+    excavator-bag info BAG
+    excavator-bag play BAG [--rate 2] [--start-offset 5] [--duration 10] [--loop] [--clock 100]
+                           [--topics /machine/odom ...] [--regex RE] [--exclude RE] [--remap /a:=/b]
+    excavator-bag recover BAG
+    excavator-bag report BAG [--out DIR]
+    excavator-bag compare BAG BAG... --out DIR
+    excavator-bag export BAG [--format csv|parquet] [--topics ...] [--out DIR]
+
+BAG is a bag folder or a bare ``.mcap`` file. Damaged input gives a message and whatever can be
+read; exit code 2 for unusable input, 0 otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from excavator_bags.bag import BagError, BagReader, recover
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="excavator-bag", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    info = sub.add_parser("info", help="duration, start/end, topics with types, counts and rates")
+    info.add_argument("bag", type=Path)
+    play = sub.add_parser("play", help="republish a bag with its original timing")
+    play.add_argument("bag", type=Path)
+    play.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1)")
+    play.add_argument("--start-offset", type=float, default=0.0, help="skip this many seconds of the bag")
+    play.add_argument("--duration", type=float, default=None, help="play this many seconds of the bag")
+    play.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
+    play.add_argument("--topics", nargs="+", default=[], help="play only these topics (and --regex matches)")
+    play.add_argument("--regex", default="", help="play only topics matching this regex (and --topics)")
+    play.add_argument("--exclude", default="", help="never play topics matching this regex")
+    play.add_argument("--remap", nargs="+", default=[], metavar="FROM:=TO", help="publish a topic under another name")
+    play.add_argument("--clock", type=float, default=0.0, metavar="HZ",
+                      help="publish /clock at this rate for use_sim_time nodes (0 = off)")
+    play.add_argument("--delay", type=float, default=0.2, help="seconds to wait after creating the publishers")
+    play.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+                      help="wait (up to 10 s) until every topic has N subscribers")
+    rec = sub.add_parser("recover", help="make a bag readable after its recorder died (rebuilds files and metadata)")
+    rec.add_argument("bag", type=Path)
+    report = sub.add_parser("report", help="metrics (JSON) and a Markdown/HTML report with figures")
+    report.add_argument("bag", type=Path)
+    report.add_argument("--out", type=Path, help="output folder (default BAG/report)")
+    compare = sub.add_parser("compare", help="one report overlaying several runs")
+    compare.add_argument("bags", type=Path, nargs="+")
+    compare.add_argument("--out", type=Path, required=True)
+    export = sub.add_parser("export", help="topics to CSV or Parquet tables")
+    export.add_argument("bag", type=Path)
+    export.add_argument("--format", choices=("csv", "parquet"), default="csv")
+    export.add_argument("--topics", nargs="+", default=None)
+    export.add_argument("--out", type=Path, help="output folder (default BAG/export)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    options = _parser().parse_args(argv)
+    try:
+        if options.command == "info":
+            reader = BagReader(options.bag)
+            print(reader.info().format())
+            for problem in reader.problems:
+                print(f"warning: {problem}", file=sys.stderr)
+        elif options.command == "play":
+            from excavator_bags import player
+            return player.main(options)
+        elif options.command == "recover":
+            result = recover(options.bag)
+            for problem in result.problems:
+                print(f"note: {problem}")
+            print(f"recovered {result.messages} messages on {len(result.topics)} topics into {options.bag}; "
+                  f"the original files are kept in {result.kept_originals}")
+        elif options.command in ("report", "compare"):
+            from excavator_bags.report import write_report
+            bags = [options.bag] if options.command == "report" else options.bags
+            out = options.out or (options.bag / "report" if options.bag.is_dir() else options.bag.with_suffix(".report"))
+            started = time.perf_counter()
+            metrics = write_report(bags, out)
+            print(f"wrote {out}/report.md, report.html, metrics.json and {len(metrics['figures'])} figures "
+                  f"in {time.perf_counter() - started:.1f} s")
+        else:
+            from excavator_bags.export import export
+            out = options.out or (options.bag / "export" if options.bag.is_dir() else options.bag.with_suffix(".export"))
+            written, problems = export(options.bag, out, options.format, set(options.topics) if options.topics else None)
+            for problem in problems:
+                print(f"warning: {problem}", file=sys.stderr)
+            print(f"wrote {len(written)} {options.format} tables to {out}")
+    except BagError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

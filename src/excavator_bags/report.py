@@ -1,0 +1,236 @@
+"""Reports from bags alone: metrics (JSON), Markdown and HTML with PNG figures in the style of the
+paper's figures; ``compare`` overlays several runs in one report.
+
+Figures: the base trajectory against the reference (as Figure 13), the wheel torques (Figures
+14-15), the arm's O3/O4 tracking errors and joint torques (Figures 5-10), and per-direction
+packet delay and loss over time, matched from the machine-side and remote-side copies of each
+sample (with the emulator's own counts from ``/network/statistics`` for comparison).
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from excavator_bags.analysis import NS, STAMPED_LINKS, Run, format_summary, load_run, summarize
+
+FIGURES = {
+    "trajectory": "Base trajectory against the reference (cf. Figure 13)",
+    "wheel_torques": "Wheel torque commands (cf. Figures 14-15)",
+    "tracking_error": "Base position tracking error over time",
+    "arm_errors": "Arm O3 and O4 tracking errors (cf. Figures 5-8)",
+    "arm_torques": "Arm joint torque commands (cf. Figures 9-10)",
+    "network": "Per-direction one-way delay and loss over time",
+}
+
+
+def _pyplot() -> Any:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _seconds(run: Run, t_ns: Sequence[int] | np.ndarray) -> np.ndarray:
+    return (np.asarray(t_ns, dtype=np.int64) - run.first_ns) / NS
+
+
+def _label(run: Run, runs: Sequence[Run]) -> str:
+    return run.path.name if len(runs) > 1 else ""
+
+
+def figures(runs: Sequence[Run], out: Path) -> dict[str, Path]:
+    """Write the figures for one or more runs (overlaid) into ``out``; returns name -> PNG path."""
+    plt = _pyplot()
+    written: dict[str, Path] = {}
+
+    def save(fig: Any, name: str) -> None:
+        fig.suptitle(FIGURES[name])
+        fig.tight_layout()
+        path = out / f"{name}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written[name] = path
+
+    if any(r.odom for r in runs):
+        fig, ax = plt.subplots(figsize=(6, 5))
+        for run in runs:
+            ref = np.asarray([(x, y) for _, x, y in run.references]) if run.references else np.zeros((0, 2))
+            xy = np.asarray([run.odom[s][:2] for s in sorted(run.odom)])
+            if len(ref):
+                ax.plot(ref[:, 0], ref[:, 1], "--", lw=1.0, color="k" if len(runs) == 1 else None,
+                        label=f"reference {_label(run, runs)}".strip())
+            ax.plot(xy[:, 0], xy[:, 1], lw=1.2, label=f"actual {_label(run, runs)}".strip())
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+        save(fig, "trajectory")
+    if any(r.wheel_torques for r in runs):
+        fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        for run in runs:
+            w = np.asarray(run.wheel_torques)
+            t = _seconds(run, w[:, 0].astype(np.int64))
+            axes[0].plot(t, w[:, 1], lw=0.8, label=_label(run, runs) or None)
+            axes[1].plot(t, w[:, 2], lw=0.8, label=_label(run, runs) or None)
+        axes[0].set_ylabel("right wheel [N m]")
+        axes[1].set_ylabel("left wheel [N m]")
+        axes[1].set_xlabel("time [s]")
+        for ax in axes:
+            ax.grid(True, alpha=0.3)
+        if len(runs) > 1:
+            axes[0].legend(fontsize=8)
+        save(fig, "wheel_torques")
+    if any(r.references for r in runs):
+        fig, ax = plt.subplots(figsize=(8, 3.5))
+        for run in runs:
+            errors = run.tracking_errors()
+            if errors:
+                ax.plot(_seconds(run, [s for s, _ in errors]), [1e3 * e for _, e in errors], lw=0.8,
+                        label=_label(run, runs) or None)
+        ax.set_ylabel("position error [mm]")
+        ax.set_xlabel("time [s]")
+        ax.grid(True, alpha=0.3)
+        if len(runs) > 1:
+            ax.legend(fontsize=8)
+        save(fig, "tracking_error")
+    arm_errors = {run.path: run.arm_errors() for run in runs}
+    if any(arm_errors.values()):
+        fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        for run in runs:
+            e = np.asarray(arm_errors[run.path])
+            if len(e):
+                t = _seconds(run, e[:, 0].astype(np.int64))
+                axes[0].plot(t, 1e3 * e[:, 1], lw=0.8, label=_label(run, runs) or None)
+                axes[1].plot(t, 1e3 * e[:, 2], lw=0.8, label=_label(run, runs) or None)
+        axes[0].set_ylabel("O3 error [mm]")
+        axes[1].set_ylabel("O4 error [mm]")
+        axes[1].set_xlabel("time [s]")
+        for ax in axes:
+            ax.grid(True, alpha=0.3)
+        if len(runs) > 1:
+            axes[0].legend(fontsize=8)
+        save(fig, "arm_errors")
+    if any(r.arm_torques for r in runs):
+        fig, axes = plt.subplots(3, 1, figsize=(8, 6.5), sharex=True)
+        for run in runs:
+            rows = [(t, *tau) for t, tau in run.arm_torques if len(tau) == 3]
+            if rows:
+                a = np.asarray(rows)
+                t = _seconds(run, a[:, 0].astype(np.int64))
+                for i, ax in enumerate(axes):
+                    ax.plot(t, a[:, i + 1] / 1e3, lw=0.7, label=_label(run, runs) or None)
+        for ax, joint in zip(axes, ("boom", "stick", "bucket")):
+            ax.set_ylabel(f"{joint} [kN m]")
+            ax.grid(True, alpha=0.3)
+        axes[-1].set_xlabel("time [s]")
+        if len(runs) > 1:
+            axes[0].legend(fontsize=8)
+        save(fig, "arm_torques")
+    carried = [(name, direction) for name, direction in STAMPED_LINKS
+               if any(r.sides[name]["machine" if direction == "uplink" else "remote"] for r in runs)]
+    if carried:
+        fig, axes = plt.subplots(len(carried), 1, figsize=(8, 2.6 * len(carried)), sharex=True, squeeze=False)
+        for ax, (name, direction) in zip(axes[:, 0], carried):
+            for run in runs:
+                delivered, lost = run.link_packets(name, direction)
+                if delivered:
+                    d = np.asarray(delivered)
+                    ax.plot(_seconds(run, d[:, 0].astype(np.int64)), d[:, 1], ".", ms=2,
+                            label=f"delay {_label(run, runs)}".strip())
+                if lost:
+                    ax.plot(_seconds(run, lost), np.zeros(len(lost)), "x", ms=5, color="red",
+                            label=f"lost ({len(lost)}) {_label(run, runs)}".strip())
+            ax.set_ylabel(f"{direction} {name}\ndelay [ms]")
+            ax.grid(True, alpha=0.3)
+            ax.legend(fontsize=7, loc="upper right")
+        axes[-1, 0].set_xlabel("time [s]")
+        save(fig, "network")
+    return written
+
+
+def _number(value: Any, scale: float = 1.0, digits: int = 2) -> str:
+    return "-" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value * scale:.{digits}f}"
+
+
+def metrics_table(summaries: Sequence[dict[str, Any]]) -> str:
+    """A Markdown table of the headline metrics, one row per run."""
+    lines = ["| run | duration [s] | mission | base error mean / max [mm] | wheel torque RMS R/L [N m] "
+             "| arm O3 / O4 max [mm] | link loss (lost/sent) | link delay p50 / p95 [ms] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for s in summaries:
+        err, arm = s["position_error_m"], s.get("arm") or {}
+        rms = s["wheel_torque_nm"]["rms_right_left"]
+        loss = ", ".join(f"{n} {link['lost']}/{link['sent']}" for n, link in s["links"].items()) or "-"
+        delay = ", ".join(f"{n} {_number(link['recorded_delay_ms'].get('p50'))} / "
+                          f"{_number(link['recorded_delay_ms'].get('p95'))}" for n, link in s["links"].items()) or "-"
+        arm_text = (f"{_number(arm['o3_error_m']['max'], 1e3)} / {_number(arm['o4_error_m']['max'], 1e3)}"
+                    if arm.get("o3_error_m") else "-")
+        lines.append(f"| {Path(s['bag']).name} | {s['duration_s']:.1f} | {s['mission'].get('state', '-')} | "
+                     f"{_number(err['mean'], 1e3)} / {_number(err['max'], 1e3)} | "
+                     f"{' / '.join(f'{v:.3g}' for v in rms) or '-'} | {arm_text} | {loss} | {delay} |")
+    return "\n".join(lines) + "\n"
+
+
+def network_check(summary: dict[str, Any]) -> list[str]:
+    """Per link: the loss matched from the bag's two copies next to the emulator's own counts."""
+    lines = []
+    for name, link in summary["links"].items():
+        reported = summary["emulator"].get(name)
+        if reported:
+            lines.append(f"- {link['direction']} `{name}`: bag {link['sent']} sent, {link['lost']} lost after the "
+                         f"first delivery; emulator {reported.get('sent')} sent, {reported.get('dropped')} dropped, "
+                         f"{reported.get('duplicated', '0')} duplicated, {reported.get('in_flight')} in flight")
+    return lines
+
+
+def write_report(bags: Sequence[Path], out: Path, title: str | None = None) -> dict[str, Any]:
+    """Analyse one bag (a report) or several (a comparison) into ``out``: ``metrics.json``,
+    ``report.md``, ``report.html`` and the PNG figures. Returns the metrics."""
+    runs = [load_run(bag) for bag in bags]
+    summaries = [summarize(run) for run in runs]
+    out.mkdir(parents=True, exist_ok=True)
+    written = figures(runs, out)
+    metrics: dict[str, Any] = summaries[0] if len(summaries) == 1 else {"runs": summaries}
+    metrics["figures"] = {name: path.name for name, path in written.items()}
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=str))
+    title = title or (f"Run report: {runs[0].path.name}" if len(runs) == 1 else
+                      "Comparison: " + ", ".join(r.path.name for r in runs))
+    sections = [f"# {title}", "", metrics_table(summaries)]
+    for summary in summaries:
+        sections += [f"## {Path(summary['bag']).name}", "", "```", format_summary(summary), "```", ""]
+        checks = network_check(summary)
+        if checks:
+            sections += ["Network, from the bag's two copies of each sample and from the emulator's statistics:",
+                         "", *checks, ""]
+        if summary["problems"]:
+            sections += ["Problems reading the bag:", "", *[f"- {p}" for p in summary["problems"]], ""]
+    for name, path in written.items():
+        sections += [f"## {FIGURES[name]}", "", f"![{FIGURES[name]}]({path.name})", ""]
+    markdown = "\n".join(sections)
+    (out / "report.md").write_text(markdown)
+    (out / "report.html").write_text(_html(title, summaries, written))
+    return metrics
+
+
+def _html(title: str, summaries: Sequence[dict[str, Any]], written: dict[str, Path]) -> str:
+    rows = metrics_table(summaries).splitlines()
+    header = [c.strip() for c in rows[0].strip("|").split("|")]
+    body = [[c.strip() for c in row.strip("|").split("|")] for row in rows[2:]]
+    table = ("<table><tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in header) + "</tr>" +
+             "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in body) +
+             "</table>")
+    details = "".join(f"<h2>{html.escape(Path(s['bag']).name)}</h2><pre>{html.escape(format_summary(s))}</pre>"
+                      for s in summaries)
+    images = "".join(f"<h2>{html.escape(FIGURES[name])}</h2><img src='{path.name}' alt='{html.escape(name)}'>"
+                     for name, path in written.items())
+    return (f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+            "<style>body{font-family:sans-serif;max-width:1000px;margin:auto}table{border-collapse:collapse}"
+            "td,th{border:1px solid #ccc;padding:3px 6px;font-size:13px}img{max-width:100%}</style></head>"
+            f"<body><h1>{html.escape(title)}</h1>{table}{details}{images}</body></html>\n")

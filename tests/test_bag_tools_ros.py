@@ -1,0 +1,182 @@
+"""Recorder and player as real processes: timing, loop, offset, remap, /clock, foreign bags, QoS,
+topic selection, splitting and a recorder killed mid-run."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import yaml
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosbags.rosbag2 import Reader
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+from excavator_bags.bag import BagWriter, recover, typestore
+from excavator_common import cdr
+from excavator_common import messages as m
+from excavator_common.qos import SENSOR_STREAM
+from stack import REPO, spin
+
+pytestmark = pytest.mark.integration
+BIN = REPO / ".venv" / "bin"
+MS = 1_000_000
+# Gaps alternate 10, 40 and 25 ms: 120 messages over 3 s of bag time.
+GAPS_MS = [10, 40, 25] * 40
+
+
+def timing_bag(path):
+    t = 0
+    with BagWriter(path) as bag:
+        for i, gap in enumerate(GAPS_MS):
+            t += gap * MS
+            bag.write("/play/joints", "sensor_msgs/msg/JointState", t, cdr.joint_state(t, ["a"], [float(i)], [0.0], [0.0]))
+            bag.write("/play/other", "sensor_msgs/msg/JointState", t, cdr.joint_state(t, ["b"], [0.0], [0.0], [0.0]))
+    return path
+
+
+def play(node, env, bag, *args, topic="/play/joints", seconds=30.0, stop_after=None):
+    """Run the player while the probe records (receive time, message) on ``topic``."""
+    got: list[tuple[float, JointState]] = []
+    sub = node.create_subscription(JointState, topic, lambda msg: got.append((time.monotonic(), msg)), 100)
+    proc = subprocess.Popen([str(BIN / "excavator-bag"), "play", str(bag), "--wait-for-subscribers", "1", *args],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    started = time.monotonic()
+    while proc.poll() is None and time.monotonic() - started < seconds:
+        spin(node, 0.05)
+        if stop_after is not None and time.monotonic() - started > stop_after:
+            proc.send_signal(signal.SIGINT)
+            stop_after = None
+    spin(node, 0.3)
+    _, err = proc.communicate(timeout=10)
+    node.destroy_subscription(sub)
+    assert proc.returncode == 0, err
+    return got, err
+
+
+@pytest.mark.parametrize("rate", [1.0, 2.0])
+def test_playback_keeps_the_recorded_gaps(ros, tmp_path, rate):
+    node, env = ros
+    got, err = play(node, env, timing_bag(tmp_path / "bag"), "--rate", str(rate), "--topics", "/play/joints")
+    assert len(got) == len(GAPS_MS), err
+    assert [int(msg.position[0]) for _, msg in got] == list(range(len(GAPS_MS)))
+    gaps_ms = np.diff([t for t, _ in got]) * 1e3
+    error = np.abs(gaps_ms - np.asarray(GAPS_MS[1:]) / rate)
+    print(f"rate {rate}: gap error median {np.median(error):.3f} ms, p90 {np.percentile(error, 90):.3f} ms, "
+          f"max {error.max():.3f} ms")
+    # Stated tolerance: 90 % of gaps within 2 ms of the recording, none off by more than 15 ms.
+    assert np.percentile(error, 90) < 2.0 and error.max() < 15.0
+    total = got[-1][0] - got[0][0]
+    assert total == pytest.approx(sum(GAPS_MS[1:]) / 1e3 / rate, rel=0.03)
+
+
+def test_offset_duration_remap_and_clock(ros, tmp_path):
+    node, env = ros
+    bag = timing_bag(tmp_path / "bag")
+    clocks: list[int] = []
+    node.create_subscription(Clock, "/clock", lambda c: clocks.append(c.clock.sec * 10**9 + c.clock.nanosec),
+                             QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+    got, _ = play(node, env, bag, "--start-offset", "1.0", "--duration", "1.0", "--remap", "/play/joints:=/replayed",
+                  "--clock", "50", "--topics", "/play/joints", topic="/replayed")
+    stamps = [msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec for _, msg in got]
+    first = GAPS_MS[0] * MS
+    expected = [t for t in np.cumsum(GAPS_MS) * MS if first + 1000 * MS <= t <= first + 2000 * MS]
+    assert stamps == [int(t) for t in expected]
+    assert len(clocks) > 30 and clocks == sorted(clocks)
+    assert first + 900 * MS <= clocks[0] <= first + 1200 * MS and clocks[-1] <= first + 2100 * MS
+
+
+def test_loop_repeats_until_interrupted(ros, tmp_path):
+    node, env = ros
+    got, err = play(node, env, timing_bag(tmp_path / "bag"), "--duration", "0.5", "--loop", "--exclude", "other",
+                    stop_after=3.0)
+    first_loop = sum(1 for t in np.cumsum(GAPS_MS) if t - GAPS_MS[0] <= 500)
+    values = [int(msg.position[0]) for _, msg in got]
+    assert values.count(0) >= 4 and len(values) >= 4 * first_loop
+    assert set(values) == set(range(first_loop)) and "stopped" in err
+
+
+def test_a_bag_written_by_another_tool_plays(ros, tmp_path):
+    from mcap_ros2.writer import Writer as McapRos2Writer
+    node, env = ros
+    path = tmp_path / "foreign.mcap"
+    definition = ("std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\nfloat64[] effort\n"
+                  "================================================================================\n"
+                  "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n"
+                  "================================================================================\n"
+                  "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n")
+    with path.open("wb") as stream:
+        writer = McapRos2Writer(stream)
+        schema = writer.register_msgdef("sensor_msgs/msg/JointState", definition)
+        for i in range(20):
+            writer.write_message("/play/joints", schema, {"header": {"stamp": {"sec": 0, "nanosec": i * 50 * MS},
+                                                                     "frame_id": ""},
+                                                          "name": ["x"], "position": [i * 1.0], "velocity": [],
+                                                          "effort": []}, log_time=i * 50 * MS)
+        writer.finish()
+    got, _ = play(node, env, path)
+    assert [msg.position[0] for _, msg in got] == [float(i) for i in range(20)]
+
+
+def record(env, bag, *args):
+    return subprocess.Popen([str(BIN / "excavator-record"), "-o", str(bag), *args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+
+def publish_for(node, publishers, seconds, period_s=0.01):
+    """Publish JointState samples numbered from 0 on every publisher; returns (count, last send time)."""
+    count, end = 0, time.monotonic() + seconds
+    while time.monotonic() < end:
+        for pub in publishers:
+            pub.publish(m.joint_state(count * 10 * MS, ["a"], [float(count)], [0.0], [0.0]))
+        count += 1
+        spin(node, period_s)
+    return count, time.monotonic()
+
+
+def test_recorder_stores_publisher_qos_selects_topics_and_splits(ros, tmp_path):
+    node, env = ros
+    best_effort = QoSProfile(depth=7, reliability=ReliabilityPolicy.BEST_EFFORT)
+    pubs = [node.create_publisher(JointState, "/sel/fast", best_effort),
+            node.create_publisher(JointState, "/sel/slow", SENSOR_STREAM),
+            node.create_publisher(JointState, "/other", SENSOR_STREAM)]
+    bag = tmp_path / "bag"
+    proc = record(env, bag, "--regex", "^/sel/", "--max-file-duration", "1.0", "--compression", "zstd")
+    spin(node, 30.0, until=lambda: all(p.get_subscription_count() for p in pubs[:2]))
+    count, _ = publish_for(node, pubs, 3.5)
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 0, out
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
+    assert set(topics) == {"/sel/fast", "/sel/slow"}            # /other not selected
+    fast_qos = topics["/sel/fast"]["topic_metadata"]["offered_qos_profiles"][0]
+    assert fast_qos["reliability"] == "best_effort" and fast_qos["durability"] == "volatile"
+    assert topics["/sel/slow"]["topic_metadata"]["offered_qos_profiles"][0]["reliability"] == "reliable"
+    assert topics["/sel/slow"]["message_count"] >= count - 2
+    assert len(info["relative_file_paths"]) >= 3
+    with Reader(bag) as reader:
+        assert sum(1 for _ in reader.messages()) == info["message_count"]
+    assert "missed 0" in out
+
+
+def test_recorder_killed_mid_run_loses_at_most_about_a_second(ros, tmp_path):
+    node, env = ros
+    pub = node.create_publisher(JointState, "/crash/joints", SENSOR_STREAM)
+    bag = tmp_path / "bag"
+    proc = record(env, bag, "--topics", "/crash/joints")
+    spin(node, 30.0, until=lambda: pub.get_subscription_count() > 0)
+    count, _ = publish_for(node, [pub], 4.0)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=10)
+    result = recover(bag)
+    with Reader(bag) as reader:
+        values = [int(typestore().deserialize_cdr(raw, "sensor_msgs/msg/JointState").position[0])
+                  for _, _, raw in reader.messages()]
+    assert values == list(range(len(values)))                     # a gap-free prefix of what was sent
+    lost_s = (count - len(values)) * 4.0 / count                  # at the rate actually published
+    print(f"sent {count}, recovered {result.messages}: lost the last {count - len(values)} (~{lost_s:.2f} s)")
+    assert len(values) > 100 and lost_s <= 1.2
