@@ -51,6 +51,9 @@ excavator_plant:
       wait_for_subscribers: 0    # start sampling once this many subscribers matched /machine/odom
       start_timeout_s: 10.0      # ... or after this long anyway (with a warning)
     tick_period_s: 0.002         # how often the node checks for due samples
+    wheel_brake:                 # machine-side fallback when wheel torque commands stop
+      timeout_s: 0.1
+      gain_nms_rad: 0.05
     arm:
       payload_kg: 500.0          # the plant's truth: the paper's unknown 500 kg load
     arm_plant:
@@ -93,6 +96,10 @@ velocity_controller:
       max_speed_m_s: 2.0         # commands beyond these bounds are refused
       max_turn_rate_rad_s: 5.0
       status_period_s: 0.1
+      resume_policy: operator    # after a communication-loss stop: 'operator' (needs a release) or 'automatic'
+    authority:                   # who may publish on /machine/cmd_vel and /machine/estop (SECURITY.md)
+      allowed_publishers: [network_emulator]
+      check_period_s: 0.2
 
 position_controller:
   ros__parameters:
@@ -111,6 +118,7 @@ position_controller:
       goal_tolerance_m: 0.02
       settle_timeout_s: 5.0
       reference_time: stamp      # 'stamp' (measurement sample time) or 'arrival'
+      comm_loss_abort_s: 0.5     # a gap in state packets this long aborts the mission (0 = never)
 
 arm_controller:
   ros__parameters:

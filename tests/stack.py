@@ -62,9 +62,9 @@ class Stack:
         for side in SIDES:
             log = self.logs / f"{side}.log"
             if log.exists():
-                found = re.search(rf"started {node} \(pid (\d+)\)", log.read_text())
+                found = re.findall(rf"started {node} \(pid (\d+)", log.read_text())
                 if found:
-                    return int(found.group(1))
+                    return int(found[-1])             # the latest, after a restart
         raise LookupError(node)
 
     def console(self, *args: str, timeout_s: float = 120.0) -> subprocess.CompletedProcess[str]:
@@ -92,7 +92,7 @@ class Stack:
         for side in SIDES:
             log = self.logs / f"{side}.log"
             if log.exists():
-                pids += [int(p) for p in re.findall(r"started \w+ \(pid (\d+)\)", log.read_text())]
+                pids += [int(p) for p in re.findall(r"started \w+ \(pid (\d+)", log.read_text())]
         return pids
 
     def kill_everything(self) -> None:

@@ -122,15 +122,51 @@ def test_waypoints_that_go_nowhere_are_refused():
 
 
 def test_supervisor_watchdog_and_latched_estop():
-    sup = CommandSupervisor(timeout_s=0.5)
+    sup = CommandSupervisor(timeout_s=0.5, resume_policy="automatic")
     assert sup.state(0.0) is SupervisorState.WAITING and sup.setpoint(0.0) == (0.0, 0.0)
     sup.on_command(1.0, 0.2, 0.1)
     assert sup.setpoint(1.4) == (0.2, 0.1)
     assert sup.state(1.51) is SupervisorState.COMM_LOST and sup.setpoint(1.51) == (0.0, 0.0)
     sup.on_command(2.0, 0.2, 0.1)
-    assert sup.state(2.0) is SupervisorState.RUNNING
+    assert sup.state(2.0) is SupervisorState.RUNNING       # automatic resume
     sup.on_estop(True)
     sup.on_command(2.1, 0.3, 0.0)
     assert sup.state(2.1) is SupervisorState.ESTOP and sup.setpoint(2.1) == (0.0, 0.0)
     sup.on_estop(False)
     assert sup.setpoint(2.2) == (0.3, 0.0)
+
+
+def test_after_a_communication_loss_the_operator_must_re_enable():
+    sup = CommandSupervisor(timeout_s=0.5)                 # the default policy: operator
+    sup.on_command(1.0, 0.2, 0.1)
+    assert sup.state(1.2) is SupervisorState.RUNNING
+    assert sup.state(1.6) is SupervisorState.COMM_LOST
+    for t in (2.0, 2.05, 2.1):                             # commands are back ...
+        sup.on_command(t, 0.2, 0.1)
+    assert sup.state(2.1) is SupervisorState.AWAITING_ENABLE and sup.setpoint(2.1) == (0.0, 0.0)
+    sup.on_estop(False)                                    # ... the operator releases
+    assert sup.state(2.15) is SupervisorState.RUNNING and sup.setpoint(2.15) == (0.2, 0.1)
+    sup.on_estop(False)                                    # a release during an outage is no re-enable
+    assert sup.state(3.0) is SupervisorState.COMM_LOST
+    sup.on_command(3.1, 0.1, 0.0)
+    assert sup.state(3.1) is SupervisorState.AWAITING_ENABLE
+    with pytest.raises(ValueError, match="resume_policy"):
+        CommandSupervisor(resume_policy="sometimes")
+
+
+def test_an_unexpected_publisher_stops_the_base_and_blocks_release():
+    from excavator_common.ros import unexpected_publishers
+    sup = CommandSupervisor(timeout_s=0.5)
+    sup.on_command(1.0, 0.2, 0.1)
+    intruders = unexpected_publishers({"/machine/cmd_vel": ["network_emulator", "bag_player"],
+                                       "/machine/estop": ["network_emulator"]}, {"network_emulator"})
+    assert intruders == ("bag_player on /machine/cmd_vel",)
+    sup.on_authority(intruders)
+    sup.on_command(1.1, 0.5, 0.5)                          # refused
+    sup.on_estop(False)                                    # refused too
+    assert sup.state(1.1) is SupervisorState.UNAUTHORIZED and sup.setpoint(1.1) == (0.0, 0.0)
+    sup.on_authority(())
+    sup.on_command(1.2, 0.3, 0.0)
+    assert sup.state(1.2) is SupervisorState.AWAITING_ENABLE
+    sup.on_estop(False)
+    assert sup.setpoint(1.25) == (0.3, 0.0)

@@ -77,3 +77,27 @@ def test_torques_are_saturated_and_non_finite_refused():
 def test_bad_parameters_are_refused(field):
     with pytest.raises(BaseModelError, match=field):
         BaseParams(**{field: -1.0})
+
+
+def test_wheels_brake_when_torque_commands_stop():
+    from excavator_plant.base_model import BaseParams, BasePlant, wheel_rates
+    from excavator_plant.wheel_actuator import BrakeSettings, WheelActuator
+    params = BaseParams()
+    actuator = WheelActuator(BrakeSettings(), params.torque_limit_nm)
+    plant = BasePlant(params, step_s=0.005)
+    w = wheel_rates(0.3, 0.0, params)
+    plant.set_state((0.0, 0.0, 0.0, 0.0, 0.0, *w))        # driving straight at 0.3 m/s
+    actuator.on_command(0.0, (0.01, 0.01))
+    assert actuator.torque(0.05, w) == (0.01, 0.01) and not actuator.braking(0.1)
+    t = 0.0
+    while t < 2.0:                                        # the loop died at t = 0: nothing arrives
+        t += 0.01
+        plant.advance_to(t)
+        rates = (float(plant.state[5]), float(plant.state[6]))
+        plant.apply_torque(*actuator.torque(t, rates))
+        if t > 0.11:
+            assert actuator.braking(t)
+    v, _ = plant.body_velocity
+    assert abs(v) < 0.005                                 # stopped within 2 s (about 0.5 s to 1 cm/s)
+    with pytest.raises(ValueError, match="gain_nms_rad"):
+        BrakeSettings(gain_nms_rad=-1.0)

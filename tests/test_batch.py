@@ -49,9 +49,13 @@ def test_another_seed_gives_another_network(repo, stack_config):
     assert a.flows["odom"].dropped != b.flows["odom"].dropped or a.position_errors_m != b.position_errors_m
 
 
-def test_downlink_outage_trips_the_watchdog(repo, stack_config, tmp_path):
-    """No control packet for longer than 0.5 s: the machine stops the base by itself."""
-    BaseMissionRun(stack_config, waypoints=_waypoints(repo), downlink_outage=(10.0, 12.0),
+@pytest.mark.parametrize("policy, after", [("operator", "awaiting_enable"), ("automatic", "running")])
+def test_downlink_outage_trips_the_watchdog(repo, stack_config, tmp_path, policy, after):
+    """No control packet for longer than 0.5 s: the machine stops the base by itself; it resumes
+    when commands return only with the automatic policy, else it waits for the operator."""
+    config = dataclasses.replace(stack_config, velocity_loop=dataclasses.replace(
+        stack_config.velocity_loop, resume_policy=policy))
+    BaseMissionRun(config, waypoints=_waypoints(repo), downlink_outage=(10.0, 12.0),
                    max_duration_s=14.0, bag_path=tmp_path / "bag").run()
     status = [(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, {kv.key: kv.value for kv in m.status[0].values})
               for _, _, m in read_messages(tmp_path / "bag", {"/machine/base_status"})]
@@ -59,4 +63,6 @@ def test_downlink_outage_trips_the_watchdog(repo, stack_config, tmp_path):
     assert state[10.4] == "running"
     assert state[10.6] == "comm_lost"        # last command shortly before 10.0 s, + 0.5 s
     assert max(abs(float(s["v_m_s"])) for t, s in status if 11.5 <= t < 12.0) < 0.01
-    assert state[12.1] == "running"
+    assert state[12.1] == after
+    if after == "awaiting_enable":
+        assert max(abs(float(s["v_m_s"])) for t, s in status if 12.5 <= t) < 0.01

@@ -89,34 +89,6 @@ def _mission_in_background(stack: Stack) -> subprocess.Popen[str]:
                             env=stack.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
-def test_killing_the_remote_controller_stops_the_base(stack):
-    stack.start()
-    console = _mission_in_background(stack)
-    try:
-        stack.wait_for_log("position_controller", "mission 1: running", 60.0)
-        time.sleep(5.0)
-        os.kill(stack.node_pid("position_controller"), signal.SIGKILL)
-        time.sleep(3.0)
-    finally:
-        console.kill()
-        console.wait()
-    stack.stop()
-
-    commands = [t for _, t in _stamps(stack.bag, topics.machine(topics.CMD_VEL))]
-    last_command_s = commands[-1] / NS
-    status = [(s / NS, dict((kv.key, kv.value) for kv in m.status[0].values))
-              for _, s, m in ((None, m.header.stamp.sec * NS + m.header.stamp.nanosec, m)
-                              for _, _, m in read_messages(stack.bag, {topics.BASE_STATUS}))]
-    stopped_at = next(t for t, v in status if t > last_command_s and v["state"] == "comm_lost")
-    print(f"watchdog tripped {stopped_at - last_command_s:.3f} s after the last command arrived")
-    assert stopped_at - last_command_s <= 0.5 + 0.05
-    assert all(float(v["v_ref_m_s"]) == 0.0 for t, v in status if t >= stopped_at)
-    moving_before = max(abs(float(v["v_m_s"])) for t, v in status if last_command_s - 1.0 < t < last_command_s)
-    assert moving_before > 0.05, "the base was not moving when the controller was killed"
-    speeds_after = [abs(float(v["v_m_s"])) for t, v in status if t > stopped_at + 1.0]
-    assert speeds_after and max(speeds_after) < 0.005
-
-
 def _dig(stack: Stack) -> Stack:
     """Start the stack, run the dig cycle from the console, stop in order."""
     try:

@@ -17,3 +17,12 @@ network_emulator:
         fading: rayleigh
         scenario: mobile
         seed: 1
+# A mobile network has outages: the experiment resumes by itself after one (see the stop policy).
+velocity_controller:
+  ros__parameters:
+    loop:
+      resume_policy: automatic
+position_controller:
+  ros__parameters:
+    mission:
+      comm_loss_abort_s: 0.0

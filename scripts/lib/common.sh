@@ -39,6 +39,9 @@ run_logs() {
 }
 
 # Parameter files: config/excavator.yaml, then every --params-file FILE given to the script.
+# Deployment across hosts: --peer HOST (repeatable) adds HOST to ROS_STATIC_PEERS, the only hosts
+# discovered besides this one; --link-qos wireless makes the sensor and command streams
+# best-effort with shallow queues (EXCAVATOR_LINK_QOS), as a lossy radio link needs.
 PARAMS=("$REPO/config/excavator.yaml")
 parse_params() {
     REST=()
@@ -46,6 +49,11 @@ parse_params() {
         case "$1" in
             --params-file) [ -f "${2:-}" ] || { echo "error: --params-file needs an existing file, got '${2:-}'" >&2; exit 2; }
                            PARAMS+=("$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"); shift 2 ;;
+            --peer) [ -n "${2:-}" ] || { echo "error: --peer needs a host name or address" >&2; exit 2; }
+                    export ROS_STATIC_PEERS="${ROS_STATIC_PEERS:+$ROS_STATIC_PEERS;}$2"; shift 2 ;;
+            --link-qos) case "${2:-}" in reliable|wireless) export EXCAVATOR_LINK_QOS="$2" ;;
+                            *) echo "error: --link-qos must be 'reliable' or 'wireless', got '${2:-}'" >&2; exit 2 ;; esac
+                        shift 2 ;;
             *) REST+=("$1"); shift ;;
         esac
     done
@@ -61,11 +69,21 @@ ros_params_args() {
 # in order with SIGTERM; whatever ignores that for 5 s is killed with its whole process group.
 PIDS=()
 NAMES=()
+COMMANDS=()
+RESTARTS=()
 start() {
     local name="$1"; shift
     setsid "$@" >"$LOG_DIR/$name.log" 2>&1 &
-    PIDS+=("$!"); NAMES+=("$name")
+    PIDS+=("$!"); NAMES+=("$name"); COMMANDS+=("$(printf '%q ' "$@")"); RESTARTS+=(0)
     echo "[$(basename "$0")] started $name (pid $!), log: $LOG_DIR/$name.log" >&2
+}
+# Restart process i with the command it was started with (appending to its log).
+restart() {
+    local i="$1"
+    eval "setsid ${COMMANDS[$i]} >>\"\$LOG_DIR/\${NAMES[\$i]}.log\" 2>&1 &"
+    PIDS[$i]=$!
+    RESTARTS[$i]=$((RESTARTS[$i] + 1))
+    echo "[$(basename "$0")] restarted ${NAMES[$i]} (pid $!, restart ${RESTARTS[$i]} of $MAX_RESTARTS), log: $LOG_DIR/${NAMES[$i]}.log" >&2
 }
 stop_all() {
     local i pid deadline
@@ -81,7 +99,12 @@ stop_all() {
         fi
         wait "$pid" 2>/dev/null
     done
-    PIDS=(); NAMES=()
+    PIDS=(); NAMES=(); COMMANDS=(); RESTARTS=()
+    clean_shm
+}
+# Remove the shared-memory segments of Fast DDS participants that died without closing them.
+clean_shm() {
+    "$VENV/bin/fastdds" shm clean >/dev/null 2>&1 || true
 }
 # Wait until every LOG_DIR/NAME.log given as NAME=TEXT contains TEXT (at most TIMEOUT s).
 wait_for_logs() {
@@ -98,13 +121,26 @@ wait_for_logs() {
     done
 }
 
-# Wait until any started process exits (then report which) or a signal arrives.
+# Supervise the started processes until a signal arrives. A process that crashes (killed by a
+# signal, or exit code 1) is restarted after RESTART_DELAY_S, at most MAX_RESTARTS times, unless
+# EXCAVATOR_RESTART=never; one that exits otherwise (0, or 2 for a refused configuration), or
+# crashes once too often, stops the rest and ends the script with its exit code.
+MAX_RESTARTS="${EXCAVATOR_MAX_RESTARTS:-5}"
+RESTART_DELAY_S="${EXCAVATOR_RESTART_DELAY_S:-1}"
 wait_any() {
-    local i
+    local i rc
     while true; do
         for i in "${!PIDS[@]}"; do
             if ! kill -0 "${PIDS[$i]}" 2>/dev/null; then
-                wait "${PIDS[$i]}"; local rc=$?
+                wait "${PIDS[$i]}"; rc=$?
+                if [ "${EXCAVATOR_RESTART:-on-crash}" != never ] && { [ "$rc" -gt 128 ] || [ "$rc" -eq 1 ]; } &&
+                        [ "${RESTARTS[$i]}" -lt "$MAX_RESTARTS" ]; then
+                    echo "[$(basename "$0")] ${NAMES[$i]} crashed (exit code $rc); restarting it in ${RESTART_DELAY_S} s" >&2
+                    clean_shm
+                    sleep "$RESTART_DELAY_S"
+                    restart "$i"
+                    continue
+                fi
                 echo "[$(basename "$0")] ${NAMES[$i]} exited with code $rc; stopping the rest (log: $LOG_DIR/${NAMES[$i]}.log)" >&2
                 return "$rc"
             fi

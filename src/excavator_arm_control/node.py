@@ -86,13 +86,14 @@ class ArmControllerNode(Node):
         self._publish_status(t_ns)
 
     def _on_state(self, msg: JointState) -> None:
+        t_ns = now_ns(self)
+        sample_ns = m.stamp_ns(msg.header.stamp)
         try:
             q, dq = m.joint_sample(msg, topics.ARM_JOINTS)
+            m.require_plausible_stamp("joint state", sample_ns, t_ns)
         except m.MessageError as exc:
             self._reject_state(exc)
             return
-        t_ns = now_ns(self)
-        sample_ns = m.stamp_ns(msg.header.stamp)
         if self._pending is not None:
             self.tracking.q = q
             self._start_goal(self._pending, t_ns)

@@ -166,10 +166,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--compression", choices=("none", "zstd"), default="none", help="MCAP chunk compression")
     parser.add_argument("--max-file-size", type=int, default=0, help="start a new file after this many bytes")
     parser.add_argument("--max-file-duration", type=float, default=0.0, help="start a new file after this many seconds")
+    parser.add_argument("--if-exists", choices=("fail", "next"), default="fail",
+                        help="when the bag folder exists: refuse, or record into BAG.1, BAG.2, ... (after a restart)")
     options = parser.parse_args(own)
     if options.max_file_size < 0 or options.max_file_duration < 0:
         parser.error("--max-file-size and --max-file-duration must be >= 0 (0 = no split)")
     output = options.output or Path("bags") / time.strftime("run-%Y%m%d-%H%M%S")
+    if options.if_exists == "next" and output.exists():
+        output = next(candidate for n in range(1, 10_000)
+                      if not (candidate := output.with_name(f"{output.name}.{n}")).exists())
     return spin_node(lambda: RecorderNode(output, topic_list=options.topics, regex=options.regex,
                                           exclude=options.exclude, compression=options.compression,
                                           max_file_bytes=options.max_file_size,

@@ -55,8 +55,11 @@ class MissionSettings:
     goal_tolerance_m: float = 0.02
     settle_timeout_s: float = 5.0
     reference_time: ReferenceTime = "stamp"
+    comm_loss_abort_s: float = 0.5   # a gap in state packets this long aborts the mission (0 = never)
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.comm_loss_abort_s) and self.comm_loss_abort_s >= 0.0):
+            raise ValueError(f"comm_loss_abort_s must be finite and >= 0, got {self.comm_loss_abort_s!r}")
         if not (math.isfinite(self.goal_tolerance_m) and self.goal_tolerance_m > 0.0):
             raise ValueError(f"goal_tolerance_m must be finite and > 0, got {self.goal_tolerance_m!r}")
         if not (math.isfinite(self.settle_timeout_s) and self.settle_timeout_s >= 0.0):
@@ -80,6 +83,7 @@ class PositionController:
         self.pose: tuple[float, float, float] | None = None
         self.trajectory: Trajectory | None = None
         self._start_s = 0.0
+        self._last_arrival_s: float | None = None
         self._status = MissionStatus(0, MissionState.IDLE, 0.0, math.nan)
 
     @property
@@ -118,8 +122,17 @@ class PositionController:
 
     def on_state(self, sample_time_s: float, pose: tuple[float, float, float],
                  arrival_time_s: float) -> Command:
-        """A state packet arrived: return the command to send back (event-driven controller)."""
+        """A state packet arrived: return the command to send back (event-driven controller).
+
+        After a gap of ``comm_loss_abort_s`` the machine has stopped on its watchdog, so the
+        mission is aborted rather than resumed far behind its reference."""
         self.pose = pose
+        gap = None if self._last_arrival_s is None else arrival_time_s - self._last_arrival_s
+        self._last_arrival_s = arrival_time_s
+        limit = self.settings.comm_loss_abort_s
+        if limit > 0.0 and gap is not None and gap > limit and self._status.state is MissionState.RUNNING:
+            self.abort(f"communication lost for {gap:.2f} s: the machine stopped; send the mission again "
+                       "after releasing it")
         if self.trajectory is None or self._status.state is not MissionState.RUNNING:
             return Command(0.0, 0.0, None)
         t_ref = sample_time_s if self.settings.reference_time == "stamp" else arrival_time_s

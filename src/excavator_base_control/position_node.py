@@ -53,13 +53,14 @@ class PositionControllerNode(Node):
         self._last_status = status
 
     def _on_state(self, msg: Odometry) -> None:
+        t_ns = now_ns(self)
+        sample_ns = m.stamp_ns(msg.header.stamp)
         try:
             pose = m.pose_from_odometry(msg)
+            m.require_plausible_stamp("state packet", sample_ns, t_ns)
         except m.MessageError as exc:
             self._reject_state(exc)
             return
-        t_ns = now_ns(self)
-        sample_ns = m.stamp_ns(msg.header.stamp)
         if self._pending_mission is not None:
             self.controller.pose = pose
             self._start_mission(self._pending_mission, t_ns)

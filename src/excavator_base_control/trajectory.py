@@ -91,6 +91,9 @@ class FigureEightTrajectory:
                          math.atan2(dy, dx), math.sqrt(speed_sq), (dx * ddy - dy * ddx) / speed_sq)
 
 
+MAX_PATH_LENGTH_M = 10_000.0   # a longer mission is certainly a mistake (and would not fit in memory)
+
+
 class WaypointTrajectory:
     """Rest-to-rest spline through waypoints from a start pose, timed within ``limits``."""
 
@@ -105,7 +108,12 @@ class WaypointTrajectory:
             raise TrajectoryError("the waypoints do not lead anywhere: every waypoint is within "
                                   "1 mm of the previous point")
         xy = np.asarray(points)
+        if not np.isfinite(xy).all():
+            raise TrajectoryError("a waypoint or the start pose is not a finite number")
         chord = np.concatenate(([0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))))
+        if chord[-1] > MAX_PATH_LENGTH_M:
+            raise TrajectoryError(f"the path through the waypoints is {chord[-1]:.0f} m long, more than the "
+                                  f"{MAX_PATH_LENGTH_M:.0f} m a mission may cover; split it into missions")
         heading = (math.cos(start_pose[2]), math.sin(start_pose[2]))
         spline = CubicSpline(chord, xy, axis=0, bc_type=((1, heading), (2, (0.0, 0.0))))
         n = max(200, int(chord[-1] * samples_per_m))

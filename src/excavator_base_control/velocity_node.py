@@ -1,8 +1,9 @@
 """Velocity controller node, at the machine: the PI loop (14)-(19) on every wheel sample.
 
 The setpoint changes when a control packet arrives (event-driven actuator); the loop itself runs
-locally on the 100 Hz wheel samples. A command watchdog and a latched e-stop stop the base
-(setpoint zero) when commands stop arriving or the operator says so.
+locally on the 100 Hz wheel samples. The supervisor (see ``supervisor.py``) stops the base
+(setpoint zero) when commands stop arriving, on a latched e-stop, and while a publisher other
+than ``authority.allowed_publishers`` appears on the machine's command topics.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from excavator_base_control.velocity_pi import VelocityGains, VelocityLoopSettin
 from excavator_common import messages as m
 from excavator_common import names, topics
 from excavator_common.qos import COMMAND_STREAM, SENSOR_STREAM
-from excavator_common.ros import NS, BurstLogger, declare_dataclass, now_ns, spin_node
+from excavator_common.ros import NS, BurstLogger, CommandAuthority, declare_dataclass, now_ns, spin_node
 from diagnostic_msgs.msg import DiagnosticArray
 from excavator_plant.base_model import BaseParams, body_velocity
 
@@ -29,19 +30,24 @@ class VelocityControllerNode(Node):
         gains = declare_dataclass(self, VelocityGains, "gains")
         self.loop = declare_dataclass(self, VelocityLoopSettings, "loop")
         self.pi = VelocityPI(gains, self.loop.torque_limit_nm)
-        self.supervisor = CommandSupervisor(self.loop.watchdog_timeout_s)
+        self.supervisor = CommandSupervisor(self.loop.watchdog_timeout_s, self.loop.resume_policy)
         self._torque_pub = self.create_publisher(JointState, topics.WHEEL_TORQUE_CMD, COMMAND_STREAM)
         self._status_pub = self.create_publisher(DiagnosticArray, topics.BASE_STATUS, COMMAND_STREAM)
         self.create_subscription(JointState, topics.WHEEL_STATES, self._on_wheels, SENSOR_STREAM)
         self.create_subscription(TwistStamped, topics.machine(topics.CMD_VEL), self._on_command, COMMAND_STREAM)
         self.create_subscription(Bool, topics.machine(topics.ESTOP), self._on_estop, COMMAND_STREAM)
+        allowed = self.declare_parameter("authority.allowed_publishers", [names.NETWORK_EMULATOR]).value
+        self.authority = CommandAuthority(self, [topics.machine(topics.CMD_VEL), topics.machine(topics.ESTOP)],
+                                          list(allowed), self.supervisor.on_authority,
+                                          self.declare_parameter("authority.check_period_s", 0.2).value)
         self._reject_wheels = BurstLogger(self, "wheel state")
         self._reject_command = BurstLogger(self, "velocity command")
         self._last_sample_ns: int | None = None
         self._state = SupervisorState.WAITING
         self._next_status_ns = 0
-        self.get_logger().info(f"velocity loop ready: watchdog {self.loop.watchdog_timeout_s} s, "
-                               f"torque limit {self.loop.torque_limit_nm} N m")
+        self.get_logger().info(f"velocity loop ready: watchdog {self.loop.watchdog_timeout_s} s, resume "
+                               f"{self.loop.resume_policy}, torque limit {self.loop.torque_limit_nm} N m, "
+                               f"commands only from {list(allowed)}")
 
     def _on_command(self, msg: TwistStamped) -> None:
         try:
@@ -52,9 +58,11 @@ class VelocityControllerNode(Node):
         self.supervisor.on_command(now_ns(self) / NS, v, w)
 
     def _on_estop(self, msg: Bool) -> None:
-        if msg.data != self.supervisor.estop_latched:
-            self.get_logger().warning("e-stop ENGAGED: base stopped until released" if msg.data
-                                      else "e-stop released by the operator")
+        if msg.data and not self.supervisor.estop_latched:
+            self.get_logger().warning("e-stop ENGAGED: base stopped until released")
+        elif not msg.data and self.supervisor.state(now_ns(self) / NS) in (
+                SupervisorState.ESTOP, SupervisorState.AWAITING_ENABLE, SupervisorState.COMM_LOST):
+            self.get_logger().warning("released by the operator")
         self.supervisor.on_estop(bool(msg.data))
 
     def _on_wheels(self, msg: JointState) -> None:
@@ -86,8 +94,13 @@ class VelocityControllerNode(Node):
         log = self.get_logger()
         if state is SupervisorState.COMM_LOST:
             log.error(f"watchdog: no control packet for {self.supervisor.timeout_s} s, stopping the base")
+        elif state is SupervisorState.AWAITING_ENABLE:
+            log.warning("control packets are back; the base stays stopped until the operator releases it "
+                        "(excavator-console release)")
+        elif state is SupervisorState.UNAUTHORIZED:
+            log.error(f"commands refused: unexpected publisher(s) {', '.join(self.supervisor.intruders)}")
         elif state is SupervisorState.RUNNING and self._state is SupervisorState.COMM_LOST:
-            log.info("control packets are back: resuming")
+            log.info("control packets are back: resuming (automatic resume)")
         elif state is SupervisorState.RUNNING:
             log.info("following remote commands")
 

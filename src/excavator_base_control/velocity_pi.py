@@ -32,8 +32,12 @@ class VelocityLoopSettings:
     max_turn_rate_rad_s: float = 5.0
     status_period_s: float = 0.1
     nominal_period_s: float = 0.01       # loop period assumed for the first wheel sample
+    resume_policy: str = "operator"      # after a communication-loss stop: 'operator' or 'automatic'
 
     def __post_init__(self) -> None:
+        if self.resume_policy not in ("operator", "automatic"):
+            raise ValueError(f"velocity loop setting resume_policy must be 'operator' or 'automatic', "
+                             f"got {self.resume_policy!r}")
         for name in ("torque_limit_nm", "watchdog_timeout_s", "max_speed_m_s",
                      "max_turn_rate_rad_s", "status_period_s", "nominal_period_s"):
             value = getattr(self, name)

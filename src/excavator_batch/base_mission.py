@@ -109,7 +109,7 @@ class BaseMissionRun:
         self.plant = BasePlant(config.base, step_s=s.integration_step_s,
                                initial_pose=(s.initial_x_m, s.initial_y_m, s.initial_theta_rad))
         self.pi = VelocityPI(config.velocity_gains, config.velocity_loop.torque_limit_nm)
-        self.supervisor = CommandSupervisor(config.velocity_loop.watchdog_timeout_s)
+        self.supervisor = CommandSupervisor(config.velocity_loop.watchdog_timeout_s, config.velocity_loop.resume_policy)
         self.controller = PositionController(config.backstepping, config.limits, config.mission)
         self.channels: dict[str, ChannelModel] = {}
         self.flows: dict[str, FlowStatistics] = {}

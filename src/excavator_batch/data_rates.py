@@ -57,10 +57,13 @@ class RateRun:
 
 
 def manet_config(config: StackConfig, rate_mbps: float, seed: int, fading: str) -> StackConfig:
-    """The stack's configuration with both directions over one paper-scenario network."""
+    """The stack's configuration with both directions over one paper-scenario network; like the
+    paper's runs, the mission rides through outages (automatic resume, no abort)."""
     spec = {"model": "manet", "data_rate_mbps": rate_mbps, "seed": seed, "fading": fading}
     return replace(config, uplink=LinkConfig(config.uplink.topics, spec),
-                   downlink=LinkConfig(config.downlink.topics, spec))
+                   downlink=LinkConfig(config.downlink.topics, spec),
+                   velocity_loop=replace(config.velocity_loop, resume_policy="automatic"),
+                   mission=replace(config.mission, comm_loss_abort_s=0.0))
 
 
 def run_rates(config: StackConfig, waypoints: Sequence[tuple[float, float]], rates: Sequence[float],

@@ -38,6 +38,16 @@ def stamp_ns(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def require_plausible_stamp(what: str, sample_ns: int, now_ns: int, max_age_s: float = 5.0,
+                            max_lead_s: float = 0.5) -> None:
+    """Refuse a sample stamped more than ``max_lead_s`` ahead of the local clock or older than
+    ``max_age_s`` (clocks of the two sides must agree within the lead, e.g. by NTP or PTP)."""
+    skew_s = (sample_ns - now_ns) / 1e9
+    if skew_s > max_lead_s or skew_s < -max_age_s:
+        raise MessageError(f"{what} stamped {skew_s:+.3f} s from the local clock (accepted: -{max_age_s} .. "
+                           f"+{max_lead_s} s); are the clocks of the two sides synchronised?")
+
+
 def require_finite(what: str, values: Iterable[float]) -> None:
     for v in values:
         if not math.isfinite(v):

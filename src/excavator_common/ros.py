@@ -45,6 +45,56 @@ def now_ns(node: Node) -> int:
     return node.get_clock().now().nanoseconds
 
 
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"   # what discovery reports before a participant's node names arrive
+
+
+def unexpected_publishers(publishers: dict[str, list[str]], allowed: set[str]) -> tuple[str, ...]:
+    """``"node on topic"`` for every publisher of a command topic whose node is not ``allowed``."""
+    return tuple(sorted(f"{name} on {topic}" for topic, names in publishers.items() for name in names
+                        if name not in allowed))
+
+
+class CommandAuthority:
+    """Watches who publishes on a node's command topics (see SECURITY.md).
+
+    Every ``period_s`` the graph is asked for the publishers of ``topics``; ``on_change`` gets
+    the unexpected ones (empty tuple when all is well) whenever that set changes, and each
+    change is logged once. Node names are what DDS discovery reports: this keeps honest
+    mistakes and stray tools (a bag player, a second console) off the machine, not an attacker
+    who can name a node like the emulator. A publisher whose node name discovery has not yet
+    delivered counts as unexpected only once it stays unnamed for ``unnamed_grace_s``.
+    """
+
+    def __init__(self, node: Node, topics: list[str], allowed: list[str], on_change: Callable[[tuple[str, ...]], None],
+                 period_s: float = 0.2, unnamed_grace_s: float = 2.0) -> None:
+        self._node = node
+        self._unnamed_since: float | None = None
+        self._grace_s = unnamed_grace_s
+        self._topics = list(topics)
+        self._allowed = set(allowed)
+        self._on_change = on_change
+        self.intruders: tuple[str, ...] = ()
+        node.create_timer(period_s, self.check)
+
+    def check(self) -> None:
+        publishers = {t: [i.node_name for i in self._node.get_publishers_info_by_topic(t)] for t in self._topics}
+        intruders = unexpected_publishers(publishers, self._allowed)
+        unnamed = any(i.startswith(UNKNOWN_NODE) for i in intruders)
+        now = time.monotonic()
+        self._unnamed_since = (self._unnamed_since or now) if unnamed else None
+        if unnamed and now - self._unnamed_since < self._grace_s:
+            intruders = tuple(i for i in intruders if not i.startswith(UNKNOWN_NODE))
+        if intruders == self.intruders:
+            return
+        if intruders:
+            self._node.get_logger().error(f"unexpected publisher(s): {', '.join(intruders)} (allowed: "
+                                          f"{sorted(self._allowed)}): refusing commands, stopping")
+        else:
+            self._node.get_logger().warning("the unexpected publishers are gone")
+        self.intruders = intruders
+        self._on_change(intruders)
+
+
 class BurstLogger:
     """Logs the first problem of a burst at once and the rest as one summary line.
 

@@ -46,7 +46,7 @@ class ArmActuator:
     def __init__(self, nominal: ArmModel, settings: HoldSettings = HoldSettings()) -> None:
         self.nominal = nominal
         self.settings = settings
-        self.supervisor = CommandSupervisor(settings.timeout_s)
+        self.supervisor = CommandSupervisor(settings.timeout_s, resume_policy="automatic")
         self._command: tuple[float, float, float] = (0.0, 0.0, 0.0)
         self._hold_q: np.ndarray | None = None
         self._kp = np.array([settings.boom_kp_nm_rad, settings.stick_kp_nm_rad, settings.bucket_kp_nm_rad])

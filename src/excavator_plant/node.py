@@ -4,7 +4,8 @@ Samples are clock-driven on exact multiples of their periods (base pose every 0.
 arm joint states every 10 ms) and stamped with their sample instant; the models are integrated
 with fixed substeps up to each sample instant, however late the timer fires. Wheel and arm torque
 commands apply on arrival (zero-order hold, saturated); malformed or non-finite commands are
-logged and ignored. Without arm commands the arm holds its pose (machine-side fallback).
+logged and ignored. Without arm commands the arm holds its pose, without wheel torque commands
+the wheels brake (machine-side fallbacks).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from excavator_plant.arm_model import ArmModel, ArmModelError, ArmParams, SoilPa
 from excavator_plant.arm_plant import ArmActuatorLimits, ArmPlant, ArmPlantSettings
 from excavator_plant.base_model import BaseParams, BasePlant
 from excavator_plant.sampling import PlantSettings, SampleClock
+from excavator_plant.wheel_actuator import BrakeSettings, WheelActuator
 
 
 class PlantNode(Node):
@@ -37,6 +39,8 @@ class PlantNode(Node):
         self.plant = BasePlant(params, step_s=settings.integration_step_s,
                                initial_pose=(settings.initial_x_m, settings.initial_y_m,
                                              settings.initial_theta_rad))
+        self.wheels = WheelActuator(declare_dataclass(self, BrakeSettings, "wheel_brake"), params.torque_limit_nm)
+        self._braking = False
         warm_up()  # compile the arm core before anything is sampled
         arm_params = declare_dataclass(self, ArmParams, "arm")
         self.arm_settings = declare_dataclass(self, ArmPlantSettings, "arm_plant")
@@ -97,6 +101,7 @@ class PlantNode(Node):
                 x = self.plant.state
                 self._wheel_pub.publish(m.joint_state(self._wheel_clock.take(), topics.WHEEL_JOINTS,
                                                       x[3:5], x[5:7], self.plant.torque))
+                self._wheel_actuation(t_next, (float(x[5]), float(x[6])))
             if t_pose == t_next:
                 self._odom_pub.publish(m.odometry(self._pose_clock.take(), self.plant.pose,
                                                   *self.plant.body_velocity))
@@ -131,6 +136,19 @@ class PlantNode(Node):
             self._start_sampling(t)
         self._publish_due_samples(t)
 
+    def _wheel_actuation(self, t_ns: int, wheel_rates: tuple[float, float]) -> None:
+        """At each wheel sample: keep the commanded torque, or brake once commands stopped."""
+        braking = self.wheels.braking(t_ns / NS)
+        if braking:
+            self.plant.apply_torque(*self.wheels.torque(t_ns / NS, wheel_rates))
+        if braking != self._braking:
+            if braking:
+                self.get_logger().error(f"wheel watchdog: no torque command for {self.wheels.settings.timeout_s} s, "
+                                        "braking")
+            else:
+                self.get_logger().info("wheel torque commands are back: following them")
+            self._braking = braking
+
     def _on_torque(self, msg: JointState) -> None:
         try:
             tau = m.wheel_torques_from_msg(msg)
@@ -140,6 +158,7 @@ class PlantNode(Node):
         t = now_ns(self)
         self._publish_due_samples(t)
         self.plant.advance_to(self._plant_time(t))
+        self.wheels.on_command(t / NS, tau)
         self.plant.apply_torque(*tau)
 
 

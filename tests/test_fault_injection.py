@@ -1,0 +1,179 @@
+"""Fault injection, asserted from the bag: SIGKILL each process of a running mission in turn.
+
+Expected (README, "Stop semantics"): when the command path is cut the machine stops within the
+watchdog time plus one sample; the launch script restarts the killed node; with the default
+resume policy the base then waits for the operator's release; the recorder's and the console's
+deaths do not disturb control; when the velocity loop dies the wheels brake; nothing is left
+running and no stale shared memory remains.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+
+import pytest
+
+from excavator_bags.analysis import read_messages
+from excavator_bags.bag import recover
+from excavator_common import topics
+from stack import REPO, Stack
+
+pytestmark = pytest.mark.integration
+NS = 1_000_000_000
+WATCHDOG_S, SAMPLE_S = 0.5, 0.05
+
+
+def _stamp(msg) -> int:
+    return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+
+
+def base_status(bag):
+    return [(_stamp(m) / NS, {kv.key: kv.value for kv in m.status[0].values})
+            for _, _, m in read_messages(bag, {topics.BASE_STATUS})]
+
+
+def arrivals(bag, topic):
+    return [t / NS for _, t, _ in read_messages(bag, {topic})]
+
+
+def zombie_segments() -> int:
+    out = subprocess.run([str(REPO / ".venv" / "bin" / "fastdds"), "shm", "clean"], capture_output=True, text=True).stdout
+    return int(out.split("zombie segments cleaned")[0].split()[-1])
+
+
+@pytest.fixture
+def running(tmp_path):
+    """A stack with the default mission under way (a console waiting for it)."""
+    zombie_segments()                                     # start from a clean slate
+    stack = Stack(tmp_path)
+    stack.env["EXCAVATOR_RESTART_DELAY_S"] = "1"
+    try:
+        stack.start()
+        console = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "mission",
+                                    str(REPO / "config" / "missions" / "default.yaml"), "--wait", "--timeout", "120"],
+                                   env=stack.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                   start_new_session=True)
+        stack.wait_for_log("position_controller", "mission 1: running", 60.0)
+        time.sleep(4.0)
+        yield stack, console
+    finally:
+        if console.poll() is None:
+            console.kill()
+        console.communicate()
+        stack.kill_everything()
+
+
+def finish(stack: Stack) -> None:
+    """Stop in order and check nothing is left behind."""
+    stack.stop()
+    alive = [pid for pid in stack.started_pids() if _alive(pid)]
+    assert not alive, f"processes left behind: {alive}"
+    assert zombie_segments() == 0, "stale Fast DDS shared memory after the run"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def kill(stack: Stack, node: str) -> float:
+    os.kill(stack.node_pid(node), signal.SIGKILL)
+    return time.time()
+
+
+def stopped_in_time(stack: Stack, killed_at: float) -> float:
+    """From the bag: the machine entered comm_lost within watchdog + one sample of its last command."""
+    last = [t for t in arrivals(stack.bag, topics.machine(topics.CMD_VEL)) if t < killed_at + 0.2][-1]
+    stopped = next(t for t, v in base_status(stack.bag) if t > last and v["state"] == "comm_lost")
+    print(f"machine stopped {stopped - last:.3f} s after the last command")
+    assert stopped - last <= WATCHDOG_S + SAMPLE_S
+    return stopped
+
+
+def release_and_check(stack: Stack, killed_at: float) -> None:
+    """After the restart the base waits for the operator; a release re-enables it."""
+    stack.wait_for_log("velocity_controller", "watchdog: no control packet", 10.0)
+    stack.wait_for_log("velocity_controller", "until the operator releases it", 30.0)
+    time.sleep(1.0)
+    released = time.time()
+    assert stack.console("release").returncode == 0
+    time.sleep(1.5)
+    finish(stack)
+    stopped = stopped_in_time(stack, killed_at)
+    status = base_status(stack.bag)
+    waiting = [t for t, v in status if v["state"] == "awaiting_enable"]
+    assert waiting and stopped < waiting[0] < released
+    assert all(float(v["v_ref_m_s"]) == 0.0 for t, v in status if stopped <= t < released)
+    assert any(v["state"] == "running" for t, v in status if t > released), "the release did not re-enable the base"
+
+
+def test_remote_controller_killed_stops_the_machine_restart_waits_for_release(running):
+    stack, _ = running
+    killed = kill(stack, "position_controller")
+    stack.wait_for_log("remote", "restarted position_controller", 20.0)
+    release_and_check(stack, killed)
+
+
+def test_emulator_killed_stops_the_machine_and_aborts_the_mission(running):
+    stack, _ = running
+    killed = kill(stack, "network_emulator")
+    stack.wait_for_log("network", "restarted network_emulator", 20.0)
+    release_and_check(stack, killed)
+    missions = [m.status[0] for _, _, m in read_messages(stack.bag, {topics.MISSION_STATUS}) if m.status]
+    assert any("communication lost" in s.message for s in missions), "the remote side did not abort the mission"
+
+
+def test_console_killed_does_not_disturb_the_mission(running):
+    stack, console = running
+    os.killpg(console.pid, signal.SIGKILL)
+    stack.wait_for_log("position_controller", "mission 1: done", 90.0)
+    finish(stack)
+    states = {v["state"] for _, v in base_status(stack.bag)}
+    assert "comm_lost" not in states and "running" in states
+    done = [m.status[0] for _, _, m in read_messages(stack.bag, {topics.MISSION_STATUS})
+            if m.status and {kv.key: kv.value for kv in m.status[0].values}["state"] == "done"]
+    assert done
+
+
+def test_recorder_killed_does_not_disturb_control_and_its_bag_is_recoverable(running):
+    stack, _ = running
+    killed = kill(stack, "recorder")
+    stack.wait_for_log("record", "restarted recorder", 20.0)
+    stack.wait_for_log("position_controller", "mission 1: done", 90.0)
+    finish(stack)
+    second = stack.bag.with_name(f"{stack.bag.name}.1")
+    states = [v["state"] for _, v in base_status(second)]
+    assert states and set(states) == {"running"}, f"control was disturbed: {set(states)}"
+    result = recover(stack.bag)
+    last = max(t for _, t, _ in read_messages(stack.bag)) / NS
+    print(f"recovered {result.messages} messages; the last {killed - last:.2f} s before the kill are lost")
+    assert killed - last < 1.2
+
+
+def test_velocity_loop_killed_the_wheels_brake_and_it_comes_back(running):
+    stack, _ = running
+    killed = kill(stack, "velocity_controller")
+    stack.wait_for_log("plant", "wheel watchdog", 10.0)
+    stack.wait_for_log("machine", "restarted velocity_controller", 20.0)
+    stack.wait_for_log("velocity_controller", "ready", 60.0)
+    time.sleep(2.0)
+    finish(stack)
+    commands = [_stamp(m) / NS for _, _, m in read_messages(stack.bag, {topics.WHEEL_TORQUE_CMD})]
+    last = max(t for t in commands if t < killed + 0.2)
+    wheels = [(_stamp(m) / NS, list(m.velocity), list(m.effort)) for _, _, m in read_messages(stack.bag, {topics.WHEEL_STATES})]
+    braking = [(t, w, e) for t, w, e in wheels if last + 0.1 + 0.02 <= t < last + 1.0]
+    assert braking, "no wheel samples after the loop died"
+    first = braking[0]
+    assert all(e * w <= 0.0 for e, w in zip(first[2], first[1])), f"torque does not oppose the rates: {first}"
+    rates_1s = [abs(w) for t, ws, _ in wheels if last + 1.0 <= t < last + 1.2 for w in ws]
+    moving = max(abs(w) for t, ws, _ in wheels if last - 0.5 < t < last for w in ws)
+    print(f"wheel rate {moving:.2f} rad/s before, {max(rates_1s):.3f} rad/s 1 s after the loop died")
+    assert moving > 1.0 and max(rates_1s) < 0.25 * moving
+    restarted = [t for t, v in base_status(stack.bag) if t > last + 1.0]
+    assert restarted, "the restarted velocity loop published no status"
