@@ -151,7 +151,7 @@ arm_controller:
 network_emulator:
   ros__parameters:
     uplink:                      # machine -> remote
-      topics: [odom, joint_states, arm_status]
+      topics: [odom, joint_states, arm_status, base_status]
       channel:
         model: netem
         delay_s: 0.005

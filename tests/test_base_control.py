@@ -170,3 +170,20 @@ def test_an_unexpected_publisher_stops_the_base_and_blocks_release():
     assert sup.state(1.2) is SupervisorState.AWAITING_ENABLE
     sup.on_estop(False)
     assert sup.setpoint(1.25) == (0.3, 0.0)
+
+
+def test_the_remote_side_aborts_a_mission_when_the_machine_stops():
+    from excavator_base_control.backstepping import BacksteppingGains
+    from excavator_base_control.position_controller import MissionSettings, MissionState, PositionController
+    from excavator_base_control.trajectory import MotionLimits
+    for settings, state, aborts in ((MissionSettings(), "awaiting_enable", True), (MissionSettings(), "estop", True),
+                                    (MissionSettings(), "unauthorized", True), (MissionSettings(), "comm_lost", True),
+                                    (MissionSettings(comm_loss_abort_s=0.0), "comm_lost", False),
+                                    (MissionSettings(), "running", False)):
+        controller = PositionController(BacksteppingGains(), MotionLimits(), settings)
+        controller.pose = (0.0, 0.0, 0.0)
+        controller.start_waypoint_mission(0.0, [(2.0, 0.0)])
+        controller.on_machine_state(state)
+        assert (controller.status.state is MissionState.ABORTED) == aborts, state
+        if aborts:
+            assert state in controller.status.message

@@ -126,7 +126,8 @@ def test_emulator_killed_stops_the_machine_and_aborts_the_mission(running):
     stack.wait_for_log("network", "restarted network_emulator", 20.0)
     release_and_check(stack, killed)
     missions = [m.status[0] for _, _, m in read_messages(stack.bag, {topics.MISSION_STATUS}) if m.status]
-    assert any("communication lost" in s.message for s in missions), "the remote side did not abort the mission"
+    assert any("communication lost" in s.message or "the machine stopped" in s.message for s in missions), \
+        "the remote side did not abort the mission"
 
 
 def test_console_killed_does_not_disturb_the_mission(running):
@@ -177,3 +178,43 @@ def test_velocity_loop_killed_the_wheels_brake_and_it_comes_back(running):
     assert moving > 1.0 and max(rates_1s) < 0.25 * moving
     restarted = [t for t, v in base_status(stack.bag) if t > last + 1.0]
     assert restarted, "the restarted velocity loop published no status"
+
+
+def test_an_unexpected_command_publisher_stops_the_machine_until_released(running, monkeypatch):
+    import rclpy
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.node import Node
+
+    from excavator_common import messages as m
+    from excavator_common.qos import COMMAND_STREAM
+    stack, _ = running
+    monkeypatch.setenv("ROS_DOMAIN_ID", stack.env["ROS_DOMAIN_ID"])
+    rclpy.init()
+    rogue = Node("rogue_teleop")
+    pub = rogue.create_publisher(TwistStamped, topics.machine(topics.CMD_VEL), COMMAND_STREAM)
+    appeared = time.time()
+    end = time.monotonic() + 4.0
+    while time.monotonic() < end:                         # tries to drive the machine at full speed
+        pub.publish(m.twist_stamped(time.time_ns(), 1.5, 0.0))
+        rclpy.spin_once(rogue, timeout_sec=0.05)
+    rogue.destroy_node()
+    rclpy.shutdown()
+    left = time.time()
+    stack.wait_for_log("velocity_controller", "the unexpected publishers are gone", 10.0)
+    time.sleep(1.0)
+    released = time.time()
+    assert stack.console("release").returncode == 0
+    time.sleep(1.5)
+    finish(stack)
+    log = (stack.logs / "velocity_controller.log").read_text()
+    assert "rogue_teleop on /machine/cmd_vel" in log
+    status = base_status(stack.bag)
+    refused = [t for t, v in status if v["state"] == "unauthorized"]
+    print(f"unauthorized {refused[0] - appeared:.2f} s after the rogue publisher appeared")
+    assert refused and refused[0] - appeared < 3.0
+    assert all(float(v["v_ref_m_s"]) == 0.0 for t, v in status if refused[0] <= t < released)
+    assert max(abs(float(v["v_m_s"])) for t, v in status if refused[0] + 1.0 <= t < released) < 0.01
+    assert any(v["state"] == "awaiting_enable" for t, v in status if left - 1.0 < t < released)
+    assert any(v["state"] == "running" for t, v in status if t > released)
+    missions = [m.status[0].message for _, _, m in read_messages(stack.bag, {topics.MISSION_STATUS}) if m.status]
+    assert any("the machine stopped (unauthorized)" in text for text in missions)

@@ -66,7 +66,7 @@ ros_params_args() {
 
 # Processes started by this script, stopped in reverse order on exit, Ctrl-C or error. Each runs
 # in a session of its own (setsid), so a Ctrl-C reaches only this script, which then stops them
-# in order with SIGTERM; whatever ignores that for 5 s is killed with its whole process group.
+# with SIGTERM; whatever ignores that for 5 s is killed with its whole process group.
 PIDS=()
 NAMES=()
 COMMANDS=()
@@ -86,18 +86,27 @@ restart() {
     echo "[$(basename "$0")] restarted ${NAMES[$i]} (pid $!, restart ${RESTARTS[$i]} of $MAX_RESTARTS), log: $LOG_DIR/${NAMES[$i]}.log" >&2
 }
 stop_all() {
-    local i pid deadline
-    for ((i=${#PIDS[@]}-1; i>=0; i--)); do
-        pid="${PIDS[$i]}"
-        kill -0 "$pid" 2>/dev/null || continue
-        kill -TERM "$pid" 2>/dev/null
-        deadline=$((SECONDS + 5))
-        while kill -0 "$pid" 2>/dev/null && [ $SECONDS -lt $deadline ]; do sleep 0.1; done
-        if kill -0 "$pid" 2>/dev/null; then
-            echo "[$(basename "$0")] ${NAMES[$i]} (pid $pid) ignored SIGTERM for 5 s; killing its process group" >&2
-            kill -KILL -- "-$pid" 2>/dev/null
+    # Every process but the first at once, then the first (the recorder in the demo, the plant on
+    # the machine side), so that it still sees the others' last messages.
+    local phase i pid ticks targets
+    for phase in rest first; do
+        targets=()
+        if [ "$phase" = rest ]; then
+            for ((i=${#PIDS[@]}-1; i>=1; i--)); do targets+=("$i"); done
+        elif [ ${#PIDS[@]} -gt 0 ]; then
+            targets=(0)
         fi
-        wait "$pid" 2>/dev/null
+        for i in "${targets[@]+"${targets[@]}"}"; do kill -TERM "${PIDS[$i]}" 2>/dev/null; done
+        for i in "${targets[@]+"${targets[@]}"}"; do
+            pid="${PIDS[$i]}"
+            ticks=0
+            while kill -0 "$pid" 2>/dev/null && [ $ticks -lt 50 ]; do sleep 0.1; ticks=$((ticks + 1)); done
+            if kill -0 "$pid" 2>/dev/null; then
+                echo "[$(basename "$0")] ${NAMES[$i]} (pid $pid) ignored SIGTERM for 5 s; killing its process group" >&2
+                kill -KILL -- "-$pid" 2>/dev/null
+            fi
+            wait "$pid" 2>/dev/null
+        done
     done
     PIDS=(); NAMES=(); COMMANDS=(); RESTARTS=()
     clean_shm

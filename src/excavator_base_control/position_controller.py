@@ -68,6 +68,9 @@ class MissionSettings:
             raise ValueError(f"reference_time must be 'stamp' or 'arrival', got {self.reference_time!r}")
 
 
+MACHINE_STOP_STATES = frozenset({"estop", "unauthorized", "awaiting_enable"})
+
+
 class MissionError(RuntimeError):
     """Raised when a mission cannot start (for example, no state received yet)."""
 
@@ -112,6 +115,15 @@ class PositionController:
         self.trajectory = None
         self._status = MissionStatus(self._status.mission_id + 1, MissionState.REFUSED, 0.0,
                                      self._status.position_error_m, reason)
+
+    def on_machine_state(self, state: str) -> None:
+        """The machine's supervision state (``/remote/base_status``): a running mission is aborted
+        when the machine has stopped and waits for the operator, since it would resume far behind
+        its reference. A communication-loss stop aborts only when ``comm_loss_abort_s`` > 0 (with
+        automatic resume the mission rides through outages)."""
+        if self._status.state is MissionState.RUNNING and (
+                state in MACHINE_STOP_STATES or (state == "comm_lost" and self.settings.comm_loss_abort_s > 0.0)):
+            self.abort(f"the machine stopped ({state}); send the mission again after releasing it")
 
     def abort(self, reason: str) -> None:
         """Stop tracking; the next commands are zero."""

@@ -37,6 +37,8 @@ class PositionControllerNode(Node):
         self.create_subscription(Odometry, topics.remote(topics.ODOM), self._on_state, SENSOR_STREAM)
         self.create_subscription(Path, topics.MISSION, self._on_mission, LATCHED_STATE)
         self.create_subscription(Bool, topics.remote(topics.ESTOP), self._on_estop, COMMAND_STREAM)
+        self.create_subscription(DiagnosticArray, topics.remote(topics.BASE_STATUS_NAME), self._on_machine_status,
+                                 COMMAND_STREAM)
         self._reject_state = BurstLogger(self, "state packet")
         self._mission_stamp_ns = 0
         self._started_ns = now_ns(self)
@@ -101,6 +103,13 @@ class PositionControllerNode(Node):
         path = trajectory.path()
         self._path_pub.publish(m.path(t_ns, path[::10] + path[-1:]))
         self._publish_status(t_ns)
+
+    def _on_machine_status(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name == "base":
+                self.controller.on_machine_state(m.diagnostic_values(status).get("state", ""))
+                if self.controller.status != self._last_status:
+                    self._publish_status(now_ns(self))
 
     def _on_estop(self, msg: Bool) -> None:
         if msg.data:

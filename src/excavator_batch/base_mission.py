@@ -184,8 +184,11 @@ class BaseMissionRun:
         self.plant.apply_torque(*tau)
         if t_ns >= self._next_status_ns:
             self._next_status_ns += _ns(self.config.velocity_loop.status_period_s)
-            self._emit(topics.BASE_STATUS, DIAGNOSTICS, cdr.diagnostics(t_ns, [base_status_entry(
-                self.supervisor.state(t_ns / NS), (v_ref, w_ref), (v, w))]), t_ns)
+            state = self.supervisor.state(t_ns / NS)
+            data = cdr.diagnostics(t_ns, [base_status_entry(state, (v_ref, w_ref), (v, w))])
+            self._emit(topics.BASE_STATUS, DIAGNOSTICS, data, t_ns)
+            if topics.BASE_STATUS_NAME in self.channels:
+                self._send(topics.BASE_STATUS_NAME, t_ns, data, state.value, self._machine_state_arrives)
         clock.take()
         self.queue.at(clock.next_ns, self._wheel_sample, clock)
 
@@ -205,6 +208,11 @@ class BaseMissionRun:
         self.supervisor.on_command(t_ns / NS, *setpoint)
 
     # -- remote side ---------------------------------------------------------------------------
+    def _machine_state_arrives(self, t_ns: int, data: bytes, state: str) -> None:
+        self._emit(topics.remote(topics.BASE_STATUS_NAME), DIAGNOSTICS, data, t_ns)
+        self.controller.on_machine_state(state)
+        self._emit_status(t_ns)
+
     def _state_arrives(self, t_ns: int, data: bytes, sample: tuple[int, tuple[float, float, float]]) -> None:
         self._emit(topics.remote(topics.ODOM), ODOMETRY, data, t_ns)
         sample_ns, pose = sample

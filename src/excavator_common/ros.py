@@ -13,10 +13,13 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.duration import Duration
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 T = TypeVar("T")
+RCLError = _rclpy.RCLError
 NS = 1_000_000_000
 
 
@@ -141,8 +144,12 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    rclpy.init(args=args if args is not None else sys.argv,
-               signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args if args is not None else sys.argv,
+                   signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as exc:    # e.g. a parameter file that is not valid YAML: the message names it
+        print(f"error: cannot start: {exc}", file=sys.stderr)
+        return 2
     node: Node | None = None
     executor = SingleThreadedExecutor()
     try:
@@ -150,7 +157,7 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
-    except StartupError as exc:
+    except (StartupError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -164,9 +171,13 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int
                 close()
             if rclpy.ok():
                 # Reliable samples published just before shutdown (a last sample, final
-                # statistics) must reach every matched reader before the writers go away.
+                # statistics) must reach every matched reader before the writers go away:
+                # 0.5 s in all, not per publisher, so that a stopping side stays well within 5 s.
+                deadline = time.monotonic() + 0.5
                 for publisher in node.publishers:
-                    publisher.wait_for_all_acked(Duration(seconds=0.5))
+                    remaining = deadline - time.monotonic()
+                    if remaining > 0.0:
+                        publisher.wait_for_all_acked(Duration(seconds=remaining))
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

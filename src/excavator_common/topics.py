@@ -19,13 +19,14 @@ ARM_TORQUE_CMD = "arm_torque_cmd"  # sensor_msgs/JointState (effort), the arm co
 ARM_GOAL = "arm_goal"              # trajectory_msgs/JointTrajectory, operator goal (latched)
 ARM_STATUS = "arm_status"          # diagnostic_msgs/DiagnosticArray, arm controller status (latched)
 ARM_REFERENCE = "arm_reference"    # sensor_msgs/JointState, the reference of each command
-UPLINK = (ODOM, JOINT_STATES, ARM_STATUS)
+BASE_STATUS_NAME = "base_status"   # diagnostic_msgs/DiagnosticArray, the machine's supervision state
+UPLINK = (ODOM, JOINT_STATES, ARM_STATUS, BASE_STATUS_NAME)
 DOWNLINK = (CMD_VEL, ESTOP, ARM_TORQUE_CMD, ARM_GOAL)
 
 # Machine-local topics.
 WHEEL_STATES = f"{MACHINE_NS}/wheel_states"          # sensor_msgs/JointState, 100 Hz
 WHEEL_TORQUE_CMD = f"{MACHINE_NS}/wheel_torque_cmd"  # sensor_msgs/JointState (effort)
-BASE_STATUS = f"{MACHINE_NS}/base_status"            # diagnostic_msgs/DiagnosticArray
+BASE_STATUS = f"{MACHINE_NS}/{BASE_STATUS_NAME}"      # diagnostic_msgs/DiagnosticArray (also sent up the link)
 
 # Remote-local topics.
 MISSION = f"{REMOTE_NS}/mission"                     # nav_msgs/Path, operator waypoints (latched)
@@ -43,12 +44,12 @@ ARM_JOINTS = ("boom_joint", "stick_joint", "bucket_joint")
 _LINK_TYPES = {ODOM: "nav_msgs/msg/Odometry", CMD_VEL: "geometry_msgs/msg/TwistStamped",
                ESTOP: "std_msgs/msg/Bool", JOINT_STATES: "sensor_msgs/msg/JointState",
                ARM_TORQUE_CMD: "sensor_msgs/msg/JointState", ARM_GOAL: "trajectory_msgs/msg/JointTrajectory",
-               ARM_STATUS: "diagnostic_msgs/msg/DiagnosticArray", ARM_REFERENCE: "sensor_msgs/msg/JointState"}
+               ARM_STATUS: "diagnostic_msgs/msg/DiagnosticArray", ARM_REFERENCE: "sensor_msgs/msg/JointState",
+               BASE_STATUS_NAME: "diagnostic_msgs/msg/DiagnosticArray"}
 KNOWN_TYPES: dict[str, str] = {
     **{f"{ns}/{name}": t for name, t in _LINK_TYPES.items() for ns in (MACHINE_NS, REMOTE_NS)},
     WHEEL_STATES: "sensor_msgs/msg/JointState",
     WHEEL_TORQUE_CMD: "sensor_msgs/msg/JointState",
-    BASE_STATUS: "diagnostic_msgs/msg/DiagnosticArray",
     MISSION: "nav_msgs/msg/Path",
     MISSION_STATUS: "diagnostic_msgs/msg/DiagnosticArray",
     BASE_REFERENCE: "nav_msgs/msg/Odometry",
