@@ -114,35 +114,43 @@ def _fresh(msg, node):
 
 
 @pytest.fixture(scope="module")
-def plant(ros_context):
-    from excavator_plant.node import PlantNode
-    node = PlantNode()
-    yield node
-    node.destroy_node()
-
-
-@pytest.fixture(scope="module")
-def velocity(ros_context):
-    from excavator_base_control.velocity_node import VelocityControllerNode
-    node = VelocityControllerNode()
-    yield node
-    node.destroy_node()
-
-
-@pytest.fixture(scope="module")
-def position(ros_context):
-    from excavator_base_control.position_node import PositionControllerNode
-    node = PositionControllerNode()
-    yield node
-    node.destroy_node()
-
-
-@pytest.fixture(scope="module")
-def arm(ros_context):
+def nodes(ros_context):
+    """``nodes("plant")``: the node under test, built once per module in this process."""
     from excavator_arm_control.node import ArmControllerNode
-    node = ArmControllerNode()
-    yield node
-    node.destroy_node()
+    from excavator_base_control.position_node import PositionControllerNode
+    from excavator_base_control.velocity_node import VelocityControllerNode
+    from excavator_plant.node import PlantNode
+    classes = {"plant": PlantNode, "velocity": VelocityControllerNode, "position": PositionControllerNode,
+               "arm": ArmControllerNode}
+    made: dict[str, object] = {}
+
+    def get(name: str) -> object:
+        if name not in made:
+            made[name] = classes[name]()
+        return made[name]
+    yield get
+    for node in made.values():
+        node.destroy_node()
+
+
+@pytest.fixture(scope="module")
+def plant(nodes):
+    return nodes("plant")
+
+
+@pytest.fixture(scope="module")
+def velocity(nodes):
+    return nodes("velocity")
+
+
+@pytest.fixture(scope="module")
+def position(nodes):
+    return nodes("position")
+
+
+@pytest.fixture(scope="module")
+def arm(nodes):
+    return nodes("arm")
 
 
 @FUZZ

@@ -72,67 +72,31 @@ def figures(runs: Sequence[Run], out: Path) -> dict[str, Path]:
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=8)
         save(fig, "trajectory")
-    if any(r.wheel_torques for r in runs):
-        fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    def panels(name: str, rows_of: Any, ylabels: Sequence[str], scale: float = 1.0) -> None:
+        """Stacked time plots, one panel per value column; ``rows_of(run)`` gives rows (t_ns, v1, ...)."""
+        data = {run.path: np.asarray(rows_of(run), dtype=float) for run in runs}
+        if not any(len(a) for a in data.values()):
+            return
+        fig, axes = plt.subplots(len(ylabels), 1, figsize=(8, 1.2 + 1.8 * len(ylabels)), sharex=True, squeeze=False)
         for run in runs:
-            w = np.asarray(run.wheel_torques)
-            t = _seconds(run, w[:, 0].astype(np.int64))
-            axes[0].plot(t, w[:, 1], lw=0.8, label=_label(run, runs) or None)
-            axes[1].plot(t, w[:, 2], lw=0.8, label=_label(run, runs) or None)
-        axes[0].set_ylabel("right wheel [N m]")
-        axes[1].set_ylabel("left wheel [N m]")
-        axes[1].set_xlabel("time [s]")
-        for ax in axes:
+            a = data[run.path]
+            if len(a):
+                for i, ax in enumerate(axes[:, 0]):
+                    ax.plot(_seconds(run, a[:, 0].astype(np.int64)), a[:, i + 1] * scale, lw=0.8,
+                            label=_label(run, runs) or None)
+        for ax, ylabel in zip(axes[:, 0], ylabels):
+            ax.set_ylabel(ylabel)
             ax.grid(True, alpha=0.3)
+        axes[-1, 0].set_xlabel("time [s]")
         if len(runs) > 1:
-            axes[0].legend(fontsize=8)
-        save(fig, "wheel_torques")
-    if any(r.references for r in runs):
-        fig, ax = plt.subplots(figsize=(8, 3.5))
-        for run in runs:
-            errors = run.tracking_errors()
-            if errors:
-                ax.plot(_seconds(run, [s for s, _ in errors]), [1e3 * e for _, e in errors], lw=0.8,
-                        label=_label(run, runs) or None)
-        ax.set_ylabel("position error [mm]")
-        ax.set_xlabel("time [s]")
-        ax.grid(True, alpha=0.3)
-        if len(runs) > 1:
-            ax.legend(fontsize=8)
-        save(fig, "tracking_error")
-    arm_errors = {run.path: run.arm_errors() for run in runs}
-    if any(arm_errors.values()):
-        fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-        for run in runs:
-            e = np.asarray(arm_errors[run.path])
-            if len(e):
-                t = _seconds(run, e[:, 0].astype(np.int64))
-                axes[0].plot(t, 1e3 * e[:, 1], lw=0.8, label=_label(run, runs) or None)
-                axes[1].plot(t, 1e3 * e[:, 2], lw=0.8, label=_label(run, runs) or None)
-        axes[0].set_ylabel("O3 error [mm]")
-        axes[1].set_ylabel("O4 error [mm]")
-        axes[1].set_xlabel("time [s]")
-        for ax in axes:
-            ax.grid(True, alpha=0.3)
-        if len(runs) > 1:
-            axes[0].legend(fontsize=8)
-        save(fig, "arm_errors")
-    if any(r.arm_torques for r in runs):
-        fig, axes = plt.subplots(3, 1, figsize=(8, 6.5), sharex=True)
-        for run in runs:
-            rows = [(t, *tau) for t, tau in run.arm_torques if len(tau) == 3]
-            if rows:
-                a = np.asarray(rows)
-                t = _seconds(run, a[:, 0].astype(np.int64))
-                for i, ax in enumerate(axes):
-                    ax.plot(t, a[:, i + 1] / 1e3, lw=0.7, label=_label(run, runs) or None)
-        for ax, joint in zip(axes, ("boom", "stick", "bucket")):
-            ax.set_ylabel(f"{joint} [kN m]")
-            ax.grid(True, alpha=0.3)
-        axes[-1].set_xlabel("time [s]")
-        if len(runs) > 1:
-            axes[0].legend(fontsize=8)
-        save(fig, "arm_torques")
+            axes[0, 0].legend(fontsize=8)
+        save(fig, name)
+
+    panels("wheel_torques", lambda run: run.wheel_torques, ("right wheel [N m]", "left wheel [N m]"))
+    panels("tracking_error", lambda run: run.tracking_errors(), ("position error [mm]",), 1e3)
+    panels("arm_errors", lambda run: run.arm_errors(), ("O3 error [mm]", "O4 error [mm]"), 1e3)
+    panels("arm_torques", lambda run: [(t, *tau) for t, tau in run.arm_torques if len(tau) == 3],
+           ("boom [kN m]", "stick [kN m]", "bucket [kN m]"), 1e-3)
     carried = [(name, direction) for name, direction in STAMPED_LINKS
                if any(r.sides[name]["machine" if direction == "uplink" else "remote"] for r in runs)]
     if carried:
