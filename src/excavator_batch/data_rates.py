@@ -57,11 +57,11 @@ class RateRun:
 
 
 def manet_config(config: StackConfig, rate_mbps: float, seed: int, fading: str) -> StackConfig:
-    """The stack's configuration with both directions over one paper-scenario network; like the
-    paper's runs, the mission rides through outages (automatic resume, no abort)."""
+    """The stack's configuration with both directions over one paper-scenario network carrying,
+    as in the paper, only the state and control flows; like the paper's runs, the mission rides
+    through outages (automatic resume, no abort)."""
     spec = {"model": "manet", "data_rate_mbps": rate_mbps, "seed": seed, "fading": fading}
-    return replace(config, uplink=LinkConfig(config.uplink.topics, spec),
-                   downlink=LinkConfig(config.downlink.topics, spec),
+    return replace(config, uplink=LinkConfig((topics.ODOM,), spec), downlink=LinkConfig((topics.CMD_VEL,), spec),
                    velocity_loop=replace(config.velocity_loop, resume_policy="automatic"),
                    mission=replace(config.mission, comm_loss_abort_s=0.0))
 
