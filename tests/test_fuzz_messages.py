@@ -120,8 +120,9 @@ def nodes(ros_context):
     from excavator_base_control.position_node import PositionControllerNode
     from excavator_base_control.velocity_node import VelocityControllerNode
     from excavator_plant.node import PlantNode
+    from operator_console.console import Operator
     classes = {"plant": PlantNode, "velocity": VelocityControllerNode, "position": PositionControllerNode,
-               "arm": ArmControllerNode}
+               "arm": ArmControllerNode, "console": Operator}
     made: dict[str, object] = {}
 
     def get(name: str) -> object:
@@ -130,7 +131,7 @@ def nodes(ros_context):
         return made[name]
     yield get
     for node in made.values():
-        node.destroy_node()
+        getattr(node, "node", node).destroy_node()      # the console wraps its node
 
 
 @pytest.fixture(scope="module")
@@ -237,3 +238,33 @@ def test_a_burst_of_bad_messages_gives_one_log_line():
     for i in range(500):
         log(f"bad value {i}")
     assert len(lines) == 1 and "bad value 0" in lines[0]
+
+
+@st.composite
+def diagnostic_arrays(draw):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    msg = DiagnosticArray()
+    msg.header.stamp = draw(stamps())
+    for _ in range(draw(st.integers(0, 3))):
+        status = DiagnosticStatus(name=draw(st.sampled_from(["base", "mission", "arm", "", "x"])),
+                                  message=draw(st.text(max_size=20)))
+        keys = st.sampled_from(["state", "progress", "position_error_m", "mission_id", "mission_stamp_ns",
+                                "goal_stamp_ns", "v_ref_m_s", "", "junk"])
+        values = st.one_of(st.sampled_from(["running", "comm_lost", "estop", "awaiting_enable", "unauthorized",
+                                            "done", "nan", "inf", "-1", ""]), st.text(max_size=12))
+        status.values = [KeyValue(key=draw(keys), value=draw(values)) for _ in range(draw(st.integers(0, 5)))]
+        msg.status.append(status)
+    return msg
+
+
+@FUZZ
+@given(st.lists(diagnostic_arrays(), min_size=1, max_size=6))
+def test_status_subscribers_of_the_remote_side_and_the_console(position, nodes, msgs):
+    from operator_console.console import progress_line
+    operator = nodes("console")
+    for msg in msgs:
+        position._on_machine_status(msg)
+        operator._on_status(msg)
+        operator._on_arm_status(msg)
+        assert isinstance(progress_line(operator.status), str)
+    assert position.controller.status.state.value in ("idle", "running", "done", "aborted", "refused")

@@ -63,6 +63,15 @@ def parse_settings(words: list[str]) -> dict[str, object]:
     return settings
 
 
+def progress_line(status: dict[str, str]) -> str:
+    """One progress line from a mission status; whatever a malformed status holds is shown as is."""
+    try:
+        return (f"  mission {status['mission_id']}: {status['state']}, {float(status['progress']) * 100:5.1f} %, "
+                f"error {float(status['position_error_m']) * 1000:6.1f} mm")
+    except (KeyError, ValueError):
+        return f"  mission status (malformed): {status}"
+
+
 class Operator:
     """A small blocking facade over the operator's topics."""
 
@@ -154,9 +163,7 @@ class Operator:
             mine = self.status.get("mission_stamp_ns") == str(stamp)
             if mine and time.monotonic() - last_print > 2.0:
                 last_print = time.monotonic()
-                print(f"  mission {self.status['mission_id']}: {self.status['state']}, "
-                      f"{float(self.status['progress']) * 100:5.1f} %, "
-                      f"error {float(self.status['position_error_m']) * 1000:6.1f} mm", flush=True)
+                print(progress_line(self.status), flush=True)
             return mine and self.status.get("state") in ("done", "aborted", "refused")
 
         if not self._spin_until(finished, timeout_s):
