@@ -8,7 +8,6 @@ import subprocess
 import time
 
 import pytest
-import rclpy
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from sensor_msgs.msg import JointState

@@ -68,6 +68,7 @@ DATA_RATES_MBPS = (1.0, 2.0, 5.5, 11.0)
 _FADING = ("none", "rayleigh", "nakagami")
 _SCENARIOS = ("mobile", "fixed")
 MACHINE, CONTROLLER = 0, 1
+ROUTE_CACHE_SIZE = 16           # routes kept per (source, destination)
 
 
 @dataclass(frozen=True)
@@ -115,11 +116,9 @@ class ManetParams:
         if self.data_rate_mbps not in DATA_RATES_MBPS:
             raise ChannelConfigError(f"manet data_rate_mbps must be one of {list(DATA_RATES_MBPS)} (802.11b), "
                                      f"got {self.data_rate_mbps!r}")
-        for name in ("ack_rate_mbps",):
-            value = getattr(self, name)
-            if value != 0.0 and value not in DATA_RATES_MBPS:
-                raise ChannelConfigError(f"manet {name} must be 0 (= data rate) or one of {list(DATA_RATES_MBPS)}, "
-                                         f"got {value!r}")
+        if self.ack_rate_mbps != 0.0 and self.ack_rate_mbps not in DATA_RATES_MBPS:
+            raise ChannelConfigError(f"manet ack_rate_mbps must be 0 (= data rate) or one of {list(DATA_RATES_MBPS)}, "
+                                     f"got {self.ack_rate_mbps!r}")
         if self.broadcast_rate_mbps not in DATA_RATES_MBPS:
             raise ChannelConfigError(f"manet broadcast_rate_mbps must be one of {list(DATA_RATES_MBPS)}, "
                                      f"got {self.broadcast_rate_mbps!r}")
@@ -256,8 +255,6 @@ class ManetNetwork:
         self._data_bps = p.data_rate_mbps * 1e6
         self._ack_s = PLCP_S + ACK_BYTES * 8 / ((p.ack_rate_mbps or p.data_rate_mbps) * 1e6)
         self._ack_timeout_s = SIFS_S + SLOT_S + self._ack_s
-        self._mean_rx_cache: dict[tuple[int, int, float], float] = {}
-        self._fading_threshold = 10.0 ** (p.sensitivity_dbm / 10.0)
 
     # -- radio --------------------------------------------------------------------------------
     def distance(self, a: int, b: int, t: float) -> float:
@@ -353,7 +350,9 @@ class ManetNetwork:
         while attempt_at - t <= p.send_buffer_timeout_s:
             routes: list[_Route] = []
             for path, at_dst in self._flood(src, dst, attempt_at, propagate):
-                self._routes.setdefault((dst, src), []).append(_Route(path[::-1], at_dst))
+                learned = self._routes.setdefault((dst, src), [])
+                learned.append(_Route(path[::-1], at_dst))
+                del learned[:-ROUTE_CACHE_SIZE]      # the newest routes only (DSR's cache is bounded too)
                 replied = self._reply(path, at_dst)
                 if replied is not None:
                     routes.append(_Route(path, replied))
