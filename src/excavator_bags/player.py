@@ -195,10 +195,14 @@ class Player:
                 return self.sent
 
     def wait_for_all_acked(self, timeout_s: float = 2.0) -> None:
-        """Give reliable subscribers the last messages before the publishers go away."""
+        """Give reliable subscribers the last messages before the publishers go away
+        (``timeout_s`` in all)."""
         from rclpy.duration import Duration
+        deadline = time.monotonic() + timeout_s
         for publisher in self.publishers.values():
-            publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+            remaining = deadline - time.monotonic()
+            if remaining > 0.0:
+                publisher.wait_for_all_acked(Duration(seconds=remaining))
 
     def _publish_clock(self, t_ns: int) -> None:
         from builtin_interfaces.msg import Time

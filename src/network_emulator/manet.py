@@ -20,14 +20,17 @@ model of that network:
   control flows (and relays forwarding them) defer to each other; the reply to a state packet
   waits for the ACK the controller's radio is still sending.
 * **DSR.** Source routes from route discovery: a route request flooded at the broadcast rate
-  (each node rebroadcasts once after a random jitter), answered by the destination with a route
-  reply unicast back along the reversed path; a non-propagating request to the neighbours first.
-  The source caches the route, the destination caches its reverse. A packet without a route waits
-  in the send buffer while discovery retries (request period doubling up to a maximum). Route
-  maintenance: when the MAC gives up on a hop, the hop is retried after the maintenance timeout
-  up to the maintenance retry count; then the link is declared broken, a route error removes the
-  route from the source's cache, and the packet is rerouted if the break is at the source or
-  dropped if it is at a relay (salvaging from relay caches is not modelled).
+  (each node rebroadcasts once after a random jitter), answered by the destination for every
+  copy that reaches it with a route reply unicast back along the reversed path; a
+  non-propagating request to the neighbours first. The source caches the replied routes, the
+  destination their reverses. A packet without a route waits in the send buffer while discovery
+  retries (request period doubling up to a maximum). Route maintenance: when the MAC gives up on
+  a hop (no ACK after the retry limit), the hop is retried after the maintenance timeout up to
+  the maintenance retry count; then the link is declared broken, a route error removes every
+  cached route over it from the source's cache, and a packet that never got across is dropped
+  (as the reference simulator's losses in bursts of about five packets per break show; relays
+  do not salvage). A frame that waits longer than ``mac_queue_max_delay_s`` for the medium is
+  dropped from the MAC queue.
 * **Mobility.** Random way-point (uniform destination in the area, uniform speed, pause), seeded
   per node so positions do not depend on the traffic; the ``fixed`` scenario keeps the machine
   (node 0) and the controller (node 1) standing ``fixed_distance_m`` apart while relays move.
@@ -38,7 +41,9 @@ Where the model departs from the packet-level reference: route request floods do
 medium or collide with each other; there are no collisions between data frames (a transmission
 defers to every exchange already scheduled); relays never salvage; a route is always repaired
 once the network is connected again (the reference has runs where DSR never recovers); the
-machine's position is its own random way-point, not the simulated base's.
+machine's position is its own random way-point, not the simulated base's. Against the reference
+(tests/test_manet.py) the per-hop floors, the one-hop figures and the no-fading medians, p95 and
+loss agree; with fading the model loses far less (0.2-0.8 % against 10-29 % round trip).
 """
 
 from __future__ import annotations
