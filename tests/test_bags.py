@@ -174,6 +174,8 @@ def test_missing_or_corrupt_metadata_falls_back_to_the_files(tmp_path, capsys):
     assert bag_cli(["info", str(bag)]) == 0
     assert "metadata.yaml is missing" in capsys.readouterr().err
     recover(bag)
+    untouched = recover(bag)                               # a complete bag is left alone
+    assert untouched.kept_originals is None and "nothing was changed" in untouched.problems[0]
     assert BagReader(bag).problems == [] and BagReader(bag).info().message_count == 330
 
 

@@ -509,6 +509,12 @@ def recover(path: Path | str) -> RecoverReport:
     reader = BagReader(path)
     if path.is_file():
         raise BagError(f"{path} is a file; recover works on bag folders")
+    reader.check_files()
+    if reader.metadata is not None and not reader.problems:
+        info = reader.info()
+        return RecoverReport(info.message_count, {t.name: t.count for t in info.topics}, None,
+                             ["the bag is complete: nothing was changed"])
+    reader.problems.clear()
     found = reader.schemas()
     messages = list(reader.messages())
     if not messages:

@@ -74,8 +74,9 @@ def main(argv: list[str] | None = None) -> int:
             result = recover(options.bag)
             for problem in result.problems:
                 print(f"note: {problem}")
-            print(f"recovered {result.messages} messages on {len(result.topics)} topics into {options.bag}; "
-                  f"the original files are kept in {result.kept_originals}")
+            if result.kept_originals is not None:
+                print(f"recovered {result.messages} messages on {len(result.topics)} topics into {options.bag}; "
+                      f"the original files are kept in {result.kept_originals}")
         elif options.command in ("report", "compare"):
             from excavator_bags.report import write_report
             bags = [options.bag] if options.command == "report" else options.bags
