@@ -80,6 +80,16 @@ def test_mission_through_the_launch_scripts(stack):
         assert link["lost"] == int(reported["dropped"])
         assert link["delivered"] == int(reported["delivered"])
 
+    # The report from this bag alone: every figure (the arm holds its pose under its controller
+    # at the machine meanwhile), and its network section shows the same counts.
+    from excavator_bags.report import FIGURES, write_report
+    metrics = write_report([stack.bag], stack.tmp / "report")
+    assert set(metrics["figures"]) == set(FIGURES)
+    report = (stack.tmp / "report" / "report.md").read_text()
+    for name in ("odom", "cmd_vel"):
+        reported = summary["emulator"][name]
+        assert f"`{name}`: bag {reported['sent']} sent, {reported['dropped']} lost" in report
+
 
 def _mission_in_background(stack: Stack) -> subprocess.Popen[str]:
     """The default mission from a console that waits for it, while the test acts on the stack."""
