@@ -96,7 +96,7 @@ def test_arm_controller_keeps_its_last_command_on_malformed_joint_states(ros, tm
     log = open(tmp_path / "arm.log", "wb")
     ctrl = subprocess.Popen([str(BIN / "excavator-arm-controller"), "--ros-args", "--params-file",
                              str(REPO / "config" / "excavator.yaml")], env=env, stdout=log, stderr=subprocess.STDOUT)
-    good = m.joint_state(1, topics.ARM_JOINTS, (0.5, -1.2, -0.8), (0.0, 0.0, 0.0))
+    good = m.joint_state(time.time_ns(), topics.ARM_JOINTS, (0.5, -1.2, -0.8), (0.0, 0.0, 0.0))
     try:
         _spin(node, 30.0, until=lambda: pub.get_subscription_count() > 0 and node.count_publishers(
             topics.remote(topics.ARM_TORQUE_CMD)) > 0)
@@ -104,10 +104,10 @@ def test_arm_controller_keeps_its_last_command_on_malformed_joint_states(ros, tm
         pub.publish(good)
         _spin(node, 5.0, until=lambda: len(commands) == 1)
         assert len(commands) == 1
-        bad = [m.joint_state(2, topics.ARM_JOINTS, (math.nan, -1.2, -0.8), (0.0, 0.0, 0.0)),
-               m.joint_state(3, topics.ARM_JOINTS, (0.5, -1.2), (0.0, 0.0)),
-               m.joint_state(4, ["boom_joint", "stick_joint", "wrist"], (0.5, -1.2, -0.8), (0.0, 0.0, 0.0)),
-               m.joint_state(5, [], (), ())]
+        bad = [m.joint_state(time.time_ns(), topics.ARM_JOINTS, (math.nan, -1.2, -0.8), (0.0, 0.0, 0.0)),
+               m.joint_state(time.time_ns(), topics.ARM_JOINTS, (0.5, -1.2), (0.0, 0.0)),
+               m.joint_state(time.time_ns(), ["boom_joint", "stick_joint", "wrist"], (0.5, -1.2, -0.8), (0.0, 0.0, 0.0)),
+               m.joint_state(time.time_ns(), [], (), ())]
         for _ in range(25):
             for msg in bad:
                 pub.publish(msg)
@@ -115,7 +115,7 @@ def test_arm_controller_keeps_its_last_command_on_malformed_joint_states(ros, tm
         _spin(node, 1.0)
         assert ctrl.poll() is None, "the arm controller died on a malformed joint state"
         assert len(commands) == 1, "a malformed joint state produced a command"
-        pub.publish(m.joint_state(6, topics.ARM_JOINTS, (0.5, -1.2, -0.8), (0.0, 0.0, 0.0)))
+        pub.publish(m.joint_state(time.time_ns(), topics.ARM_JOINTS, (0.5, -1.2, -0.8), (0.0, 0.0, 0.0)))
         _spin(node, 5.0, until=lambda: len(commands) == 2)
         assert len(commands) == 2 and all(math.isfinite(t) for t in commands[-1].effort)
     finally:
