@@ -11,12 +11,10 @@ from excavator_bags.analysis import format_summary, summarize_bag
 from excavator_bags.bag import BagError
 from excavator_base_control.trajectory import TrajectoryError
 from excavator_batch.base_mission import BaseMissionRun
-from excavator_batch.config import DEFAULT_PARAMS, REPO_ROOT, load_stack_config
-from excavator_common import names
-from excavator_common.params import (ParameterFileError, dataclass_from_parameters, load_parameter_files,
-                                     node_parameters)
+from excavator_batch.config import DEFAULT_PARAMS, REPO_ROOT, load_mission_setup
+from excavator_common.params import ParameterFileError
 from network_emulator.channels import ChannelConfigError
-from operator_console.mission import MissionFileError, Workspace, load_mission
+from operator_console.mission import MissionFileError
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -29,10 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     options = parser.parse_args(argv)
     files = options.params_file or [DEFAULT_PARAMS]
     try:
-        config = load_stack_config(files)
-        console = node_parameters(load_parameter_files(files), names.OPERATOR_CONSOLE)
-        workspace = dataclass_from_parameters(Workspace, console, "workspace", ", ".join(map(str, files)))
-        mission = load_mission(options.mission, workspace)
+        config, mission = load_mission_setup(files, options.mission)
         run = BaseMissionRun(config, waypoints=mission.waypoints, bag_path=options.bag,
                              max_duration_s=options.max_duration)
         started = time.perf_counter()

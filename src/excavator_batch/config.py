@@ -15,6 +15,7 @@ from excavator_common.params import (ParameterFileError, dataclass_from_paramete
                                      load_parameter_files, node_parameters, sub_mapping)
 from excavator_plant.base_model import BaseParams
 from excavator_plant.sampling import PlantSettings
+from operator_console.mission import Mission, Workspace, load_mission
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_PARAMS = REPO_ROOT / "config" / "excavator.yaml"
@@ -47,6 +48,14 @@ def _link(params: dict[str, Any], direction: str, source: str) -> LinkConfig:
     if not isinstance(topics, list) or not all(isinstance(t, str) for t in topics):
         raise ParameterFileError(f"{source}: {direction}.topics must be a list of topic names")
     return LinkConfig(tuple(topics), sub_mapping(params, f"{direction}.channel"))
+
+
+def load_mission_setup(param_files: Sequence[Path | str], mission_file: Path) -> tuple[StackConfig, Mission]:
+    """The stack's configuration and a mission file checked against the console's workspace."""
+    config = load_stack_config(param_files)
+    console = node_parameters(load_parameter_files(param_files), names.OPERATOR_CONSOLE)
+    workspace = dataclass_from_parameters(Workspace, console, "workspace", ", ".join(map(str, param_files)))
+    return config, load_mission(mission_file, workspace)
 
 
 def load_stack_config(param_files: Sequence[Path | str] = (DEFAULT_PARAMS,)) -> StackConfig:

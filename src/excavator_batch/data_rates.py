@@ -22,13 +22,12 @@ import numpy as np
 
 from excavator_base_control.trajectory import TrajectoryError
 from excavator_batch.base_mission import BaseMissionRun, BatchResult
-from excavator_batch.config import DEFAULT_PARAMS, REPO_ROOT, LinkConfig, StackConfig, load_stack_config
-from excavator_common import names, topics
-from excavator_common.params import (ParameterFileError, dataclass_from_parameters, load_parameter_files,
-                                     node_parameters)
+from excavator_batch.config import DEFAULT_PARAMS, REPO_ROOT, LinkConfig, StackConfig, load_mission_setup
+from excavator_common import topics
+from excavator_common.params import ParameterFileError
 from network_emulator.channels import ChannelConfigError
 from network_emulator.manet import DATA_RATES_MBPS
-from operator_console.mission import MissionFileError, Workspace, load_mission
+from operator_console.mission import MissionFileError
 
 
 @dataclass(frozen=True)
@@ -146,10 +145,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--rates {bad} are not 802.11b data rates; choose from {list(DATA_RATES_MBPS)}")
     files = options.params_file or [DEFAULT_PARAMS]
     try:
-        config = load_stack_config(files)
-        console = node_parameters(load_parameter_files(files), names.OPERATOR_CONSOLE)
-        workspace = dataclass_from_parameters(Workspace, console, "workspace", ", ".join(map(str, files)))
-        mission = load_mission(options.mission, workspace)
+        config, mission = load_mission_setup(files, options.mission)
         print(f"base mission {mission.name!r} over the MANET model, {len(options.rates)} rates x "
               f"{len(options.seeds)} seeds, fading {options.fading}:", flush=True)
         runs = run_rates(config, mission.waypoints, options.rates, options.seeds, options.fading)

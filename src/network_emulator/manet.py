@@ -118,19 +118,12 @@ class ManetParams:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        if self.data_rate_mbps not in DATA_RATES_MBPS:
-            raise ChannelConfigError(f"manet data_rate_mbps must be one of {list(DATA_RATES_MBPS)} (802.11b), "
-                                     f"got {self.data_rate_mbps!r}")
-        if self.ack_rate_mbps != 0.0 and self.ack_rate_mbps not in DATA_RATES_MBPS:
-            raise ChannelConfigError(f"manet ack_rate_mbps must be 0 (= data rate) or one of {list(DATA_RATES_MBPS)}, "
-                                     f"got {self.ack_rate_mbps!r}")
-        if self.broadcast_rate_mbps not in DATA_RATES_MBPS:
-            raise ChannelConfigError(f"manet broadcast_rate_mbps must be one of {list(DATA_RATES_MBPS)}, "
-                                     f"got {self.broadcast_rate_mbps!r}")
-        if self.scenario not in _SCENARIOS:
-            raise ChannelConfigError(f"manet scenario must be one of {list(_SCENARIOS)}, got {self.scenario!r}")
-        if self.fading not in _FADING:
-            raise ChannelConfigError(f"manet fading must be one of {list(_FADING)}, got {self.fading!r}")
+        for name, choices in (("data_rate_mbps", DATA_RATES_MBPS), ("ack_rate_mbps", (0.0, *DATA_RATES_MBPS)),
+                              ("broadcast_rate_mbps", DATA_RATES_MBPS), ("scenario", _SCENARIOS),
+                              ("fading", _FADING)):
+            if getattr(self, name) not in choices:
+                raise ChannelConfigError(f"manet {name} must be one of {list(choices)}, got {getattr(self, name)!r}"
+                                         + (" (0 = the data rate)" if name == "ack_rate_mbps" else ""))
         if self.nodes < 2:
             raise ChannelConfigError(f"manet nodes must be >= 2 (machine and controller), got {self.nodes!r}")
         positive = ("area_m", "speed_min_mps", "speed_max_mps", "path_loss_exponent", "nakagami_m",
