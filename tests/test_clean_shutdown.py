@@ -25,13 +25,18 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def _stop(proc: subprocess.Popen, sig: int) -> float:
+def _stop(proc: subprocess.Popen, sig: int, children: list[int] = ()) -> float:
+    """Send ``sig``; if the script hangs, kill it and the children it started (own sessions each)."""
     began = time.monotonic()
     proc.send_signal(sig)
     try:
         proc.wait(timeout=15)
     except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
+        for pid in (proc.pid, *children):
+            try:
+                os.killpg(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
         proc.wait()
     return time.monotonic() - began
 
@@ -72,7 +77,7 @@ def test_the_demo_stops_everything_and_closes_the_bag(tmp_path, sig):
     text = "".join(p.read_text() for p in logs.glob("*.log"))
     import re
     pids = [int(p) for p in re.findall(r"started \w+ \(pid (\d+)", text)]
-    took = _stop(demo, sig)
+    took = _stop(demo, sig, pids)
     print(f"demo stopped {took:.2f} s after {signal.Signals(sig).name}")
     assert took < LIMIT_S
     assert pids and not [p for p in pids if _alive(p)], "a process outlived the demo"
