@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import random
+import re
 import shutil
 import signal
 import subprocess
@@ -91,8 +92,14 @@ def test_mission_with_the_sides_on_two_hosts(namespaces, tmp_path):
                 try:
                     proc.wait(timeout=15)
                 except subprocess.TimeoutExpired:
-                    os.killpg(proc.pid, signal.SIGKILL)
+                    proc.kill()
                     proc.wait()
+        for log in logs.glob("*.log"):                # whatever a hung script left behind
+            for pid in re.findall(r"started \w+ \(pid (\d+)", log.read_text()):
+                try:
+                    os.killpg(int(pid), signal.SIGKILL)
+                except (ProcessLookupError, PermissionError):
+                    pass
     summary = summarize_bag(bag)
     err = summary["position_error_m"]
     print(f"two hosts: mission {summary['mission'].get('state')}, error mean {err['mean'] * 1e3:.2f} mm, "
