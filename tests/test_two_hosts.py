@@ -86,15 +86,17 @@ def test_mission_with_the_sides_on_two_hosts(namespaces, tmp_path):
                                  "--timeout", "90"], env=console_env, capture_output=True, text=True, timeout=150)
         assert result.returncode == 0, result.stdout + result.stderr
     finally:
+        hung = False
         for proc in reversed(procs):
             if proc.poll() is None:
                 proc.send_signal(signal.SIGTERM)
                 try:
                     proc.wait(timeout=15)
                 except subprocess.TimeoutExpired:
+                    hung = True
                     proc.kill()
                     proc.wait()
-        for log in logs.glob("*.log"):                # whatever a hung script left behind
+        for log in logs.glob("*.log") if hung else ():   # whatever a hung script left behind
             for pid in re.findall(r"started \w+ \(pid (\d+)", log.read_text()):
                 try:
                     os.killpg(int(pid), signal.SIGKILL)
