@@ -16,6 +16,20 @@ READY = {"network_emulator": "forwarding", "position_controller": "ready", "arm_
          "velocity_controller": "ready", "plant": "base plant running"}
 
 
+def alive(pid: int) -> bool:
+    """Whether a process with this PID exists."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def logged_pids(logs: Path) -> list[int]:
+    """Every PID the launch scripts logged in ``logs`` as started (or restarted)."""
+    return [int(p) for log in sorted(logs.glob("*.log")) for p in re.findall(r"started \w+ \(pid (\d+)", log.read_text())]
+
+
 def isolated_env(log_root: Path) -> dict[str, str]:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -88,12 +102,7 @@ class Stack:
 
     def started_pids(self) -> list[int]:
         """Every node PID the scripts report having started."""
-        pids = []
-        for side in SIDES:
-            log = self.logs / f"{side}.log"
-            if log.exists():
-                pids += [int(p) for p in re.findall(r"started \w+ \(pid (\d+)", log.read_text())]
-        return pids
+        return logged_pids(self.logs)
 
     def kill_everything(self) -> None:
         """Clean-up after a failed test: every script and node this stack started, by PID."""

@@ -11,18 +11,10 @@ import time
 import pytest
 from rosbags.rosbag2 import Reader
 
-from stack import REPO, Stack, isolated_env
+from stack import REPO, Stack, alive, isolated_env, logged_pids
 
 pytestmark = pytest.mark.integration
 LIMIT_S = 5.0
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 def _stop(proc: subprocess.Popen, sig: int, children: list[int] = ()) -> float:
@@ -55,7 +47,7 @@ def test_each_side_script_stops_on_sigint_or_sigterm(tmp_path):
         stack.kill_everything()
     print("stop times: " + ", ".join(f"{side} {t:.2f} s" for side, t in took.items()))
     assert all(t < LIMIT_S for t in took.values()), took
-    assert not [p for p in pids if _alive(p)], "a node outlived its script"
+    assert not [p for p in pids if alive(p)], "a node outlived its script"
     with Reader(stack.bag) as reader:
         assert reader.message_count > 100 and reader.duration > 3 * 10**9
 
@@ -74,12 +66,10 @@ def test_the_demo_stops_everything_and_closes_the_bag(tmp_path, sig):
                                                "running" in (logs / "position_controller.log").read_text()):
         time.sleep(0.2)
     time.sleep(2.0)
-    text = "".join(p.read_text() for p in logs.glob("*.log"))
-    import re
-    pids = [int(p) for p in re.findall(r"started \w+ \(pid (\d+)", text)]
+    pids = logged_pids(logs)
     took = _stop(demo, sig, pids)
     print(f"demo stopped {took:.2f} s after {signal.Signals(sig).name}")
     assert took < LIMIT_S
-    assert pids and not [p for p in pids if _alive(p)], "a process outlived the demo"
+    assert pids and not [p for p in pids if alive(p)], "a process outlived the demo"
     with Reader(bag) as reader:
         assert reader.message_count > 100

@@ -19,7 +19,7 @@ import pytest
 from excavator_bags.analysis import read_messages
 from excavator_bags.bag import recover
 from excavator_common import topics
-from stack import REPO, Stack
+from stack import REPO, Stack, alive
 
 pytestmark = pytest.mark.integration
 NS = 1_000_000_000
@@ -69,17 +69,9 @@ def running(tmp_path):
 def finish(stack: Stack) -> None:
     """Stop in order and check nothing is left behind."""
     stack.stop()
-    alive = [pid for pid in stack.started_pids() if _alive(pid)]
-    assert not alive, f"processes left behind: {alive}"
+    left = [pid for pid in stack.started_pids() if alive(pid)]
+    assert not left, f"processes left behind: {left}"
     assert zombie_segments() == 0, "stale Fast DDS shared memory after the run"
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
 
 
 def kill(stack: Stack, node: str) -> float:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 import time
@@ -12,7 +11,7 @@ import pytest
 
 from excavator_bags.analysis import read_messages, summarize_bag
 from excavator_common import topics
-from stack import REPO, Stack
+from stack import REPO, Stack, alive
 
 pytestmark = pytest.mark.integration
 
@@ -28,14 +27,6 @@ def stack(tmp_path):
         subprocess.run(["fastdds", "shm", "clean"], capture_output=True)
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    return True
-
-
 def _stamps(bag, topic):
     return [(m.header.stamp.sec * NS + m.header.stamp.nanosec, t) for _, t, m in read_messages(bag, {topic})]
 
@@ -47,7 +38,7 @@ def test_mission_through_the_launch_scripts(stack):
     assert "done" in result.stdout
     pids = stack.started_pids()
     stack.stop()
-    assert len(pids) == 6 and not any(_alive(p) for p in pids), "a node outlived its launch script"
+    assert len(pids) == 6 and not any(alive(p) for p in pids), "a node outlived its launch script"
 
     summary = summarize_bag(stack.bag)
     counts = summary["message_counts"]

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import os
 import random
-import re
 import shutil
 import signal
 import subprocess
@@ -21,7 +20,7 @@ import pytest
 
 from excavator_bags.analysis import summarize_bag
 from excavator_bags.bag import BagReader
-from stack import REPO
+from stack import REPO, logged_pids
 
 pytestmark = pytest.mark.integration
 
@@ -96,12 +95,11 @@ def test_mission_with_the_sides_on_two_hosts(namespaces, tmp_path):
                     hung = True
                     proc.kill()
                     proc.wait()
-        for log in logs.glob("*.log") if hung else ():   # whatever a hung script left behind
-            for pid in re.findall(r"started \w+ \(pid (\d+)", log.read_text()):
-                try:
-                    os.killpg(int(pid), signal.SIGKILL)
-                except (ProcessLookupError, PermissionError):
-                    pass
+        for pid in logged_pids(logs) if hung else ():      # whatever a hung script left behind
+            try:
+                os.killpg(pid, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
     summary = summarize_bag(bag)
     err = summary["position_error_m"]
     print(f"two hosts: mission {summary['mission'].get('state')}, error mean {err['mean'] * 1e3:.2f} mm, "
