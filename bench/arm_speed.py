@@ -2,9 +2,9 @@
 
     .venv/bin/python bench/arm_speed.py [--repeats 5]
 
-Runs the dig cycle (soil, unknown 500 kg payload) with CTC and with the robust law (pure
-switching, the hardest case), alternately, and prints the median speed of each. Goal: at least
-50x real time for the robust law. The first run compiles the arm core (numba) and is not counted.
+Runs the dig cycle (soil, unknown 500 kg payload, controller at the machine) as a batch run of the
+stack with CTC and with the robust law (pure switching, the hardest case), alternately, and
+prints the median speed of each. The first run compiles the arm core (numba) and is not counted.
 """
 
 from __future__ import annotations
@@ -13,25 +13,27 @@ import argparse
 import statistics
 import time
 
-from excavator_arm_control.trajectory import dig_cycle
-from excavator_batch.arm_run import ArmScenario, run_arm
+from excavator_batch.arm_compare import PAPER_RC, arm_overrides
+from excavator_batch.config import DEFAULT_PARAMS, load_stack_config
+from excavator_batch.runner import BatchRun
 from excavator_plant import arm_model
-from excavator_plant.arm_model import ArmParams
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     options = parser.parse_args()
-    trajectory = dig_cycle(ArmParams())
-    run_arm(ArmScenario("rc", 500.0), trajectory)  # warm-up: compile the core
-    speeds: dict[str, list[float]] = {"ctc": [], "rc": []}
+    configs = {kind: load_stack_config([DEFAULT_PARAMS], arm_overrides(kind, 500.0, PAPER_RC if kind == "rc" else {},
+                                                                       True)) for kind in ("ctc", "rc")}
+    BatchRun(configs["rc"], arm_goal="dig").run()   # warm-up: compile the core
+    speeds: dict[str, list[float]] = {kind: [] for kind in configs}
+    simulated = 0.0
     for _ in range(options.repeats):
-        for kind in speeds:
+        for kind, config in configs.items():
             started = time.perf_counter()
-            run_arm(ArmScenario(kind, 500.0), trajectory)
-            speeds[kind].append((trajectory.duration_s + 1.0) / (time.perf_counter() - started))
-    print(f"dig cycle {trajectory.duration_s + 1.0:.1f} s simulated, RK4 step 1 ms, control 10 ms, "
+            simulated = BatchRun(config, arm_goal="dig").run().simulated_s
+            speeds[kind].append(simulated / (time.perf_counter() - started))
+    print(f"dig cycle: {simulated:.1f} s simulated, RK4 step 1 ms, control 10 ms, "
           f"arm core {'compiled (numba)' if arm_model.COMPILED else 'pure Python'}")
     for kind, values in speeds.items():
         print(f"{kind.upper():4s} median {statistics.median(values):5.0f}x real time "

@@ -36,7 +36,7 @@ def counter_main(topic: str, out: str) -> None:
     from rclpy.signals import SignalHandlerOptions
     from std_msgs.msg import UInt8MultiArray
 
-    from excavator_bags.recorder import RECORDER_QUEUE
+    from excavator_ros.recorder import RECORDER_QUEUE
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = Node("bare_counter")
     count = [0]
@@ -60,8 +60,10 @@ def throughput(seconds: float) -> None:
     from rclpy.node import Node
     from std_msgs.msg import UInt8MultiArray
 
-    from excavator_bags.bag import BagReader
-    from excavator_common.qos import SENSOR_STREAM
+    from excavator_bags.info import bag_info
+    from excavator_bags.reader import BagReader
+    from excavator_ros import qos
+    SENSOR_STREAM = qos.stream()
     rclpy.init()
     node = Node("throughput_probe")
     print(f"recorder vs bare subscriber, {seconds:g} s per step, reliable, 2 cores shared by all three processes")
@@ -92,7 +94,7 @@ def throughput(seconds: float) -> None:
                 for proc in (recorder, counter):
                     proc.wait(timeout=60)
                 bare = int(Path(f"{tmp}/count").read_text())
-                recorded = BagReader(f"{tmp}/bag").info().message_count
+                recorded = bag_info(BagReader(f"{tmp}/bag")).message_count
                 node.destroy_publisher(pub)
                 lost = sent - recorded
                 print(f"  {size:6d} B at {rate:5d}/s (achieved {achieved:7.0f}/s): sent {sent:6d}, bare got {bare:6d}, "
@@ -105,19 +107,20 @@ def throughput(seconds: float) -> None:
 def report_time() -> None:
     import yaml
 
-    from excavator_bags.bag import BagReader
+    from excavator_bags.info import bag_info
+    from excavator_bags.reader import BagReader
     from excavator_bags.report import write_report
-    from excavator_batch.base_mission import BaseMissionRun
     from excavator_batch.config import DEFAULT_PARAMS, load_stack_config
+    from excavator_batch.runner import BatchRun
     loop = yaml.safe_load((REPO / "config" / "missions" / "default.yaml").read_text())["mission"]["waypoints"]
     waypoints = [tuple(p) for p in loop] + [(0.0, 0.0)]
     waypoints = (waypoints * 13)[:-1]                   # about 600 s of driving
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "long"
         started = time.perf_counter()
-        result = BaseMissionRun(load_stack_config([DEFAULT_PARAMS]), waypoints=waypoints, bag_path=bag,
-                                max_duration_s=900.0).run()
-        print(f"10-minute bag: {result.simulated_s:.0f} s simulated, {BagReader(bag).info().message_count} messages, "
+        result = BatchRun(load_stack_config([DEFAULT_PARAMS]), waypoints=waypoints, bag_path=bag,
+                          max_duration_s=900.0).run()
+        print(f"10-minute bag: {result.simulated_s:.0f} s simulated, {bag_info(BagReader(bag)).message_count} messages, "
               f"written in {time.perf_counter() - started:.1f} s")
         started = time.perf_counter()
         decoded = sum(1 for _ in BagReader(bag).decoded())

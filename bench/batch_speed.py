@@ -15,9 +15,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from excavator_batch.base_mission import BaseMissionRun
-from excavator_batch.config import REPO_ROOT, load_stack_config
-from operator_console.mission import Workspace, load_mission
+from excavator_batch.config import DEFAULT_MISSION, load_stack_config
+from excavator_batch.runner import BatchRun
+from operator_console.mission import load_mission
 
 
 def main() -> None:
@@ -25,14 +25,14 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     options = parser.parse_args()
     config = load_stack_config()
-    waypoints = load_mission(REPO_ROOT / "config" / "missions" / "default.yaml", Workspace()).waypoints
+    waypoints = load_mission(DEFAULT_MISSION, config.position.workspace).waypoints
     speeds: dict[str, list[float]] = {"without bag": [], "with bag": []}
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(options.repeats):
             for label in speeds:
                 bag = Path(tmp) / f"run{i}" if label == "with bag" else None
                 started = time.perf_counter()
-                result = BaseMissionRun(config, waypoints=waypoints, bag_path=bag).run()
+                result = BatchRun(config, waypoints=waypoints, bag_path=bag).run()
                 speeds[label].append(result.simulated_s / (time.perf_counter() - started))
     print(f"default mission: {result.simulated_s:.2f} s simulated, {options.repeats} runs each")
     for label, values in speeds.items():

@@ -36,8 +36,10 @@ def main() -> None:
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from excavator_common import messages as m
-    from excavator_common.qos import COMMAND_STREAM
+    from excavator_common import codec
+    from excavator_common.values import TorqueCommand
+    from excavator_ros import qos
+    COMMAND_STREAM = qos.stream()
     topics = "[" + ", ".join(STREAMS) + "]"
     emulator = subprocess.Popen(
         [str(REPO / ".venv" / "bin" / "excavator-network-emulator"), "--ros-args",
@@ -53,8 +55,9 @@ def main() -> None:
         node.create_subscription(JointState, f"/remote/{name}",
                                  lambda _msg, n=name: received.__setitem__(n, received[n] + 1), COMMAND_STREAM)
     final: dict[str, dict[str, str]] = {}
-    node.create_subscription(DiagnosticArray, "/network/statistics", lambda msg: final.update(
-        {s.name.removeprefix("link "): m.diagnostic_values(s) for s in msg.status}), COMMAND_STREAM)
+    node.create_subscription(DiagnosticArray, "/network/statistics", lambda data: final.update(
+        {name.removeprefix("link "): dict(values)
+         for name, _, _, values in codec.decode("/network/statistics", data).entries}), COMMAND_STREAM, raw=True)
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and not all(node.count_subscribers(f"/machine/{n}") for n in STREAMS):
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -68,7 +71,7 @@ def main() -> None:
         now = time.monotonic()
         for name, rate in STREAMS.items():
             while next_t[name] <= now:
-                pubs[name].publish(m.joint_state(sent[name], ("j",), (0.0,)))
+                pubs[name].publish(codec.encode("/machine/wheel_torque_cmd", TorqueCommand(sent[name], (0.0, 0.0))))
                 sent[name] += 1
                 next_t[name] += 1.0 / rate
         rclpy.spin_once(node, timeout_sec=max(0.0, min(next_t.values()) - time.monotonic()))

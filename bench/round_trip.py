@@ -34,11 +34,11 @@ def echo_main() -> None:
     from nav_msgs.msg import Odometry
     from rclpy.node import Node
 
-    from excavator_common.qos import SENSOR_STREAM
+    from excavator_ros import qos
     rclpy.init()
     node = Node("echo")
-    pub = node.create_publisher(Odometry, "/pong", SENSOR_STREAM)
-    node.create_subscription(Odometry, "/ping", pub.publish, SENSOR_STREAM, raw=True)
+    pub = node.create_publisher(Odometry, "/pong", qos.stream())
+    node.create_subscription(Odometry, "/ping", pub.publish, qos.stream(), raw=True)
     signal.signal(signal.SIGTERM, lambda *_: rclpy.try_shutdown())
     try:
         rclpy.spin(node)
@@ -51,21 +51,23 @@ def probe(out_topic: str, in_topic: str, in_type: str, peers: int, samples: int,
     import rclpy
     from rclpy.node import Node
 
-    from excavator_common import messages as m
-    from excavator_common.qos import COMMAND_STREAM, SENSOR_STREAM
+    from excavator_common import codec, names
+    from excavator_common.values import PoseSample
+    from excavator_ros import qos
+    from excavator_ros.runtime import message_class
     rclpy.init()
-    node = Node("probe")
+    node = Node(names.PLANT)       # the probe plays the machine's plant, the only sender of its pose samples
     sent: dict[int, int] = {}
     rtt: list[float] = []
 
-    def on_answer(msg) -> None:
+    def on_answer(data: bytes) -> None:
         t = time.monotonic_ns()
-        stamp = m.stamp_ns(msg.header.stamp)
+        stamp = codec.stamp_ns(codec.deserialize(data, in_type).header.stamp)
         if stamp in sent:
             rtt.append((t - sent.pop(stamp)) / 1e6)
 
-    pub = node.create_publisher(m.Odometry, out_topic, SENSOR_STREAM)
-    node.create_subscription(m.message_class(in_type), in_topic, on_answer, COMMAND_STREAM)
+    pub = node.create_publisher(message_class("nav_msgs/msg/Odometry"), out_topic, qos.stream())
+    node.create_subscription(message_class(in_type), in_topic, on_answer, qos.stream(), raw=True)
     deadline = time.monotonic() + 30
     while (pub.get_subscription_count() < peers or node.count_publishers(in_topic) < 1) and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -80,7 +82,7 @@ def probe(out_topic: str, in_topic: str, in_type: str, peers: int, samples: int,
             if now > warmup_end:
                 sent[stamp] = time.monotonic_ns()
                 count += 1
-            pub.publish(m.odometry(stamp, (0.0, 0.0, 0.0), 0.0, 0.0))
+            pub.publish(codec.encode("/machine/odom", PoseSample(stamp, 0.0, 0.0, 0.0, 0.0, 0.0)))
             next_t += period
         rclpy.spin_once(node, timeout_sec=max(0.0, next_t - time.monotonic()))
     end = time.monotonic() + 1.0

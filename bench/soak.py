@@ -54,7 +54,8 @@ def node_pids(logs: Path) -> dict[str, int]:
 
 def soak(minutes: float) -> None:
     from excavator_bags.analysis import read_messages
-    from excavator_bags.bag import BagReader
+    from excavator_bags.info import bag_info
+    from excavator_bags.reader import BagReader
     from excavator_common import topics
     tmp = Path(tempfile.mkdtemp(prefix="soak-"))
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -102,7 +103,7 @@ def soak(minutes: float) -> None:
         if name in baseline:
             growth = 100.0 * (final[name] - baseline[name]) / baseline[name]
             print(f"  {name:22s} {baseline[name] / 1024:7.1f} -> {final[name] / 1024:7.1f} MiB  ({growth:+.1f} %)")
-    info = BagReader(bag).info()
+    info = bag_info(BagReader(bag))
     stamps = [m.header.stamp.sec * NS + m.header.stamp.nanosec
               for _, _, m in read_messages(bag, {topics.machine(topics.ODOM)})]
     gaps = sum(1 for a, b in zip(stamps, stamps[1:]) if b - a != 50_000_000)
@@ -113,20 +114,25 @@ def soak(minutes: float) -> None:
 
 def stress(seconds: float) -> None:
     import rclpy
-    from rclpy.node import Node
-    from sensor_msgs.msg import JointState
     from geometry_msgs.msg import TwistStamped
     from nav_msgs.msg import Odometry
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
 
-    from excavator_bags.bag import BagReader
-    from excavator_common import messages as m
-    from excavator_common import topics
-    from excavator_common.qos import COMMAND_STREAM, SENSOR_STREAM
+    from excavator_bags.info import bag_info
+    from excavator_bags.reader import BagReader
+    from excavator_common import codec, topics
+    from excavator_common.values import JointSample, PoseSample, VelocityCommand
+    from excavator_ros import qos
+    SENSOR_STREAM = COMMAND_STREAM = qos.stream()
     os.environ.update(ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     tmp = Path(tempfile.mkdtemp(prefix="stress-"))
     emulator = subprocess.Popen([str(BIN / "excavator-network-emulator"), "--ros-args", "--params-file",
                                  str(REPO / "config" / "excavator.yaml"), "--params-file",
-                                 str(REPO / "config" / "network" / "ideal.yaml")],
+                                 str(REPO / "config" / "network" / "ideal.yaml"),
+                                 "-p", "network_emulator:uplink.senders.odom:=[stress_probe]",
+                                 "-p", "network_emulator:uplink.senders.joint_states:=[stress_probe]",
+                                 "-p", "network_emulator:downlink.senders.cmd_vel:=[stress_probe]"],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     recorder = subprocess.Popen([str(BIN / "excavator-record"), "-o", str(tmp / "bag"), "--regex",
                                  "^/(machine|remote)/(odom|joint_states|wheel_states|cmd_vel)$"],
@@ -134,13 +140,14 @@ def stress(seconds: float) -> None:
     rclpy.init()
     node = Node("stress_probe")
     streams = [(node.create_publisher(Odometry, topics.machine(topics.ODOM), SENSOR_STREAM), 100,
-                lambda t: m.odometry(t, (0.0, 0.0, 0.0), 0.0, 0.0)),
+                lambda t: codec.encode(topics.machine(topics.ODOM), PoseSample(t, 0.0, 0.0, 0.0, 0.0, 0.0))),
                (node.create_publisher(JointState, topics.machine(topics.JOINT_STATES), SENSOR_STREAM), 500,
-                lambda t: m.joint_state(t, topics.ARM_JOINTS, (0.9, -2.1, 0.0), (0.0, 0.0, 0.0))),
+                lambda t: codec.encode(topics.machine(topics.JOINT_STATES),
+                                       JointSample(t, (0.9, -2.1, 0.0), (0.0, 0.0, 0.0), ()))),
                (node.create_publisher(JointState, topics.WHEEL_STATES, SENSOR_STREAM), 500,
-                lambda t: m.joint_state(t, topics.WHEEL_JOINTS, (0.0, 0.0), (0.0, 0.0))),
+                lambda t: codec.encode(topics.WHEEL_STATES, JointSample(t, (0.0, 0.0), (0.0, 0.0), ()))),
                (node.create_publisher(TwistStamped, topics.remote(topics.CMD_VEL), COMMAND_STREAM), 100,
-                lambda t: m.twist_stamped(t, 0.0, 0.0))]
+                lambda t: codec.encode(topics.remote(topics.CMD_VEL), VelocityCommand(t, 0.0, 0.0)))]
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not all(p.get_subscription_count() >= 2 for p, _, _ in streams
                                                   if p.topic_name != topics.WHEEL_STATES):
@@ -158,7 +165,7 @@ def stress(seconds: float) -> None:
     for proc in (emulator, recorder):
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=60)
-    counts = {t.name: t.count for t in BagReader(tmp / "bag").info().topics}
+    counts = {t.name: t.count for t in bag_info(BagReader(tmp / "bag")).topics}
     total = sum(sent.values()) / seconds
     print(f"stress: 5x the normal rates for {seconds:g} s ({total:.0f} msg/s offered, "
           f"{2 * total - sent[topics.WHEEL_STATES] / seconds:.0f} msg/s recorded on both sides)")

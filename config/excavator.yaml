@@ -37,6 +37,20 @@
       bucket_friction_nms: 0.0
       gravity_m_s2: 9.81
       payload_kg: 0.0
+    # Where the base may be sent and the arm's joint ranges: the console checks missions and arm
+    # goals against these before sending, the position and arm controllers again on arrival.
+    workspace:                   # missions outside this rectangle are refused [m]
+      x_min: -10.0
+      x_max: 10.0
+      y_min: -10.0
+      y_max: 10.0
+    joint_limits:                # arm goals outside these joint ranges are refused [rad]
+      boom_min_rad: -0.6
+      boom_max_rad: 1.2
+      stick_min_rad: -2.7
+      stick_max_rad: -0.3
+      bucket_min_rad: -2.8
+      bucket_max_rad: 0.6
 
 excavator_plant:
   ros__parameters:
@@ -50,10 +64,12 @@ excavator_plant:
       start_delay_s: 0.5         # grace before the first sample (on the next whole second)
       wait_for_subscribers: 0    # start sampling once this many subscribers matched /machine/odom
       start_timeout_s: 10.0      # ... or after this long anyway (with a warning)
-    tick_period_s: 0.002         # how often the node checks for due samples
+      tick_period_s: 0.002       # how often the node checks for due samples
     wheel_brake:                 # machine-side fallback when wheel torque commands stop
       timeout_s: 0.1
       gain_nms_rad: 0.05
+      max_command_age_s: 0.1     # a torque command answering an older wheel sample is refused
+      max_command_lead_s: 0.01   # ... and one stamped ahead of the machine's clock
     arm:
       payload_kg: 500.0          # the plant's truth: the paper's unknown 500 kg load
     arm_plant:
@@ -74,14 +90,19 @@ excavator_plant:
       boom_nm: 600000.0
       stick_nm: 300000.0
       bucket_nm: 150000.0
+    authority:                   # who may send the plant torque commands (SECURITY.md)
+      wheel_torque_publishers: [velocity_controller]
+      arm_torque_publishers: [arm_controller, network_emulator]
     arm_hold:                    # machine-side fallback when arm commands stop (PD + gravity)
       timeout_s: 0.1
-      boom_kp_nm_rad: 5.0e6
-      stick_kp_nm_rad: 2.0e6
-      bucket_kp_nm_rad: 4.0e5
-      boom_kd_nms_rad: 1.2e6
-      stick_kd_nms_rad: 2.1e5
-      bucket_kd_nms_rad: 2.5e4
+      max_command_age_s: 0.05    # a torque command answering an older joint sample is refused
+      max_command_lead_s: 0.01
+      boom_kp_nm_rad: 5.0e+6
+      stick_kp_nm_rad: 2.0e+6
+      bucket_kp_nm_rad: 4.0e+5
+      boom_kd_nms_rad: 1.2e+6
+      stick_kd_nms_rad: 2.1e+5
+      bucket_kd_nms_rad: 2.5e+4
 
 velocity_controller:
   ros__parameters:
@@ -92,14 +113,19 @@ velocity_controller:
       ki_w: 8.4803
     loop:
       torque_limit_nm: 2.0
-      watchdog_timeout_s: 0.5    # no control packet for this long stops the base
-      max_speed_m_s: 2.0         # commands beyond these bounds are refused
-      max_turn_rate_rad_s: 5.0
+      watchdog_timeout_s: 0.5    # no accepted control packet for this long stops the base
+      max_command_age_s: 0.5     # a command answering an older pose sample is refused (see README)
+      max_command_lead_s: 0.01   # ... and one stamped ahead of the machine's clock
+      max_speed_m_s: 0.5         # the machine's own limits: setpoints are clamped to these ...
+      max_turn_rate_rad_s: 1.5
+      max_accel_m_s2: 1.0        # ... and slewed at most this fast (a stop is immediate)
+      max_angular_accel_rad_s2: 3.0
+      release_hold_s: 1.0        # an e-stop release this soon after an engage is ignored
       status_period_s: 0.1
       resume_policy: operator    # after a communication-loss stop: 'operator' (needs a release) or 'automatic'
-    authority:                   # who may publish on /machine/cmd_vel and /machine/estop (SECURITY.md)
+    authority:                   # who may send /machine/cmd_vel and e-stop releases, and wheel states (SECURITY.md)
       allowed_publishers: [network_emulator]
-      check_period_s: 0.2
+      wheel_state_publishers: [excavator_plant]
 
 position_controller:
   ros__parameters:
@@ -118,7 +144,13 @@ position_controller:
       goal_tolerance_m: 0.02
       settle_timeout_s: 5.0
       reference_time: stamp      # 'stamp' (measurement sample time) or 'arrival'
-      comm_loss_abort_s: 0.5     # a gap in state packets this long aborts the mission (0 = never)
+      comm_loss_abort_s: 0.5     # a gap in state packets this long aborts the mission (0: pause and re-plan)
+      retime_gap_s: 0.5          # with 0 above: a gap this long pauses the mission ...
+      retime_settle_s: 0.5       # ... re-planned from the machine's pose once packets flow this long again
+      max_waypoints: 200
+    authority:                   # who may send missions, and state packets (SECURITY.md)
+      console_publishers: [operator_console, operator_web]
+      state_publishers: [network_emulator]
 
 arm_controller:
   ros__parameters:
@@ -140,13 +172,10 @@ arm_controller:
       # 10 ms one-way delay, where the paper's form with 1.0 reaches 0.1 m (bench/arm_delay.py).
       bound_form: centred        # 'paper' (-(M_bu + M_max) sgn f) or 'centred'
       boundary_layer: 50.0       # f in N m rad s^-1 kg^-1; 0 = pure switching
-    limits:                      # goals outside these joint ranges are refused [rad]
-      boom_min_rad: -0.6
-      boom_max_rad: 1.2
-      stick_min_rad: -2.7
-      stick_max_rad: -0.3
-      bucket_min_rad: -2.8
-      bucket_max_rad: 0.6
+    goals:                       # who may send arm goals and joint samples, and how long a goal may last
+      goal_publishers: [operator_console, operator_web, network_emulator]
+      sample_publishers: [excavator_plant, network_emulator]
+      max_duration_s: 600.0
 
 network_emulator:
   ros__parameters:
@@ -167,21 +196,6 @@ network_emulator:
         loss_probability: 0.02
         seed: 2
     statistics_period_s: 1.0
-
-operator_console:
-  ros__parameters:
-    arm_limits:                  # arm goals outside these joint ranges are refused [rad]
-      boom_min_rad: -0.6
-      boom_max_rad: 1.2
-      stick_min_rad: -2.7
-      stick_max_rad: -0.3
-      bucket_min_rad: -2.8
-      bucket_max_rad: 0.6
-    workspace:                   # missions outside this rectangle are refused
-      x_min: -10.0
-      x_max: 10.0
-      y_min: -10.0
-      y_max: 10.0
 
 recorder:                        # topic selection, compression and splitting: excavator-record --help
   ros__parameters:

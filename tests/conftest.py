@@ -30,6 +30,7 @@ def ros(tmp_path, monkeypatch):
     env = isolated_env(tmp_path)
     monkeypatch.setenv("ROS_DOMAIN_ID", env["ROS_DOMAIN_ID"])
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    monkeypatch.setenv("FASTRTPS_DEFAULT_PROFILES_FILE", env["FASTRTPS_DEFAULT_PROFILES_FILE"])
     rclpy.init()
     node = Node("test_probe")
     yield node, env

@@ -33,6 +33,7 @@ def logged_pids(logs: Path) -> list[int]:
 def isolated_env(log_root: Path) -> dict[str, str]:
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds.xml"),
                EXCAVATOR_LOG_ROOT=str(log_root), EXCAVATOR_RUN_ID="run", PYTHONUNBUFFERED="1")
     return env
 
@@ -98,7 +99,7 @@ class Stack:
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
-                raise AssertionError(f"scripts/{side} did not stop within 10 s of SIGTERM")
+                raise AssertionError(f"scripts/{side} did not stop within 10 s of SIGTERM") from None
 
     def started_pids(self) -> list[int]:
         """Every node PID the scripts report having started."""

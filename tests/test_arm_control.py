@@ -2,19 +2,24 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
-from excavator_arm_control.robust import RobustGains
-from excavator_arm_control.trajectory import (ArmTrajectoryError, JointLimits, QuinticTrajectory, dig_cycle,
-                                              inverse_kinematics)
-from excavator_batch.arm_run import ArmScenario, run_arm
+from excavator_arm_control.trajectory import (
+    ArmTrajectoryError,
+    JointLimits,
+    QuinticTrajectory,
+    dig_cycle,
+    inverse_kinematics,
+)
+from excavator_batch.arm_compare import PAPER_RC, arm_overrides, run_case
+from excavator_batch.config import DEFAULT_PARAMS, load_stack_config
+from excavator_batch.runner import BatchRun
+from excavator_common import names
 from excavator_plant.arm_model import ArmModel, ArmParams, SoilParams
-from network_emulator.channels import NetemChannel, NetemParams
 
-FREE, DIGGING = SoilParams(enabled=False), SoilParams()
+DIGGING = SoilParams()
+FILES = [DEFAULT_PARAMS]
 
 
 @pytest.fixture(scope="module")
@@ -23,11 +28,11 @@ def trajectory():
 
 
 @pytest.fixture(scope="module")
-def runs(trajectory):
-    cases = {"ctc0": ArmScenario("ctc", 0.0), "ctc": ArmScenario("ctc", 500.0), "rc": ArmScenario("rc", 500.0),
-             "rc_bl": ArmScenario("rc", 500.0, robust=RobustGains(boundary_layer=1.0))}
-    return {(soil_name, name): run_arm(replace(s, soil=soil), trajectory).metrics
-            for soil_name, soil in (("free", FREE), ("digging", DIGGING)) for name, s in cases.items()}
+def runs():
+    cases = {"ctc0": ("ctc", 0.0, {}), "ctc": ("ctc", 500.0, {}), "rc": ("rc", 500.0, PAPER_RC),
+             "rc_bl": ("rc", 500.0, {**PAPER_RC, "rc.boundary_layer": 1.0})}
+    return {(soil_name, name): run_case(FILES, *case, soil).metrics
+            for soil_name, soil in (("free", False), ("digging", True)) for name, case in cases.items()}
 
 
 def test_ctc_without_payload_tracks_the_dig_cycle(runs):
@@ -53,27 +58,32 @@ def test_boundary_layer_removes_most_of_the_chattering(runs):
     assert runs["free", "rc_bl"]["o3_mean_m"] < runs["free", "ctc"]["o3_mean_m"]
 
 
-def test_centred_bound_switches_less_than_the_papers(trajectory):
-    paper = run_arm(ArmScenario("rc", 500.0, soil=FREE), trajectory).metrics
-    centred = run_arm(ArmScenario("rc", 500.0, soil=FREE, robust=RobustGains(bound_form="centred")), trajectory).metrics
+def test_centred_bound_switches_less_than_the_papers():
+    paper = run_case(FILES, "rc", 500.0, PAPER_RC, False).metrics
+    centred = run_case(FILES, "rc", 500.0, {**PAPER_RC, "rc.bound_form": "centred"}, False).metrics
     assert centred["chatter_nm"][0] < paper["chatter_nm"][0]
     assert centred["o3_mean_m"] <= paper["o3_mean_m"] * 1.05
 
 
-def test_remote_controller_over_netem_and_reference_at_the_sample_stamp(trajectory):
-    def run(reference_time):
-        return run_arm(ArmScenario("rc", 500.0, soil=FREE, placement="remote", reference_time=reference_time,
-                                   robust=RobustGains(boundary_layer=1.0)), trajectory,
-                       uplink=NetemChannel(NetemParams(delay_s=0.005, jitter_s=0.002, loss_probability=0.02, seed=1)),
-                       downlink=NetemChannel(NetemParams(delay_s=0.005, jitter_s=0.002, loss_probability=0.02, seed=2)))
-    stamp, arrival = run("stamp"), run("arrival")
+def _remote(reference_time, network="netem"):
+    overrides = arm_overrides("rc", 500.0, {**PAPER_RC, "rc.boundary_layer": 1.0, "reference_time": reference_time},
+                              False, placement="remote")
+    overrides[names.NETWORK_EMULATOR] = {"uplink.topics": ["joint_states", "arm_status"],
+                                         "downlink.topics": ["arm_torque_cmd", "arm_goal"],
+                                         "uplink.channel.model": network, "downlink.channel.model": network}
+    result = BatchRun(load_stack_config(FILES, overrides), arm_goal="dig", arm_placement="remote").run()
+    return result.arm
+
+
+def test_remote_controller_over_netem_and_reference_at_the_sample_stamp():
+    stamp, arrival = _remote("stamp"), _remote("arrival")
     # A 10 +/- 4 ms round trip against a 10 ms period: jitter and 4 % loss leave some periods
     # without a fresh command (and others with two).
     stale = stamp.stale_periods / len(stamp.t)
     print(f"remote RC over netem: {stale:.1%} of periods without a fresh command, O3 mean "
           f"{stamp.metrics['o3_mean_m'] * 1e3:.2f} mm (reference at arrival: {arrival.metrics['o3_mean_m'] * 1e3:.2f} mm)")
     assert 0.04 < stale < 0.5
-    ideal = run_arm(ArmScenario("rc", 500.0, soil=FREE, placement="remote"), trajectory)
+    ideal = _remote("stamp", "ideal")
     assert ideal.stale_periods == 0
     assert stamp.metrics["o3_mean_m"] < 0.01
     assert stamp.metrics["o3_mean_m"] < arrival.metrics["o3_mean_m"]

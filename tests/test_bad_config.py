@@ -29,7 +29,7 @@ BIN = REPO / ".venv" / "bin"
     ("excavator-network-emulator",
      "network_emulator:\n  ros__parameters:\n    uplink:\n      channel: {model: manet, data_rate_mbps: 3.0}\n",
      "data_rate_mbps"),
-    ("excavator-arm-controller", "arm_controller:\n  ros__parameters:\n    controller: pid\n", "controller must be ctc|rc"),
+    ("excavator-arm-controller", "arm_controller:\n  ros__parameters:\n    controller: pid\n", "controller must be one of"),
 ])
 def test_nodes_refuse_bad_parameter_files(tmp_path, executable, overlay, names):
     bad = tmp_path / "bad.yaml"

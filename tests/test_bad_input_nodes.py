@@ -10,12 +10,16 @@ import time
 import pytest
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
-from excavator_common import messages as m
-from excavator_common import topics
-from excavator_common.qos import COMMAND_STREAM, LATCHED_STATE, SENSOR_STREAM
-from stack import REPO, spin as _spin
+from excavator_common import codec, topics
+from excavator_common.values import JointSample, PoseSample, TorqueCommand
+from excavator_ros import qos
+from stack import REPO
+from stack import spin as _spin
+
+LATCHED_STATE = qos.LATCHED_STATE
 
 pytestmark = pytest.mark.integration
 BIN = REPO / ".venv" / "bin"
@@ -35,38 +39,51 @@ def _console_while_spinning(node: Node, env: dict[str, str], *args: str) -> tupl
 def test_nan_torque_does_not_disturb_the_plant(ros, tmp_path):
     node, env = ros
     poses: list[tuple[float, float, float]] = []
-    node.create_subscription(Odometry, topics.machine(topics.ODOM), lambda msg: poses.append(m.pose_from_odometry(msg)),
-                             SENSOR_STREAM)
-    pub = node.create_publisher(JointState, topics.WHEEL_TORQUE_CMD, COMMAND_STREAM)
+    odom = topics.machine(topics.ODOM)
+    node.create_subscription(Odometry, odom, lambda data: poses.append(_pose(codec.decode(odom, data))),
+                             qos.stream(), raw=True)
+    pub = node.create_publisher(JointState, topics.WHEEL_TORQUE_CMD, qos.stream())
     log = open(tmp_path / "plant.log", "wb")
-    plant = subprocess.Popen([str(BIN / "excavator-plant"), "--ros-args", "-p", "plant.start_delay_s:=0.0"],
+    plant = subprocess.Popen([str(BIN / "excavator-plant"), "--ros-args", "-p", "plant.start_delay_s:=0.0",
+                              "-p", "authority.wheel_torque_publishers:=[test_probe]"],
                              env=env, stdout=log, stderr=subprocess.STDOUT)
+
+    def torque(*effort, names=topics.WHEEL_JOINTS, stamp=None):
+        msg = JointState(name=list(names), effort=list(effort))
+        t = time.time_ns() if stamp is None else stamp
+        msg.header.stamp.sec, msg.header.stamp.nanosec = t // 1_000_000_000, t % 1_000_000_000
+        return serialize_message(msg)
     try:
         _spin(node, 30.0, until=lambda: len(poses) > 5 and pub.get_subscription_count() > 0)
         assert poses, "the plant published no pose"
-        bad = [m.joint_state(0, topics.WHEEL_JOINTS, effort=(math.nan, 0.1)),
-               m.joint_state(0, topics.WHEEL_JOINTS, effort=(math.inf, math.inf)),
-               m.joint_state(0, ["right_wheel_joint"], effort=(0.5,)),
-               m.joint_state(0, topics.WHEEL_JOINTS, effort=(0.5,))]
         for _ in range(50):
-            for msg in bad:
-                pub.publish(msg)
+            for data in (torque(math.nan, 0.1), torque(math.inf, math.inf), torque(0.5, names=["right_wheel_joint"]),
+                         torque(0.5, 0.5, stamp=0), torque(0.5, 0.5, stamp=time.time_ns() + 3600 * 10**9),
+                         b"\x00\x01garbage", serialize_message(JointState(name=[f"j{i}" for i in range(100_000)]))):
+                pub.publish(data)
             _spin(node, 0.01)
         _spin(node, 1.0)
         assert plant.poll() is None, "the plant died on a bad command"
         assert all(all(math.isfinite(v) for v in p) for p in poses)
         assert max(math.hypot(x, y) for x, y, _ in poses) == 0.0, "a bad command moved the base"
-        pub.publish(m.joint_state(0, topics.WHEEL_JOINTS, effort=(0.2, 0.2)))
+        pub.publish(torque(0.2, 0.2))
         _spin(node, 1.0)
         assert poses[-1][0] > 0.01, "a valid command after the bad ones was not applied"
     finally:
         plant.send_signal(signal.SIGTERM)
         plant.wait(timeout=10)
         log.close()
-    text = (tmp_path / "plant.log").read_text()
-    rejections = text.count("rejected wheel torque command")
-    assert 1 <= rejections <= 2, f"expected one log line per burst, got {rejections}"
-    assert "non-finite" in text
+    lines = (tmp_path / "plant.log").read_text().splitlines()
+    refusals = [line for line in lines if "refused excavator_plant" in line]
+    for reason in ("malformed", "stale", "future", "oversized"):
+        count = sum(f"({reason})" in line for line in refusals)
+        assert 1 <= count <= 3, f"expected at most one line per second for {reason}, got {count}"
+    assert max(len(line) for line in lines) < 600, "a log line grew with the bad message"
+    assert any("exceeds the 4096-byte limit" in line for line in refusals)
+
+
+def _pose(sample: PoseSample) -> tuple[float, float, float]:
+    return sample.x, sample.y, sample.theta
 
 
 @pytest.mark.parametrize("body, message", [
@@ -77,8 +94,8 @@ def test_nan_torque_does_not_disturb_the_plant(ros, tmp_path):
 ])
 def test_console_refuses_bad_missions_and_sends_nothing(ros, tmp_path, body, message):
     node, env = ros
-    received: list[Path] = []
-    node.create_subscription(Path, topics.MISSION, received.append, LATCHED_STATE)
+    received: list[bytes] = []
+    node.create_subscription(Path, topics.MISSION, received.append, LATCHED_STATE, raw=True)
     mission = tmp_path / "bad.yaml"
     mission.write_text(body)
     returncode, stderr = _console_while_spinning(node, env, "mission", str(mission))
@@ -90,13 +107,23 @@ def test_console_refuses_bad_missions_and_sends_nothing(ros, tmp_path, body, mes
 
 def test_arm_controller_keeps_its_last_command_on_malformed_joint_states(ros, tmp_path):
     node, env = ros
-    commands: list[JointState] = []
-    node.create_subscription(JointState, topics.remote(topics.ARM_TORQUE_CMD), commands.append, COMMAND_STREAM)
-    pub = node.create_publisher(JointState, topics.remote(topics.JOINT_STATES), SENSOR_STREAM)
+    commands: list[TorqueCommand] = []
+    cmd_topic, state_topic = topics.remote(topics.ARM_TORQUE_CMD), topics.remote(topics.JOINT_STATES)
+    node.create_subscription(JointState, cmd_topic, lambda data: commands.append(codec.decode(cmd_topic, data)),
+                             qos.stream(), raw=True)
+    pub = node.create_publisher(JointState, state_topic, qos.stream())
     log = open(tmp_path / "arm.log", "wb")
     ctrl = subprocess.Popen([str(BIN / "excavator-arm-controller"), "--ros-args", "--params-file",
-                             str(REPO / "config" / "excavator.yaml")], env=env, stdout=log, stderr=subprocess.STDOUT)
-    good = m.joint_state(time.time_ns(), topics.ARM_JOINTS, (0.5, -1.2, -0.8), (0.0, 0.0, 0.0))
+                             str(REPO / "config" / "excavator.yaml"),
+                             "-p", "arm_controller:goals.sample_publishers:=[test_probe]"],
+                            env=env, stdout=log, stderr=subprocess.STDOUT)
+
+    def sample(names, q, dq):
+        msg = JointState(name=list(names), position=list(q), velocity=list(dq))
+        t = time.time_ns()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = t // 1_000_000_000, t % 1_000_000_000
+        return serialize_message(msg)
+    good = codec.encode(state_topic, JointSample(time.time_ns(), (0.5, -1.2, -0.8), (0.0, 0.0, 0.0), ()))
     try:
         _spin(node, 30.0, until=lambda: pub.get_subscription_count() > 0 and node.count_publishers(
             topics.remote(topics.ARM_TORQUE_CMD)) > 0)
@@ -104,26 +131,25 @@ def test_arm_controller_keeps_its_last_command_on_malformed_joint_states(ros, tm
         pub.publish(good)
         _spin(node, 5.0, until=lambda: len(commands) == 1)
         assert len(commands) == 1
-        bad = [m.joint_state(time.time_ns(), topics.ARM_JOINTS, (math.nan, -1.2, -0.8), (0.0, 0.0, 0.0)),
-               m.joint_state(time.time_ns(), topics.ARM_JOINTS, (0.5, -1.2), (0.0, 0.0)),
-               m.joint_state(time.time_ns(), ["boom_joint", "stick_joint", "wrist"], (0.5, -1.2, -0.8), (0.0, 0.0, 0.0)),
-               m.joint_state(time.time_ns(), [], (), ())]
         for _ in range(25):
-            for msg in bad:
-                pub.publish(msg)
+            for data in (sample(topics.ARM_JOINTS, (math.nan, -1.2, -0.8), (0.0, 0.0, 0.0)),
+                         sample(topics.ARM_JOINTS, (0.5, -1.2), (0.0, 0.0)),
+                         sample(["boom_joint", "stick_joint", "wrist"], (0.5, -1.2, -0.8), (0.0, 0.0, 0.0)),
+                         sample([], (), ())):
+                pub.publish(data)
             _spin(node, 0.01)
         _spin(node, 1.0)
         assert ctrl.poll() is None, "the arm controller died on a malformed joint state"
         assert len(commands) == 1, "a malformed joint state produced a command"
-        pub.publish(m.joint_state(time.time_ns(), topics.ARM_JOINTS, (0.5, -1.2, -0.8), (0.0, 0.0, 0.0)))
+        pub.publish(sample(topics.ARM_JOINTS, (0.5, -1.2, -0.8), (0.0, 0.0, 0.0)))
         _spin(node, 5.0, until=lambda: len(commands) == 2)
-        assert len(commands) == 2 and all(math.isfinite(t) for t in commands[-1].effort)
+        assert len(commands) == 2 and all(math.isfinite(t) for t in commands[-1].torque)
     finally:
         ctrl.send_signal(signal.SIGTERM)
         ctrl.wait(timeout=10)
         log.close()
     text = (tmp_path / "arm.log").read_text()
-    assert 1 <= text.count("rejected joint state") <= 2, text
+    assert 1 <= text.count("refused arm_controller (malformed)") <= 3, text
 
 
 @pytest.mark.parametrize("body, message", [
@@ -136,8 +162,8 @@ def test_arm_controller_keeps_its_last_command_on_malformed_joint_states(ros, tm
 def test_console_refuses_bad_arm_goals_and_sends_nothing(ros, tmp_path, body, message):
     node, env = ros
     from trajectory_msgs.msg import JointTrajectory
-    received: list[JointTrajectory] = []
-    node.create_subscription(JointTrajectory, topics.remote(topics.ARM_GOAL), received.append, LATCHED_STATE)
+    received: list[bytes] = []
+    node.create_subscription(JointTrajectory, topics.remote(topics.ARM_GOAL), received.append, LATCHED_STATE, raw=True)
     goal = tmp_path / "goal.yaml"
     goal.write_text(body)
     returncode, stderr = _console_while_spinning(node, env, "arm-goal", str(goal))
@@ -149,18 +175,20 @@ def test_live_link_reconfiguration_rejects_bad_values_and_applies_good_ones(ros,
     node, env = ros
     got: list[float] = []
     node.create_subscription(Odometry, topics.remote(topics.ODOM), lambda _m: got.append(time.monotonic()),
-                             SENSOR_STREAM)
-    pub = node.create_publisher(Odometry, topics.machine(topics.ODOM), SENSOR_STREAM)
+                             qos.stream(), raw=True)
+    pub = node.create_publisher(Odometry, topics.machine(topics.ODOM), qos.stream())
     log = open(tmp_path / "emulator.log", "wb")
     emulator = subprocess.Popen([str(BIN / "excavator-network-emulator"), "--ros-args", "--params-file",
                                  str(REPO / "config" / "excavator.yaml"), "--params-file",
-                                 str(REPO / "config" / "network" / "ideal.yaml")],
+                                 str(REPO / "config" / "network" / "ideal.yaml"),
+                                 "-p", "network_emulator:uplink.senders.odom:=[test_probe]"],
                                 env=env, stdout=log, stderr=subprocess.STDOUT)
+    sample = codec.encode(topics.machine(topics.ODOM), PoseSample(0, 0.0, 0.0, 0.0, 0.0, 0.0))
 
     def traffic(seconds: float) -> int:
         before, end = len(got), time.monotonic() + seconds
         while time.monotonic() < end:
-            pub.publish(m.odometry(0, (0.0, 0.0, 0.0), 0.0, 0.0))
+            pub.publish(sample)
             _spin(node, 0.01)
         _spin(node, 0.3)
         return len(got) - before
@@ -182,10 +210,14 @@ def test_live_link_reconfiguration_rejects_bad_values_and_applies_good_ones(ros,
         assert traffic(1.0) == 0, "loss_probability 1.0 still delivered packets"
         wrong_rate = link("uplink.channel.model=manet", "uplink.channel.data_rate_mbps=3.0")
         assert wrong_rate.returncode == 2 and "data_rate_mbps must be one of" in wrong_rate.stderr
-        radio = link("uplink.channel.model=manet", "uplink.channel.scenario=fixed", "uplink.channel.data_rate_mbps=2.0")
+        one_way = link("uplink.channel.model=manet", "uplink.channel.scenario=fixed", "uplink.channel.data_rate_mbps=2.0")
+        assert one_way.returncode == 2 and "one radio network for both directions" in one_way.stderr, one_way.stderr
+        both = [f"{d}.channel.{k}" for d in ("uplink", "downlink") for k in
+                ("model=manet", "scenario=fixed", "data_rate_mbps=2.0", "seed=1")]
+        radio = link(*both)
         assert radio.returncode == 0, radio.stderr
         assert traffic(1.0) > 20, "one hop over the MANET model at 30 m should deliver"
-        assert link("uplink.channel.model=ideal").returncode == 0
+        assert link("uplink.channel.model=ideal", "downlink.channel.model=ideal").returncode == 0
         assert traffic(1.0) > 20
     finally:
         emulator.send_signal(signal.SIGTERM)

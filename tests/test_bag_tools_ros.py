@@ -15,11 +15,14 @@ from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
-from excavator_bags.bag import BagWriter, recover, typestore
-from excavator_common import cdr
-from excavator_common import messages as m
-from excavator_common.qos import SENSOR_STREAM
+from excavator_bags.format import typestore
+from excavator_bags.recover import recover
+from excavator_bags.writer import BagWriter
+from excavator_ros import qos
 from stack import REPO, spin
+from test_bags import joint_state
+
+SENSOR_STREAM = qos.stream()
 
 pytestmark = pytest.mark.integration
 BIN = REPO / ".venv" / "bin"
@@ -33,8 +36,8 @@ def timing_bag(path):
     with BagWriter(path) as bag:
         for i, gap in enumerate(GAPS_MS):
             t += gap * MS
-            bag.write("/play/joints", "sensor_msgs/msg/JointState", t, cdr.joint_state(t, ["a"], [float(i)], [0.0], [0.0]))
-            bag.write("/play/other", "sensor_msgs/msg/JointState", t, cdr.joint_state(t, ["b"], [0.0], [0.0], [0.0]))
+            bag.write("/play/joints", "sensor_msgs/msg/JointState", t, joint_state(t, ["a"], [float(i)], [0.0], [0.0]))
+            bag.write("/play/other", "sensor_msgs/msg/JointState", t, joint_state(t, ["b"], [0.0], [0.0], [0.0]))
     return path
 
 
@@ -95,7 +98,7 @@ def test_loop_repeats_until_interrupted(ros, tmp_path):
                     stop_after=3.0)
     first_loop = sum(1 for t in np.cumsum(GAPS_MS) if t - GAPS_MS[0] <= 500)
     values = [int(msg.position[0]) for _, msg in got]
-    assert values.count(0) >= 4 and len(values) >= 4 * first_loop
+    assert values.count(0) >= 4 and len(values) >= 4 * first_loop, err
     assert set(values) == set(range(first_loop)) and "stopped" in err
 
 
@@ -131,7 +134,7 @@ def publish_for(node, publishers, seconds, period_s=0.01):
     count, end = 0, time.monotonic() + seconds
     while time.monotonic() < end:
         for pub in publishers:
-            pub.publish(m.joint_state(count * 10 * MS, ["a"], [float(count)], [0.0], [0.0]))
+            pub.publish(joint_state(count * 10 * MS, ["a"], [float(count)], [0.0], [0.0]))
         count += 1
         spin(node, period_s)
     return count, time.monotonic()

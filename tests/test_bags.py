@@ -9,26 +9,37 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
-from rosbags.rosbag2 import Reader
+from rosbags.rosbag2 import Reader, ReaderError
 
-from excavator_bags.bag import BagError, BagReader, BagWriter, qos, recover
-from excavator_bags.cli import main as bag_cli
 from excavator_bags.export import export
-from excavator_bags.player import Selection, Timeline, due_messages, parse_remaps
+from excavator_bags.format import BagError, qos
+from excavator_bags.info import bag_info
+from excavator_bags.playback import Selection, Timeline, due_messages, parse_remaps
+from excavator_bags.reader import BagReader, RawMessage
+from excavator_bags.recover import recover
 from excavator_bags.report import FIGURES, write_report
-from excavator_batch.base_mission import BaseMissionRun
-from excavator_common import cdr
+from excavator_bags.writer import BagWriter
+from excavator_batch.runner import BatchRun
+from excavator_common import codec
+from excavator_ros.bag_cli import main as bag_cli
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 MS = 1_000_000
 
 
+def joint_state(t_ns: int, names: list[str], position: list[float], velocity: list[float], effort: list[float]) -> bytes:
+    msg = codec.STORE.types[JOINT_STATE](header=codec.header(t_ns), name=names, position=np.array(position),
+                                          velocity=np.array(velocity), effort=np.array(effort))
+    return codec.serialize(msg, JOINT_STATE)
+
+
 def joint(t_ns: int, value: float) -> bytes:
-    return cdr.joint_state(t_ns, ["a", "b"], [value, -value], [0.0, 0.0], [1.0, 2.0])
+    return joint_state(t_ns, ["a", "b"], [value, -value], [0.0, 0.0], [1.0, 2.0])
 
 
 def write_sample_bag(path, n=300, period_ns=10 * MS, **options):
@@ -102,13 +113,15 @@ def test_zstd_compresses_chunks_that_every_reader_decodes(tmp_path):
 KILLED_WRITER = textwrap.dedent("""
     import os, signal, sys
     from pathlib import Path
-    from excavator_bags.bag import BagWriter
-    from excavator_common import cdr
+    from excavator_bags.writer import BagWriter
+    from excavator_common import codec
+    from excavator_common.values import JointSample
     bag = BagWriter(Path(sys.argv[1]), max_file_duration_s=float(sys.argv[2]))
     bag.open()
     for i in range(1000):                 # 10 s of 100 Hz samples, flushed every 0.5 s of data
         t = i * 10_000_000
-        bag.write("/joints", "sensor_msgs/msg/JointState", t, cdr.joint_state(t, ["a"], [i * 1.0], [0.0], [0.0]))
+        bag.write("/joints", "sensor_msgs/msg/JointState", t,
+                  codec.encode("/machine/wheel_states", JointSample(t, (i * 1.0, 0.0), (0.0, 0.0), ())))
         if i % 50 == 49:
             bag.flush()
     os.kill(os.getpid(), signal.SIGKILL)   # dies before closing: no summary, no metadata.yaml
@@ -121,7 +134,7 @@ def test_recover_salvages_a_killed_writer_up_to_the_last_flush(tmp_path, split_s
     run = subprocess.run([sys.executable, "-c", KILLED_WRITER, str(bag), str(split_s)], capture_output=True)
     assert run.returncode == -9
     assert not (bag / "metadata.yaml").exists()
-    with pytest.raises(Exception):
+    with pytest.raises((FileNotFoundError, ReaderError)):
         Reader(bag).open()                 # unusable as it stands
     result = recover(bag)
     assert result.messages == 1000 and result.kept_originals.is_dir()
@@ -146,7 +159,6 @@ def _truncate(bag, fraction):
 
 
 def test_truncated_mcap_yields_what_precedes_the_damage(tmp_path, capsys):
-    bag = write_sample_bag(tmp_path / "bag", n=3000)
     with BagWriter(tmp_path / "flushed") as writer:           # many chunks
         for i in range(3000):
             writer.write("/joints", JOINT_STATE, i * MS, joint(i * MS, 1.0))
@@ -167,7 +179,7 @@ def test_missing_or_corrupt_metadata_falls_back_to_the_files(tmp_path, capsys):
     (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: [unclosed")
     reader = BagReader(bag)
     assert len(list(reader.messages())) == 330 and "corrupt" in reader.problems[0]
-    info = reader.info()
+    info = bag_info(reader)
     assert info.message_count == 330 and not info.from_metadata
     assert {t.name: t.count for t in info.topics} == {"/joints": 300, "/best_effort": 30}
     (bag / "metadata.yaml").unlink()
@@ -176,7 +188,7 @@ def test_missing_or_corrupt_metadata_falls_back_to_the_files(tmp_path, capsys):
     recover(bag)
     untouched = recover(bag)                               # a complete bag is left alone
     assert untouched.kept_originals is None and "nothing was changed" in untouched.problems[0]
-    assert BagReader(bag).problems == [] and BagReader(bag).info().message_count == 330
+    assert BagReader(bag).problems == [] and bag_info(BagReader(bag)).message_count == 330
 
 
 def test_unknown_message_type_is_reported_and_the_rest_is_read(tmp_path):
@@ -232,7 +244,6 @@ def test_timeline_selection_and_remaps():
     assert line.due_s(1_000 * MS) == 0.0 and line.due_s(1_400 * MS) == pytest.approx(0.2)
     assert line.due_s(999 * MS) is None and line.due_s(1_501 * MS) is None
     assert line.bag_time_ns(0.1) == 1_200 * MS
-    from excavator_bags.bag import RawMessage
     messages = [RawMessage("/x", "t", t * MS, b"") for t in range(0, 3000, 100)]
     due = [round(d, 3) for d, _ in due_messages(messages, line)]
     assert due == [0.0, 0.05, 0.1, 0.15, 0.2, 0.25]
@@ -250,7 +261,7 @@ def test_timeline_selection_and_remaps():
 
 def test_report_has_every_figure_and_agrees_with_the_emulator(tmp_path, stack_config):
     bag = tmp_path / "run"
-    BaseMissionRun(stack_config, waypoints=[(2.0, 0.0), (3.0, 1.0)], bag_path=bag).run()
+    BatchRun(stack_config, waypoints=[(2.0, 0.0), (3.0, 1.0)], bag_path=bag).run()
     metrics = write_report([bag], tmp_path / "report")
     for name in ("trajectory", "wheel_torques", "tracking_error", "network"):
         assert (tmp_path / "report" / f"{name}.png").stat().st_size > 10_000

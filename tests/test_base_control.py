@@ -9,8 +9,13 @@ import pytest
 
 from excavator_base_control.backstepping import BacksteppingGains, backstepping_command, wrap_angle
 from excavator_base_control.supervisor import CommandSupervisor, SupervisorState
-from excavator_base_control.trajectory import (CircleTrajectory, FigureEightTrajectory, MotionLimits,
-                                               TrajectoryError, WaypointTrajectory)
+from excavator_base_control.trajectory import (
+    CircleTrajectory,
+    FigureEightTrajectory,
+    MotionLimits,
+    TrajectoryError,
+    WaypointTrajectory,
+)
 from excavator_base_control.velocity_pi import VelocityGains, VelocityPI
 from excavator_plant.base_model import BaseParams, BasePlant
 
@@ -129,11 +134,14 @@ def test_supervisor_watchdog_and_latched_estop():
     assert sup.state(1.51) is SupervisorState.COMM_LOST and sup.setpoint(1.51) == (0.0, 0.0)
     sup.on_command(2.0, 0.2, 0.1)
     assert sup.state(2.0) is SupervisorState.RUNNING       # automatic resume
-    sup.on_estop(True)
+    sup.engage(2.0)
     sup.on_command(2.1, 0.3, 0.0)
     assert sup.state(2.1) is SupervisorState.ESTOP and sup.setpoint(2.1) == (0.0, 0.0)
-    sup.on_estop(False)
-    assert sup.setpoint(2.2) == (0.3, 0.0)
+    assert not sup.release(2.5)                            # within the hold after the engage: ignored
+    assert sup.state(2.5) is SupervisorState.ESTOP
+    sup.on_command(3.05, 0.3, 0.0)
+    assert sup.release(3.1)                                # a deliberate, later release
+    assert sup.setpoint(3.2) == (0.3, 0.0)
 
 
 def test_after_a_communication_loss_the_operator_must_re_enable():
@@ -144,9 +152,9 @@ def test_after_a_communication_loss_the_operator_must_re_enable():
     for t in (2.0, 2.05, 2.1):                             # commands are back ...
         sup.on_command(t, 0.2, 0.1)
     assert sup.state(2.1) is SupervisorState.AWAITING_ENABLE and sup.setpoint(2.1) == (0.0, 0.0)
-    sup.on_estop(False)                                    # ... the operator releases
+    sup.release(2.12)                                      # ... the operator releases
     assert sup.state(2.15) is SupervisorState.RUNNING and sup.setpoint(2.15) == (0.2, 0.1)
-    sup.on_estop(False)                                    # a release during an outage is no re-enable
+    sup.release(2.9)                                       # a release during an outage is no re-enable
     assert sup.state(3.0) is SupervisorState.COMM_LOST
     sup.on_command(3.1, 0.1, 0.0)
     assert sup.state(3.1) is SupervisorState.AWAITING_ENABLE
@@ -154,36 +162,32 @@ def test_after_a_communication_loss_the_operator_must_re_enable():
         CommandSupervisor(resume_policy="sometimes")
 
 
-def test_an_unexpected_publisher_stops_the_base_and_blocks_release():
-    from excavator_common.ros import unexpected_publishers
+def test_an_unauthorised_sender_stops_the_base_and_blocks_release():
     sup = CommandSupervisor(timeout_s=0.5)
     sup.on_command(1.0, 0.2, 0.1)
-    intruders = unexpected_publishers({"/machine/cmd_vel": ["network_emulator", "bag_player"],
-                                       "/machine/estop": ["network_emulator"]}, {"network_emulator"})
-    assert intruders == ("bag_player on /machine/cmd_vel",)
-    sup.on_authority(intruders)
+    sup.on_authority(("bag_player",))
     sup.on_command(1.1, 0.5, 0.5)                          # refused
-    sup.on_estop(False)                                    # refused too
+    assert not sup.release(1.1)                            # refused too
     assert sup.state(1.1) is SupervisorState.UNAUTHORIZED and sup.setpoint(1.1) == (0.0, 0.0)
     sup.on_authority(())
     sup.on_command(1.2, 0.3, 0.0)
     assert sup.state(1.2) is SupervisorState.AWAITING_ENABLE
-    sup.on_estop(False)
+    assert sup.release(1.22)
     assert sup.setpoint(1.25) == (0.3, 0.0)
 
 
-def test_the_remote_side_aborts_a_mission_when_the_machine_stops():
-    from excavator_base_control.backstepping import BacksteppingGains
+def test_the_remote_side_aborts_or_pauses_a_mission_when_the_machine_stops():
     from excavator_base_control.position_controller import MissionSettings, MissionState, PositionController
-    from excavator_base_control.trajectory import MotionLimits
-    for settings, state, aborts in ((MissionSettings(), "awaiting_enable", True), (MissionSettings(), "estop", True),
-                                    (MissionSettings(), "unauthorized", True), (MissionSettings(), "comm_lost", True),
-                                    (MissionSettings(comm_loss_abort_s=0.0), "comm_lost", False),
-                                    (MissionSettings(), "running", False)):
+    for settings, state, after in ((MissionSettings(), "awaiting_enable", MissionState.ABORTED),
+                                   (MissionSettings(), "estop", MissionState.ABORTED),
+                                   (MissionSettings(), "unauthorized", MissionState.ABORTED),
+                                   (MissionSettings(), "comm_lost", MissionState.ABORTED),
+                                   (MissionSettings(comm_loss_abort_s=0.0), "comm_lost", MissionState.PAUSED),
+                                   (MissionSettings(), "running", MissionState.RUNNING)):
         controller = PositionController(BacksteppingGains(), MotionLimits(), settings)
         controller.pose = (0.0, 0.0, 0.0)
         controller.start_waypoint_mission(0.0, [(2.0, 0.0)])
-        controller.on_machine_state(state)
-        assert (controller.status.state is MissionState.ABORTED) == aborts, state
-        if aborts:
+        controller.on_machine_state(1.0, state)
+        assert controller.status.state is after, state
+        if after is MissionState.ABORTED:
             assert state in controller.status.message

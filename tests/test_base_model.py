@@ -6,8 +6,15 @@ import math
 
 import pytest
 
-from excavator_plant.base_model import (BaseModelError, BaseParams, BasePlant, base_dynamics,
-                                        body_velocity, kinetic_energy, wheel_rates)
+from excavator_plant.base_model import (
+    BaseModelError,
+    BaseParams,
+    BasePlant,
+    base_dynamics,
+    body_velocity,
+    kinetic_energy,
+    wheel_rates,
+)
 
 
 def test_inertia_terms_match_model_notes():

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import dataclasses
 import statistics
 
 import numpy as np
 import pytest
 
-from network_emulator.channels import ChannelConfigError, IdealChannel, NetemChannel, NetemParams, make_channel
+from network_emulator.channels import ChannelConfigError, IdealChannel, NetemChannel, NetemParams
+from network_emulator.factory import make_channel
 
 
 def _run(channel, n=20000, period=0.01):
@@ -165,12 +165,12 @@ def test_duplication_delivers_a_second_copy_with_its_own_delay():
 
 
 def test_batch_counts_duplicates(repo):
-    from excavator_batch.base_mission import BaseMissionRun
-    from excavator_batch.config import LinkConfig, load_stack_config
-    config = load_stack_config([repo / "config" / "excavator.yaml"])
+    from excavator_batch.config import load_stack_config
+    from excavator_batch.runner import BatchRun
     spec = {"model": "netem", "delay_s": 0.004, "duplicate_probability": 0.3, "seed": 3}
-    config = dataclasses.replace(config, uplink=LinkConfig(config.uplink.topics, spec))
-    result = BaseMissionRun(config, waypoints=[(1.0, 0.0), (1.5, 0.5)]).run()
+    config = load_stack_config([repo / "config" / "excavator.yaml"], {"network_emulator": {
+        "uplink.channel.model": "netem", **{f"uplink.channel.{k}": v for k, v in spec.items()}}})
+    result = BatchRun(config, waypoints=[(1.0, 0.0), (1.5, 0.5)]).run()
     odom = result.flows["odom"]
     assert result.status.state.value == "done"
     assert odom.duplicated == pytest.approx(0.3 * odom.sent, rel=0.25)

@@ -57,7 +57,8 @@ def test_the_demo_stops_everything_and_closes_the_bag(tmp_path, sig):
     env = isolated_env(tmp_path / "logs")
     bag = tmp_path / "bag"
     with open(tmp_path / "demo.log", "wb") as log:
-        demo = subprocess.Popen([str(REPO / "scripts" / "demo"), "--mission", str(REPO / "config" / "missions" / "short.yaml"),
+        demo = subprocess.Popen([str(REPO / "scripts" / "demo"), "--mission",
+                                 str(REPO / "config" / "missions" / "short.yaml"),
                                  "--bag", str(bag)], env=env, stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
     logs = tmp_path / "logs" / "run"

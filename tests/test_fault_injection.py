@@ -17,7 +17,7 @@ import time
 import pytest
 
 from excavator_bags.analysis import read_messages
-from excavator_bags.bag import recover
+from excavator_bags.recover import recover
 from excavator_common import topics
 from stack import REPO, Stack, alive
 
@@ -90,7 +90,7 @@ def stopped_in_time(stack: Stack, killed_at: float) -> float:
 
 def release_and_check(stack: Stack, killed_at: float) -> None:
     """After the restart the base waits for the operator; a release re-enables it."""
-    stack.wait_for_log("velocity_controller", "watchdog: no control packet", 10.0)
+    stack.wait_for_log("velocity_controller", "watchdog: no accepted control packet", 10.0)
     stack.wait_for_log("velocity_controller", "until the operator releases it", 30.0)
     time.sleep(1.0)
     released = time.time()
@@ -159,7 +159,8 @@ def test_velocity_loop_killed_the_wheels_brake_and_it_comes_back(running):
     finish(stack)
     commands = [_stamp(m) / NS for _, _, m in read_messages(stack.bag, {topics.WHEEL_TORQUE_CMD})]
     last = max(t for t in commands if t < killed + 0.2)
-    wheels = [(_stamp(m) / NS, list(m.velocity), list(m.effort)) for _, _, m in read_messages(stack.bag, {topics.WHEEL_STATES})]
+    wheels = [(_stamp(m) / NS, list(m.velocity), list(m.effort))
+              for _, _, m in read_messages(stack.bag, {topics.WHEEL_STATES})]
     braking = [(t, w, e) for t, w, e in wheels if last + 0.1 + 0.02 <= t < last + 1.0]
     assert braking, "no wheel samples after the loop died"
     first = braking[0]
@@ -177,33 +178,36 @@ def test_an_unexpected_command_publisher_stops_the_machine_until_released(runnin
     from geometry_msgs.msg import TwistStamped
     from rclpy.node import Node
 
-    from excavator_common import messages as m
-    from excavator_common.qos import COMMAND_STREAM
+    from excavator_common import codec
+    from excavator_common.values import VelocityCommand
+    from excavator_ros import qos
     stack, _ = running
     monkeypatch.setenv("ROS_DOMAIN_ID", stack.env["ROS_DOMAIN_ID"])
     rclpy.init()
     rogue = Node("rogue_teleop")
-    pub = rogue.create_publisher(TwistStamped, topics.machine(topics.CMD_VEL), COMMAND_STREAM)
+    pub = rogue.create_publisher(TwistStamped, topics.machine(topics.CMD_VEL), qos.stream())
     appeared = time.time()
     end = time.monotonic() + 4.0
     while time.monotonic() < end:                         # tries to drive the machine at full speed
-        pub.publish(m.twist_stamped(time.time_ns(), 1.5, 0.0))
+        pub.publish(codec.encode(topics.machine(topics.CMD_VEL), VelocityCommand(time.time_ns(), 1.5, 0.0)))
         rclpy.spin_once(rogue, timeout_sec=0.05)
     rogue.destroy_node()
     rclpy.shutdown()
     left = time.time()
-    stack.wait_for_log("velocity_controller", "the unexpected publishers are gone", 10.0)
+    stack.wait_for_log("velocity_controller", "the unauthorised senders are gone", 10.0)
     time.sleep(1.0)
     released = time.time()
     assert stack.console("release").returncode == 0
     time.sleep(1.5)
     finish(stack)
     log = (stack.logs / "velocity_controller.log").read_text()
-    assert "rogue_teleop on /machine/cmd_vel" in log
+    assert "['rogue_teleop'] not allowed" in log
     status = base_status(stack.bag)
     refused = [t for t, v in status if v["state"] == "unauthorized"]
     print(f"unauthorized {refused[0] - appeared:.2f} s after the rogue publisher appeared")
     assert refused and refused[0] - appeared < 3.0
+    # Not one of its commands was applied: a 1.5 m/s command would show as the machine's 0.5 m/s limit.
+    assert max(float(v["v_ref_m_s"]) for _, v in status) <= 0.3
     assert all(float(v["v_ref_m_s"]) == 0.0 for t, v in status if refused[0] <= t < released)
     assert max(abs(float(v["v_m_s"])) for t, v in status if refused[0] + 1.0 <= t < released) < 0.01
     assert any(v["state"] == "awaiting_enable" for t, v in status if left - 1.0 < t < released)

@@ -8,11 +8,19 @@ import math
 
 import pytest
 
-from excavator_batch.config import load_stack_config
-from excavator_batch.data_rates import manet_config, run_rates, table
-from network_emulator.channels import ChannelConfigError, make_channel
-from network_emulator.manet import (DIFS_S, PLCP_S, SIFS_S, ManetChannel, ManetNetwork, ManetParams, RandomWaypoint,
-                                    paper_scenario)
+from excavator_batch.data_rates import manet_overrides, run_rates, table
+from network_emulator.channels import ChannelConfigError
+from network_emulator.factory import make_channel, make_channels
+from network_emulator.manet import (
+    DIFS_S,
+    PLCP_S,
+    SIFS_S,
+    ManetChannel,
+    ManetNetwork,
+    ManetParams,
+    RandomWaypoint,
+    paper_scenario,
+)
 from network_emulator.traces import record_trace, trace_figures
 
 SEEDS = range(1, 6)
@@ -143,12 +151,13 @@ def test_random_waypoint_stays_in_the_area_at_the_configured_speeds():
 
 
 def test_channels_built_together_share_one_network():
-    networks: dict = {}
     spec = {"model": "manet", "data_rate_mbps": 2.0, "seed": 4}
-    up = make_channel(spec, "uplink", networks)
-    down = make_channel(spec, "downlink", networks)
+    up, down = make_channels(spec, spec)
     assert up.network is down.network and (up.source, up.destination) == (0, 1) == (down.destination, down.source)
-    assert make_channel(dict(spec, seed=5), "uplink", networks).network is not up.network
+    with pytest.raises(ChannelConfigError, match="one radio network for both directions"):
+        make_channels(spec, dict(spec, seed=5))
+    with pytest.raises(ChannelConfigError, match="one radio network for both directions"):
+        make_channels(spec, {"model": "ideal"})
 
 
 @pytest.mark.parametrize("spec, words", [
@@ -173,10 +182,10 @@ def test_unknown_direction_is_refused():
 
 
 def test_data_rate_experiment_runs_the_mission_at_every_rate(repo):
-    from operator_console.mission import Workspace, load_mission
-    config = load_stack_config([repo / "config" / "excavator.yaml"])
+    from excavator_base_control.mission import Workspace
+    from operator_console.mission import load_mission
     mission = load_mission(repo / "config" / "missions" / "short.yaml", Workspace())
-    runs = run_rates(config, mission.waypoints, [1.0, 11.0], [1, 2], progress=False)
+    runs = run_rates([repo / "config" / "excavator.yaml"], mission.waypoints, [1.0, 11.0], [1, 2], progress=False)
     assert [r.result.status.state.value for r in runs] == ["done"] * 4
     for r in runs:
         assert r.result.mean_error_m < 0.01
@@ -185,4 +194,4 @@ def test_data_rate_experiment_runs_the_mission_at_every_rate(repo):
                   for rate in (1.0, 11.0))
     assert min(slow) > max(fast)                          # the rate sets the delay
     assert table(runs).count("\n") == 4
-    assert manet_config(config, 2.0, 7, "none").uplink.channel["seed"] == 7
+    assert manet_overrides(2.0, 7, "none")["network_emulator"]["uplink.channel.seed"] == 7

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from operator_console.mission import (MissionFileError, Workspace, load_mission, parse_waypoint_args,
-                                      validate_waypoints)
+from excavator_base_control.mission import MissionError, Workspace, validate_waypoints
+from operator_console.mission import load_mission, parse_waypoint_args
 
 WS = Workspace(-5.0, 5.0, -5.0, 5.0)
 
@@ -38,18 +38,23 @@ def test_both_waypoint_forms(tmp_path):
 def test_bad_mission_files_name_the_problem(tmp_path, body, message):
     f = tmp_path / "bad.yaml"
     f.write_text(body)
-    with pytest.raises(MissionFileError, match=message):
+    with pytest.raises(MissionError, match=message):
         load_mission(f, WS)
 
 
 def test_missing_file_is_a_clear_error(tmp_path):
-    with pytest.raises(MissionFileError, match="cannot read mission file"):
+    with pytest.raises(MissionError, match="cannot read mission file"):
         load_mission(tmp_path / "nope.yaml", WS)
 
 
 def test_command_line_waypoints():
     assert parse_waypoint_args(["1,2", "3.5,-1"], WS).waypoints == ((1.0, 2.0), (3.5, -1.0))
-    with pytest.raises(MissionFileError, match="waypoint 2 '3' is not of the form X,Y"):
+    with pytest.raises(MissionError, match="waypoint 2 '3' is not of the form X,Y"):
         parse_waypoint_args(["1,2", "3"], WS)
-    with pytest.raises(MissionFileError, match="outside the workspace"):
+    with pytest.raises(MissionError, match="outside the workspace"):
         validate_waypoints([[0, 6]], WS)
+
+
+def test_too_many_waypoints_are_refused():
+    with pytest.raises(MissionError, match="201 waypoints, more than the 200"):
+        validate_waypoints([[0.01 * i, 0.0] for i in range(201)], WS)

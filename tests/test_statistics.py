@@ -22,7 +22,7 @@ def test_counters_percentiles_and_release_lateness():
     assert float(s["delay_p50_ms"]) == pytest.approx(5.0)
     assert float(s["release_late_max_ms"]) == pytest.approx(0.9)
     name, level, direction, values = flow_status_entry("odom", "uplink", flow)
-    assert (name, level, direction) == ("link odom", 0, "uplink") and values == s
+    assert (name, level, direction) == ("link odom", 0, "uplink") and dict(values) == {k: str(v) for k, v in s.items()}
 
 
 def test_delay_window_keeps_the_latest_samples():

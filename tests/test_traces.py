@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import pytest
 
+from excavator_base_control.mission import Workspace
 from excavator_base_control.position_controller import MissionState
-from excavator_batch.base_mission import BaseMissionRun
-from excavator_batch.config import LinkConfig
-from network_emulator.channels import NetemChannel, NetemParams, make_channel
+from excavator_batch.config import load_stack_config
+from excavator_batch.runner import BatchRun
+from network_emulator.channels import NetemChannel, NetemParams
+from network_emulator.factory import make_channel
 from network_emulator.traces import TraceError, load_trace, record_trace, write_trace
-from operator_console.mission import Workspace, load_mission
+from operator_console.mission import load_mission
 
 TRACES = "shared/reference/ns3-traces"
 
@@ -68,14 +68,14 @@ def test_trace_loops_or_loses_after_its_end(tmp_path):
     assert [once.transmit(t, 1) for t in range(5)] == [0, 1, 2, None, None]
 
 
-def test_base_mission_over_a_reference_trace(repo, reference, stack_config):
+def test_base_mission_over_a_reference_trace(repo, reference):
     path = str(reference / "fixed30_ray_n3_arpstatic_r11_s1.csv")
-    config = dataclasses.replace(
-        stack_config,
-        uplink=LinkConfig(stack_config.uplink.topics, {"model": "trace", "trace_file": path, "flow": "state"}),
-        downlink=LinkConfig(stack_config.downlink.topics, {"model": "trace", "trace_file": path, "flow": "control"}))
+    config = load_stack_config([repo / "config" / "excavator.yaml"], {"network_emulator": {
+        "uplink.topics": ["odom"], "downlink.topics": ["cmd_vel"],
+        "uplink.channel.model": "trace", "uplink.channel.trace_file": path, "uplink.channel.flow": "state",
+        "downlink.channel.model": "trace", "downlink.channel.trace_file": path, "downlink.channel.flow": "control"}})
     waypoints = load_mission(repo / "config" / "missions" / "short.yaml", Workspace()).waypoints
-    result = BaseMissionRun(config, waypoints=waypoints).run()
+    result = BatchRun(config, waypoints=waypoints).run()
     assert result.status.state is MissionState.DONE and result.mean_error_m < 0.005
 
 
@@ -86,7 +86,8 @@ def test_base_mission_over_a_reference_trace(repo, reference, stack_config):
     ("seq,state_send,state_recv,ctrl_send,ctrl_recv\n0,1.0,x,1.0,1.1\n", ":2: state_recv = 'x' is not a number"),
     ("seq,state_send,state_recv,ctrl_send,ctrl_recv\n0,1.0,0.9,0.9,1.0\n", "is before state_send"),
     ("seq,state_send,state_recv,ctrl_send,ctrl_recv\n0,1.0,-1,-1,1.2\n", "never sent"),
-    ("seq,state_send,state_recv,ctrl_send,ctrl_recv\n1,1.0,1.1,1.1,1.2\n1,1.05,1.1,1.1,1.2\n", ":3: seq 1 does not follow 1"),
+    ("seq,state_send,state_recv,ctrl_send,ctrl_recv\n1,1.0,1.1,1.1,1.2\n1,1.05,1.1,1.1,1.2\n",
+     ":3: seq 1 does not follow 1"),
     ("seq,state_send,state_recv,ctrl_send,ctrl_recv\n0,1.0,-2,1.1,1.2\n", "must be a time >= 0 s or -1"),
     ("seq,state_send,state_recv,ctrl_send,ctrl_recv\n0,1.0,1.1\n", "expected at least 5 columns"),
 ])

@@ -19,7 +19,8 @@ import time
 import pytest
 
 from excavator_bags.analysis import summarize_bag
-from excavator_bags.bag import BagReader
+from excavator_bags.info import bag_info
+from excavator_bags.reader import BagReader
 from stack import REPO, logged_pids
 
 pytestmark = pytest.mark.integration
@@ -104,12 +105,12 @@ def test_mission_with_the_sides_on_two_hosts(namespaces, tmp_path):
     err = summary["position_error_m"]
     print(f"two hosts: mission {summary['mission'].get('state')}, error mean {err['mean'] * 1e3:.2f} mm, "
           f"max {err['max'] * 1e3:.2f} mm; links " +
-          ", ".join(f"{n} {l['lost']}/{l['sent']}" for n, l in summary["links"].items()))
+          ", ".join(f"{n} {link['lost']}/{link['sent']}" for n, link in summary["links"].items()))
     assert summary["mission"]["state"] == "done"
     assert err["mean"] < 0.01
     # The recorder (remote host) saw both sides, so both copies of every link topic crossed the veth.
     for name in ("odom", "cmd_vel"):
         link = summary["links"][name]
         assert link["sent"] > 200 and link["delivered"] > 0.9 * link["sent"]
-    info = {t.name: t for t in BagReader(bag).info().topics}
+    info = {t.name: t for t in bag_info(BagReader(bag)).topics}
     assert info["/machine/odom"].offered_qos[0].reliability.name == "BEST_EFFORT"

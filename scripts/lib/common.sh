@@ -86,16 +86,26 @@ restart() {
     echo "[$(basename "$0")] restarted ${NAMES[$i]} (pid $!, restart ${RESTARTS[$i]} of $MAX_RESTARTS), log: $LOG_DIR/${NAMES[$i]}.log" >&2
 }
 stop_all() {
-    # Every process but the first at once, then the first (the recorder in the demo, the plant on
-    # the machine side), so that it still sees the others' last messages.
-    local phase i pid ticks targets
-    for phase in rest first; do
+    # Every process but the first at once, then the first (the plant on the machine side), so that
+    # it still sees the others' last messages.
+    local rest=() i
+    for ((i=${#NAMES[@]}-1; i>=1; i--)); do rest+=("${NAMES[$i]}"); done
+    stop_phases "${rest[*]}" "${NAMES[0]:-}"
+}
+# Stop the started processes in phases: each argument is a space-separated list of names stopped
+# together (SIGTERM, SIGKILL of the process group after 5 s); the next phase starts when they have
+# exited. Processes not named in any phase are stopped in the last one.
+stop_phases() {
+    local phase name i pid ticks targets named=" $* "
+    local phases=("$@")
+    for i in "${!NAMES[@]}"; do
+        [[ "$named" == *" ${NAMES[$i]} "* ]] || phases[${#phases[@]}-1]+=" ${NAMES[$i]}"
+    done
+    for phase in "${phases[@]}"; do
         targets=()
-        if [ "$phase" = rest ]; then
-            for ((i=${#PIDS[@]}-1; i>=1; i--)); do targets+=("$i"); done
-        elif [ ${#PIDS[@]} -gt 0 ]; then
-            targets=(0)
-        fi
+        for i in "${!NAMES[@]}"; do
+            for name in $phase; do [ "${NAMES[$i]}" = "$name" ] && targets+=("$i"); done
+        done
         for i in "${targets[@]+"${targets[@]}"}"; do kill -TERM "${PIDS[$i]}" 2>/dev/null; done
         for i in "${targets[@]+"${targets[@]}"}"; do
             pid="${PIDS[$i]}"

@@ -7,8 +7,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -28,8 +28,9 @@ class ComputedTorqueController:
         self.gains = gains
 
     def torque(self, q: Sequence[float], dq: Sequence[float], ref: ArmReference) -> np.ndarray:
-        q, dq = np.asarray(q), np.asarray(dq)
-        e, de = q - ref.q, dq - ref.dq
+        qa, dqa = np.asarray(q), np.asarray(dq)
+        e, de = qa - ref.q, dqa - ref.dq
         v_dot = np.asarray(ref.ddq) - self.gains.kv * de - self.gains.kp * e
         m = self.model
-        return m.mass_matrix(q) @ v_dot + m.coriolis_matrix(q, dq) @ dq + m.gravity(q) + m.friction(dq)
+        tau: np.ndarray = m.mass_matrix(qa) @ v_dot + m.coriolis_matrix(qa, dqa) @ dqa + m.gravity(qa) + m.friction(dqa)
+        return tau

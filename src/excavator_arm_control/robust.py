@@ -18,8 +18,9 @@ the usual remedy for chattering; 0 keeps the pure switching law of the paper.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from typing import Literal, Sequence
+from typing import Literal
 
 import numpy as np
 
@@ -66,12 +67,13 @@ class RobustController:
 
     def _expression(self, model: ArmModel, q: np.ndarray, dq: np.ndarray, v: np.ndarray,
                     a_minus_mu_r: np.ndarray) -> np.ndarray:
-        return model.mass_matrix(q) @ a_minus_mu_r + model.coriolis_matrix(q, dq) @ v + model.gravity(q) \
+        out: np.ndarray = model.mass_matrix(q) @ a_minus_mu_r + model.coriolis_matrix(q, dq) @ v + model.gravity(q) \
             + model.friction(dq)
+        return out
 
-    def torque(self, q: Sequence[float], dq: Sequence[float], ref: ArmReference) -> np.ndarray:
+    def torque(self, q_measured: Sequence[float], dq_measured: Sequence[float], ref: ArmReference) -> np.ndarray:
         g = self.gains
-        q, dq = np.asarray(q), np.asarray(dq)
+        q, dq = np.asarray(q_measured), np.asarray(dq_measured)
         e, de = q - ref.q, dq - ref.dq
         v = np.asarray(ref.dq) - g.p12 * e
         r = de + g.p12 * e
@@ -83,4 +85,5 @@ class RobustController:
         self.last_switching = f
         switch = np.sign(f) if g.boundary_layer == 0.0 else float(np.clip(f / g.boundary_layer, -1.0, 1.0))
         theta_v = self.theta_0 - self.rho * switch                          # (34)
-        return w * theta_v + w0 - g.kd * de - g.kp * e                       # (35) + (32)
+        tau: np.ndarray = w * theta_v + w0 - g.kd * de - g.kp * e            # (35) + (32)
+        return tau

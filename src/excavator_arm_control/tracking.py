@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Protocol, Sequence
+from typing import Literal, Protocol
 
 import numpy as np
 
@@ -60,6 +61,12 @@ class ArmTracking:
         self.trajectory, self._start_s = trajectory, now_s
         self.status = GoalStatus(self.status.goal_id + 1, GoalState.RUNNING, 0.0, self.status.max_joint_error_rad)
         return trajectory
+
+    def reference_at(self, sample_s: float) -> ArmReference | None:
+        """The reference the current trajectory holds for a sample taken at ``sample_s`` [s]."""
+        if self.trajectory is None:
+            return None
+        return self.trajectory.sample(sample_s - self._start_s)
 
     def refuse(self, reason: str) -> None:
         self.status = GoalStatus(self.status.goal_id + 1, GoalState.REFUSED, 0.0, self.status.max_joint_error_rad, reason)

@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
-
-from excavator_plant.arm_model import ArmParams
 
 from excavator_common.topics import ARM_JOINTS as JOINT_NAMES
+from excavator_plant.arm_model import ArmParams
 
 
 class ArmTrajectoryError(ValueError):

@@ -11,14 +11,17 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
-from excavator_bags.bag import BagError, BagReader
+from excavator_bags.format import BagError
+from excavator_bags.reader import BagReader
 from excavator_common import topics
+from excavator_common.stats import percentiles
 from excavator_plant.arm_model import ArmModel, ArmParams
 
 NS = 1_000_000_000
@@ -30,19 +33,11 @@ def read_messages(path: Path, wanted: set[str] | None = None) -> Iterator[tuple[
 
 
 def _stamp(msg: Any) -> int:
-    return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+    return int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
 
 
 def _yaw(q: Any) -> float:
     return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
-
-
-def _percentiles(values: list[float]) -> dict[str, float]:
-    if not values:
-        return {}
-    a = np.asarray(values)
-    p50, p95, p99 = np.percentile(a, [50, 95, 99])
-    return {"p50": float(p50), "p95": float(p95), "p99": float(p99), "max": float(a.max())}
 
 
 STAMPED_LINKS = ((topics.ODOM, "uplink"), (topics.JOINT_STATES, "uplink"),
@@ -90,13 +85,28 @@ class Run:
                             float(np.linalg.norm(p["O4"] - p_ref["O4"]))))
         return out
 
-    def link_packets(self, name: str, direction: str) -> tuple[list[tuple[int, float]], list[int]]:
-        """([(sent, delay ms)], [sent times of lost packets]) of one link topic, after the first delivery."""
+    @property
+    def emulator_stopped_ns(self) -> int | None:
+        """Log time of the emulator's last statistics (it publishes them once more as it stops)."""
+        return self.emulator_series[-1][0] if self.emulator_series else None
+
+    def carried(self, name: str, direction: str) -> dict[int, int]:
+        """{stamp: sent log time} of the samples of a link topic the emulator could have carried: from
+        the first one delivered (before it, the endpoints may still be matching) until the emulator
+        stopped (the samples published after it are the shutdown tail, not network loss)."""
         src, dst = ("machine", "remote") if direction == "uplink" else ("remote", "machine")
         sent, got = self.sides[name][src], self.sides[name][dst]
         connected = min(got, default=None)
-        delivered = [(sent[s], (got[s] - sent[s]) / 1e6) for s in sent if s in got]
-        lost = [sent[s] for s in sent if s not in got and connected is not None and s >= connected]
+        stopped = self.emulator_stopped_ns
+        return {s: t for s, t in sent.items() if connected is not None and s >= connected and
+                (stopped is None or t <= stopped)}
+
+    def link_packets(self, name: str, direction: str) -> tuple[list[tuple[int, float]], list[int]]:
+        """([(sent, delay ms)], [sent times of lost packets]) of the carried samples of a link topic."""
+        got = self.sides[name]["remote" if direction == "uplink" else "machine"]
+        carried = self.carried(name, direction)
+        delivered = [(t, (got[s] - t) / 1e6) for s, t in carried.items() if s in got]
+        lost = [t for s, t in carried.items() if s not in got]
         return sorted(delivered), sorted(lost)
 
 
@@ -161,11 +171,15 @@ def summarize(run: Run) -> dict[str, Any]:
         # Before the first delivery the receiving endpoints may still be matching (DDS discovery):
         # those samples are start-up losses, not network losses.
         connected = min(got, default=None)
-        links[name] = {"direction": direction, "sent": len(sent), "delivered": len(got), "lost": len(lost),
+        carried = run.carried(name, direction)
+        links[name] = {"direction": direction, "sent": len(carried), "delivered": len(delivered), "lost": len(lost),
                        "before_first_delivery": sum(1 for s in sent if connected is None or s < connected),
+                       "after_emulator_stopped": len(sent) - len(carried)
+                       - sum(1 for s in sent if connected is None or s < connected),
                        "unmatched_deliveries": sum(1 for s in got if s not in sent),
-                       "recorded_delay_ms": _percentiles([d for _, d in delivered])}
-    wheel = np.asarray([(r, l) for _, r, l in run.wheel_torques]) if run.wheel_torques else np.zeros((0, 2))
+                       "recorded_delay_ms": percentiles([d for _, d in delivered])}
+    wheel = np.asarray([(right, left) for _, right, left in run.wheel_torques]) if run.wheel_torques \
+        else np.zeros((0, 2))
     return {
         "arm": _arm_summary(run),
         "bag": str(run.path),

@@ -12,12 +12,14 @@ import csv
 import dataclasses
 import json
 import re
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
-from excavator_bags.bag import BagError, BagReader
+from excavator_bags.format import BagError
+from excavator_bags.reader import BagReader
 
 FORMATS = ("csv", "parquet")
 

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from excavator_bags.analysis import format_summary, summarize_bag
-from excavator_bags.bag import BagError
+from excavator_bags.format import BagError
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -136,10 +137,16 @@ class WaypointTrajectory:
         self._kappa = curvature.tolist()
         self.length_m = float(np.sum(ds))
         self.waypoints = points[1:]
+        # When the reference passes each waypoint [s from the start]: what is left after an interruption.
+        self.waypoint_times = np.interp(chord[1:], u, self._t).tolist()
+
+    def remaining_waypoints(self, t_s: float) -> list[tuple[float, float]]:
+        """The waypoints the reference has not reached by ``t_s`` [s from the start]."""
+        return [w for w, t_w in zip(self.waypoints, self.waypoint_times) if t_w > t_s]
 
     @property
     def duration_s(self) -> float:
-        return self._t[-1]
+        return float(self._t[-1])
 
     def path(self) -> list[tuple[float, float, float]]:
         """The sampled path as (x, y, theta) for display."""
@@ -153,7 +160,9 @@ class WaypointTrajectory:
             return Reference(self._x[-1], self._y[-1], self._theta[-1], 0.0, 0.0)
         i = bisect.bisect_right(ts, t_s) - 1
         f = (t_s - ts[i]) / (ts[i + 1] - ts[i])
-        lerp = lambda a: a[i] + f * (a[i + 1] - a[i])  # noqa: E731
+
+        def lerp(a: list[float]) -> float:
+            return float(a[i] + f * (a[i + 1] - a[i]))
         v = lerp(self._v)
         return Reference(lerp(self._x), lerp(self._y), lerp(self._theta), v, v * lerp(self._kappa))
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from excavator_common.params import require_choice, require_non_negative, require_positive
+
 
 @dataclass(frozen=True)
 class VelocityGains:
@@ -24,25 +26,62 @@ class VelocityGains:
 
 @dataclass(frozen=True)
 class VelocityLoopSettings:
-    """Machine-side loop settings: actuator limit, watchdog and command acceptance bounds."""
+    """Machine-side loop settings: actuator limit, watchdog, command acceptance and the machine's own
+    motion limits.
+
+    A command older than ``max_command_age_s`` (its stamp is the machine's own sample it answers, so
+    the age is the true round trip) or stamped more than ``max_command_lead_s`` ahead of the
+    machine's clock is refused and counts as no command for the watchdog. Setpoints are clamped to
+    ``max_speed_m_s`` / ``max_turn_rate_rad_s`` and slewed at ``max_accel_m_s2`` /
+    ``max_angular_accel_rad_s2`` whatever the commands say; a stop (e-stop, watchdog) is immediate.
+    """
 
     torque_limit_nm: float = 2.0
     watchdog_timeout_s: float = 0.5
-    max_speed_m_s: float = 2.0           # commands beyond these are refused as malformed
-    max_turn_rate_rad_s: float = 5.0
+    max_command_age_s: float = 0.5
+    max_command_lead_s: float = 0.01
+    max_speed_m_s: float = 0.5
+    max_turn_rate_rad_s: float = 1.5
+    max_accel_m_s2: float = 1.0
+    max_angular_accel_rad_s2: float = 3.0
+    release_hold_s: float = 1.0          # a release this soon after an e-stop engage is ignored
     status_period_s: float = 0.1
     nominal_period_s: float = 0.01       # loop period assumed for the first wheel sample
     resume_policy: str = "operator"      # after a communication-loss stop: 'operator' or 'automatic'
 
     def __post_init__(self) -> None:
-        if self.resume_policy not in ("operator", "automatic"):
-            raise ValueError(f"velocity loop setting resume_policy must be 'operator' or 'automatic', "
-                             f"got {self.resume_policy!r}")
-        for name in ("torque_limit_nm", "watchdog_timeout_s", "max_speed_m_s",
-                     "max_turn_rate_rad_s", "status_period_s", "nominal_period_s"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"velocity loop setting {name} must be finite and > 0, got {value!r}")
+        require_choice(self, "resume_policy", ("operator", "automatic"))
+        require_positive(self, "torque_limit_nm", "watchdog_timeout_s", "max_command_age_s", "max_speed_m_s",
+                         "max_turn_rate_rad_s", "max_accel_m_s2", "max_angular_accel_rad_s2", "status_period_s",
+                         "nominal_period_s")
+        require_non_negative(self, "max_command_lead_s", "release_hold_s")
+
+
+class SetpointShaper:
+    """The machine's own limits on what the velocity loop tracks: (v, w) clamped to the maximum
+    speed and turn rate, and slewed by at most the maximum accelerations per loop period."""
+
+    def __init__(self, settings: VelocityLoopSettings) -> None:
+        self.settings = settings
+        self.v = 0.0
+        self.omega = 0.0
+
+    def clamp(self, v: float, omega: float) -> tuple[float, float]:
+        s = self.settings
+        return (max(-s.max_speed_m_s, min(s.max_speed_m_s, v)),
+                max(-s.max_turn_rate_rad_s, min(s.max_turn_rate_rad_s, omega)))
+
+    def step(self, v_target: float, omega_target: float, dt_s: float, stop: bool) -> tuple[float, float]:
+        """The setpoint for this period: toward the clamped target, or zero at once on a stop."""
+        if stop:
+            self.v = self.omega = 0.0
+            return 0.0, 0.0
+        s = self.settings
+        v_target, omega_target = self.clamp(v_target, omega_target)
+        dv, dw = s.max_accel_m_s2 * dt_s, s.max_angular_accel_rad_s2 * dt_s
+        self.v += max(-dv, min(dv, v_target - self.v))
+        self.omega += max(-dw, min(dw, omega_target - self.omega))
+        return self.v, self.omega
 
 
 class VelocityPI:

@@ -14,20 +14,23 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import dataclass, replace
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
+from excavator_base_control.mission import MissionError
 from excavator_base_control.trajectory import TrajectoryError
-from excavator_batch.base_mission import BaseMissionRun, BatchResult
-from excavator_batch.config import DEFAULT_PARAMS, REPO_ROOT, LinkConfig, StackConfig, load_mission_setup
-from excavator_common import topics
+from excavator_batch.config import DEFAULT_MISSION, DEFAULT_PARAMS, REPO_ROOT, load_stack_config
+from excavator_batch.runner import BatchResult, BatchRun
+from excavator_common import names, topics
 from excavator_common.params import ParameterFileError
+from excavator_common.stats import percentiles
 from network_emulator.channels import ChannelConfigError
 from network_emulator.manet import DATA_RATES_MBPS
-from operator_console.mission import MissionFileError
+from operator_console.mission import load_mission
 
 
 @dataclass(frozen=True)
@@ -40,38 +43,40 @@ class RateRun:
 
     def metrics(self) -> dict[str, Any]:
         r = self.result
+        assert r.status is not None, "a data-rate run is a base mission"
         values: dict[str, Any] = {"rate_mbps": self.rate_mbps, "seed": self.seed, "state": r.status.state.value,
                                   "simulated_s": r.simulated_s, "mean_error_m": r.mean_error_m,
                                   "max_error_m": r.max_error_m}
         for direction, name in (("uplink", topics.ODOM), ("downlink", topics.CMD_VEL)):
             flow = r.flows[name]
-            delays = np.asarray(flow.delays_s()) * 1e3
+            delays = percentiles(np.asarray(flow.delays_s()) * 1e3)
             values[direction] = {
                 "topic": name, "sent": flow.sent, "dropped": flow.dropped,
                 "loss_pct": 100.0 * flow.dropped / max(flow.sent, 1),
-                "delay_ms": dict(zip(("p50", "p95", "p99", "max"),
-                                     (float(v) for v in np.percentile(delays, [50, 95, 99, 100])))) if len(delays)
-                else {}}
+                "delay_ms": {k: delays[k] for k in ("p50", "p95", "p99", "max")} if delays else {}}
         return values
 
 
-def manet_config(config: StackConfig, rate_mbps: float, seed: int, fading: str) -> StackConfig:
-    """The stack's configuration with both directions over one paper-scenario network carrying,
-    as in the paper, only the state and control flows; like the paper's runs, the mission rides
-    through outages (automatic resume, no abort)."""
-    spec = {"model": "manet", "data_rate_mbps": rate_mbps, "seed": seed, "fading": fading}
-    return replace(config, uplink=LinkConfig((topics.ODOM,), spec), downlink=LinkConfig((topics.CMD_VEL,), spec),
-                   velocity_loop=replace(config.velocity_loop, resume_policy="automatic"),
-                   mission=replace(config.mission, comm_loss_abort_s=0.0))
+def manet_overrides(rate_mbps: float, seed: int, fading: str) -> dict[str, dict[str, Any]]:
+    """Parameters putting both directions over one paper-scenario network carrying, as in the paper,
+    only the state and control flows; like the paper's runs, the mission rides through outages
+    (automatic resume at the machine; paused and re-planned, not aborted, at the remote side)."""
+    channel = {"model": "manet", "data_rate_mbps": rate_mbps, "seed": seed, "fading": fading}
+    emulator: dict[str, Any] = {"uplink.topics": [topics.ODOM], "downlink.topics": [topics.CMD_VEL]}
+    for direction in ("uplink", "downlink"):
+        emulator.update({f"{direction}.channel.{k}": v for k, v in channel.items()})
+    return {names.NETWORK_EMULATOR: emulator, names.VELOCITY_CONTROLLER: {"loop.resume_policy": "automatic"},
+            names.POSITION_CONTROLLER: {"mission.comm_loss_abort_s": 0.0}}
 
 
-def run_rates(config: StackConfig, waypoints: Sequence[tuple[float, float]], rates: Sequence[float],
+def run_rates(files: Sequence[Path], waypoints: Sequence[tuple[float, float]], rates: Sequence[float],
               seeds: Sequence[int], fading: str = "rayleigh", progress: bool = True) -> list[RateRun]:
     runs = []
     for rate in rates:
         for seed in seeds:
             started = time.perf_counter()
-            result = BaseMissionRun(manet_config(config, rate, seed, fading), waypoints=waypoints).run()
+            config = load_stack_config(files, manet_overrides(rate, seed, fading))
+            result = BatchRun(config, waypoints=waypoints).run()
             runs.append(RateRun(rate, seed, result))
             if progress:
                 m = runs[-1].metrics()
@@ -134,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="excavator-data-rates", description=__doc__.splitlines()[0])
     parser.add_argument("--params-file", type=Path, action="append",
                         help=f"ROS parameter file, repeatable (default {DEFAULT_PARAMS.relative_to(REPO_ROOT)})")
-    parser.add_argument("--mission", type=Path, default=REPO_ROOT / "config" / "missions" / "default.yaml")
+    parser.add_argument("--mission", type=Path, default=DEFAULT_MISSION, help="mission file")
     parser.add_argument("--rates", type=float, nargs="+", default=list(DATA_RATES_MBPS), help="data rates [Mbps]")
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5], help="network seeds per rate")
     parser.add_argument("--fading", choices=("rayleigh", "nakagami", "none"), default="rayleigh")
@@ -145,11 +150,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--rates {bad} are not 802.11b data rates; choose from {list(DATA_RATES_MBPS)}")
     files = options.params_file or [DEFAULT_PARAMS]
     try:
-        config, mission = load_mission_setup(files, options.mission)
+        mission = load_mission(options.mission, load_stack_config(files).position.workspace)
         print(f"base mission {mission.name!r} over the MANET model, {len(options.rates)} rates x "
               f"{len(options.seeds)} seeds, fading {options.fading}:", flush=True)
-        runs = run_rates(config, mission.waypoints, options.rates, options.seeds, options.fading)
-    except (ParameterFileError, MissionFileError, ChannelConfigError, TrajectoryError) as exc:
+        runs = run_rates(files, mission.waypoints, options.rates, options.seeds, options.fading)
+    except (ParameterFileError, MissionError, ChannelConfigError, TrajectoryError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     options.out.mkdir(parents=True, exist_ok=True)

@@ -3,6 +3,8 @@
 PLANT = "excavator_plant"
 VELOCITY_CONTROLLER = "velocity_controller"
 POSITION_CONTROLLER = "position_controller"
+ARM_CONTROLLER = "arm_controller"
 NETWORK_EMULATOR = "network_emulator"
 OPERATOR_CONSOLE = "operator_console"
+WEB_CONSOLE = "operator_web"
 RECORDER = "recorder"

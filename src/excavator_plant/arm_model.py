@@ -17,11 +17,14 @@ head" of the paper's figures.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from functools import cached_property
-from typing import Sequence
 
 import numpy as np
+
+Vector = Sequence[float] | np.ndarray
+"""Joint angles or rates: a sequence or an array of three floats."""
 
 
 class ArmModelError(ValueError):
@@ -108,7 +111,7 @@ class SoilParams:
 # K = (m_bo, m_st, m_bu+load, I_bo, I_st, I_bu, a2, a3, a4, r2, r3, r4, al2, al3, al4, g, B_bo, B_st, B_bu)
 # S = (k1 b, Psi, ground_y, speed_epsilon, enabled)
 
-def _terms(K, t2, t3, t4, w2, w3, w4):  # type: ignore[no-untyped-def]
+def _terms(K, t2, t3, t4, w2, w3, w4):
     """Upper triangle of D (6) and C q' (7) + G (8) + B q' (9)."""
     mbo, mst, mbu, ibo, ist, ibu, a2, a3 = K[0], K[1], K[2], K[3], K[4], K[5], K[6], K[7]
     r2, r3, r4, al2, al3, al4, g = K[9], K[10], K[11], K[12], K[13], K[14], K[15]
@@ -141,7 +144,7 @@ def _terms(K, t2, t3, t4, w2, w3, w4):  # type: ignore[no-untyped-def]
             (cq2 + g2 + K[16] * w2, cq3 + g3 + K[17] * w3, cq4 + g4 + K[18] * w4))
 
 
-def _tip(K, t2, t3, t4):  # type: ignore[no-untyped-def]
+def _tip(K, t2, t3, t4):
     """O4 and the rows of its Jacobian."""
     t23 = t2 + t3
     t234 = t23 + t4
@@ -152,7 +155,7 @@ def _tip(K, t2, t3, t4):  # type: ignore[no-untyped-def]
     return ((x2 + x3 + x4, y2 + y3 + y4), (-(y2 + y3 + y4), -(y3 + y4), -y4), (x2 + x3 + x4, x3 + x4, x4))
 
 
-def _soil_force(K, S, t2, t3, t4, w2, w3, w4):  # type: ignore[no-untyped-def]
+def _soil_force(K, S, t2, t3, t4, w2, w3, w4):
     """World-frame soil reaction at O4, (11)-(12), and the tip Jacobian rows."""
     (x, y), jx, jy = _tip(K, t2, t3, t4)
     depth = S[2] - y
@@ -165,13 +168,13 @@ def _soil_force(K, S, t2, t3, t4, w2, w3, w4):  # type: ignore[no-untyped-def]
     return -scale * vx, -scale * vy + S[1] * f_t, jx, jy  # (12) F_n = Psi F_t, upwards
 
 
-def _soil_torque(K, S, t2, t3, t4, w2, w3, w4):  # type: ignore[no-untyped-def]
+def _soil_torque(K, S, t2, t3, t4, w2, w3, w4):
     """F_L of (13): -J_O4^T f_world [N m]."""
     fx, fy, jx, jy = _soil_force(K, S, t2, t3, t4, w2, w3, w4)
     return (-(jx[0] * fx + jy[0] * fy), -(jx[1] * fx + jy[1] * fy), -(jx[2] * fx + jy[2] * fy))
 
 
-def _acceleration(K, t2, t3, t4, w2, w3, w4, tau2, tau3, tau4):  # type: ignore[no-untyped-def]
+def _acceleration(K, t2, t3, t4, w2, w3, w4, tau2, tau3, tau4):
     """q'' from D q'' = tau - (C q' + G + B q'), by cofactors of the symmetric D."""
     dd, h = _terms(K, t2, t3, t4, w2, w3, w4)
     a, b, c, d, e, f = dd
@@ -183,13 +186,13 @@ def _acceleration(K, t2, t3, t4, w2, w3, w4, tau2, tau3, tau4):  # type: ignore[
             (m02 * r0 + m12 * r1 + m22 * r2) / det)
 
 
-def _derivative(K, S, x, u):  # type: ignore[no-untyped-def]
+def _derivative(K, S, x, u):
     load = _soil_torque(K, S, x[0], x[1], x[2], x[3], x[4], x[5])
     acc = _acceleration(K, x[0], x[1], x[2], x[3], x[4], x[5], u[0] - load[0], u[1] - load[1], u[2] - load[2])
     return (x[3], x[4], x[5], acc[0], acc[1], acc[2])
 
 
-def _rk4_steps(K, S, x, u, h, n):  # type: ignore[no-untyped-def]
+def _rk4_steps(K, S, x, u, h, n):
     """``n`` classical RK4 steps of the arm under held torques ``u``."""
     for _ in range(n):
         k1 = _derivative(K, S, x, u)
@@ -240,28 +243,28 @@ class ArmModel:
             p.stick_com_m, p.bucket_com_m, p.boom_com_angle_rad, p.stick_com_angle_rad, p.bucket_com_angle_rad,
             p.gravity_m_s2, p.boom_friction_nms, p.stick_friction_nms, p.bucket_friction_nms))
 
-    def terms(self, q: Sequence[float], dq: Sequence[float]) -> tuple[tuple[float, ...], tuple[float, float, float]]:
+    def terms(self, q: Vector, dq: Vector) -> tuple[tuple[float, ...], tuple[float, float, float]]:
         """Upper triangle of D (d22, d23, d24, d33, d34, d44) and C q' + G + B q'."""
         return _terms(self.constants, float(q[0]), float(q[1]), float(q[2]),
                       float(dq[0]), float(dq[1]), float(dq[2]))
 
-    def acceleration(self, q: Sequence[float], dq: Sequence[float],
-                     tau: Sequence[float]) -> tuple[float, float, float]:
+    def acceleration(self, q: Vector, dq: Vector,
+                     tau: Vector) -> tuple[float, float, float]:
         """q'' solving D q'' = tau - (C q' + G + B q') (tau includes any external torque)."""
         return _acceleration(self.constants, *map(float, q), *map(float, dq), *map(float, tau))
 
-    def tip_kinematics(self, q: Sequence[float]) -> tuple[tuple[float, float], tuple[tuple[float, ...], ...]]:
+    def tip_kinematics(self, q: Vector) -> tuple[tuple[float, float], tuple[tuple[float, ...], ...]]:
         """O4 position [m] and its Jacobian rows (dx/dq, dy/dq)."""
         tip, jx, jy = _tip(self.constants, float(q[0]), float(q[1]), float(q[2]))
         return tip, (jx, jy)
 
     # -- numpy API --------------------------------------------------------------------------------
-    def mass_matrix(self, q: Sequence[float]) -> np.ndarray:
+    def mass_matrix(self, q: Vector) -> np.ndarray:
         """D(q), (6) [kg m^2]."""
         (a, b, c, d, e, f), _ = self.terms(q, (0.0, 0.0, 0.0))
         return np.array([[a, b, c], [b, d, e], [c, e, f]])
 
-    def coriolis_matrix(self, q: Sequence[float], dq: Sequence[float]) -> np.ndarray:
+    def coriolis_matrix(self, q: Vector, dq: Vector) -> np.ndarray:
         """C(q, q'), (7), Christoffel form [N m s/rad]."""
         mbo, mst, mbu = self.constants[0:3]
         a2, a3, r3, r4 = self.params.boom_length_m, self.params.stick_length_m, \
@@ -278,16 +281,16 @@ class ArmModel:
             [(h3 + h34) * w2 - h4 * w4, -h4 * w4, -h4 * (w2 + w3 + w4)],
             [(h34 + h4) * w2 + h4 * w3, h4 * (w2 + w3), 0.0]])
 
-    def gravity(self, q: Sequence[float]) -> np.ndarray:
+    def gravity(self, q: Vector) -> np.ndarray:
         """G(q), (8) [N m]: at rest, C q' and B q' vanish and the core's bias term is G alone."""
         return np.array(self.terms(q, (0.0, 0.0, 0.0))[1])
 
-    def friction(self, dq: Sequence[float]) -> np.ndarray:
+    def friction(self, dq: Vector) -> np.ndarray:
         """B q', (9) [N m]."""
         p = self.params
         return np.array([p.boom_friction_nms, p.stick_friction_nms, p.bucket_friction_nms]) * np.asarray(dq)
 
-    def points(self, q: Sequence[float]) -> dict[str, np.ndarray]:
+    def points(self, q: Vector) -> dict[str, np.ndarray]:
         """Joint and tip positions O2, O3 (bucket), O4 (bucket head) in the arm plane [m]."""
         p = self.params
         t2, t23, t234 = q[0], q[0] + q[1], q[0] + q[1] + q[2]
@@ -296,11 +299,11 @@ class ArmModel:
         o4 = o3 + p.bucket_length_m * np.array([math.cos(t234), math.sin(t234)])
         return {"O2": o2, "O3": o3, "O4": o4}
 
-    def tip_jacobian(self, q: Sequence[float]) -> np.ndarray:
+    def tip_jacobian(self, q: Vector) -> np.ndarray:
         """d O4 / d q, 2 x 3 [m/rad]."""
         return np.array(self.tip_kinematics(q)[1])
 
-    def energy(self, q: Sequence[float], dq: Sequence[float]) -> float:
+    def energy(self, q: Vector, dq: Vector) -> float:
         """Kinetic plus potential energy [J] (potential zero at the height of O1)."""
         p = self.params
         t2, t23, t234 = q[0], q[0] + q[1], q[0] + q[1] + q[2]
@@ -333,20 +336,20 @@ def soil_constants(soil: SoilParams) -> tuple[float, float, float, float, float]
             soil.speed_epsilon_m_s, 1.0 if soil.enabled else 0.0)
 
 
-def soil_force(model: ArmModel, soil: SoilParams, q: Sequence[float],
-               dq: Sequence[float]) -> tuple[float, float]:
+def soil_force(model: ArmModel, soil: SoilParams, q: Vector,
+               dq: Vector) -> tuple[float, float]:
     """World-frame soil reaction at the bucket tip O4 [N], (11)-(12); zero above ground."""
     fx, fy, _, _ = _soil_force(model.constants, soil_constants(soil), *map(float, q), *map(float, dq))
     return fx, fy
 
 
-def soil_torque(model: ArmModel, soil: SoilParams, q: Sequence[float],
-                dq: Sequence[float]) -> tuple[float, float, float]:
+def soil_torque(model: ArmModel, soil: SoilParams, q: Vector,
+                dq: Vector) -> tuple[float, float, float]:
     """F_L of (13) as joint torques: F_L = -J_O4(q)^T f_world [N m]."""
     return _soil_torque(model.constants, soil_constants(soil), *map(float, q), *map(float, dq))
 
 
-def rk4_steps(model: ArmModel, soil: SoilParams, x: Sequence[float], tau: Sequence[float], h: float,
+def rk4_steps(model: ArmModel, soil: SoilParams, x: Vector, tau: Vector, h: float,
               n: int) -> tuple[float, ...]:
     """``n`` RK4 steps of (q, q') under held ``tau`` (compiled when numba is available)."""
     return _rk4_steps(model.constants, soil_constants(soil), tuple(map(float, x)), tuple(map(float, tau)),

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from excavator_plant.arm_model import ArmModel, ArmModelError, SoilParams, rk4_steps, soil_torque
 from excavator_plant.integration import GridIntegrator
@@ -66,9 +66,9 @@ class ArmPlant:
         """Hold joint torques from now on (clipped to the limits); returns what was applied."""
         if len(tau) != 3 or not all(math.isfinite(t) for t in tau):
             raise ArmModelError(f"joint torque command must be three finite numbers, got {tuple(tau)!r}")
-        applied = tuple(float(t) for t in self.limits.clip(tau))
-        self._integrator.set_input(applied)
-        return applied
+        boom, stick, bucket = (float(t) for t in self.limits.clip(tau))
+        self._integrator.set_input((boom, stick, bucket))
+        return boom, stick, bucket
 
     def advance_to(self, t_s: float) -> None:
         self._integrator.advance_to(t_s)
@@ -88,6 +88,7 @@ class ArmPlantSettings:
     initial_stick_rad: float = -2.1290
     initial_bucket_rad: float = -0.0049
     status_period_s: float = 0.1
+    enabled: bool = True                # False: a base-only machine (batch runs of the base mission)
 
     def __post_init__(self) -> None:
         for name in ("integration_step_s", "sample_period_s", "status_period_s"):

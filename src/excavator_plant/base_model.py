@@ -18,9 +18,10 @@ Corrections to the transcribed paper (see the project's model notes, section 1):
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
-from typing import Callable, Literal, Sequence
+from typing import Literal
 
 from excavator_plant.integration import GridIntegrator, rk4_stepper
 
@@ -102,7 +103,7 @@ def saturate_torques(tau_right: float, tau_left: float, params: BaseParams) -> t
 def base_dynamics(t: float, x: Sequence[float], u: Sequence[float], params: BaseParams) -> State:
     """Time derivative of the base state, kinematics (1)-(3) and dynamics (4)."""
     del t  # time-invariant
-    return derivative(params)(x, u)  # type: ignore[return-value]
+    return derivative(params)(x, u)
 
 
 @lru_cache(maxsize=16)

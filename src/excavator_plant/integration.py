@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 State = tuple[float, ...]
 Derivative = Callable[[Sequence[float], Sequence[float]], Sequence[float]]

@@ -8,21 +8,23 @@ opposing its rate, ``-gain * omega``, saturated at the actuator limit, until com
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+
+from excavator_common.params import require_non_negative, require_positive
 
 
 @dataclass(frozen=True)
 class BrakeSettings:
-    """Wheel torque watchdog and brake law at the machine."""
+    """Wheel torque watchdog, command acceptance and brake law at the machine."""
 
     timeout_s: float = 0.1              # ten wheel periods without a torque command
     gain_nms_rad: float = 0.05          # brake torque per wheel rate [N m s/rad]: stops 0.3 m/s in about 0.5 s
+    max_command_age_s: float = 0.1      # a torque command answering an older wheel sample is refused
+    max_command_lead_s: float = 0.01    # ... and one stamped further ahead of the machine's clock
 
     def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"wheel brake setting {name} must be finite and > 0, got {value!r}")
+        require_positive(self, "timeout_s", "gain_nms_rad", "max_command_age_s")
+        require_non_negative(self, "max_command_lead_s")
 
 
 class WheelActuator:

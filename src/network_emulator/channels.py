@@ -5,7 +5,8 @@ when is it delivered (``float``, seconds on the same clock) or is it lost (``Non
 are deterministic for a given seed and call sequence, so a batch run and a replay see the same
 network. Models that need shared state across directions (a radio medium that the state and
 control flows contend for, node mobility) implement this protocol per direction over one shared
-object; the emulator only ever calls :meth:`ChannelModel.transmit`.
+object (:class:`network_emulator.manet.ManetNetwork`). Build models with
+:mod:`network_emulator.factory`; a :class:`network_emulator.link.Link` owns one per direction.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ import math
 import random
 import statistics
 from dataclasses import dataclass
-from typing import Any, Mapping, Protocol
+from typing import Protocol
 
 
 class ChannelConfigError(ValueError):
@@ -22,7 +23,10 @@ class ChannelConfigError(ValueError):
 
 
 class ChannelModel(Protocol):
-    """One direction of a network link."""
+    """One direction of a network link. ``needs_size``: whether delivery depends on the packet's
+    size (a caller may pass 0 otherwise, without serializing the message first)."""
+
+    needs_size: bool
 
     def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
         """Delivery time [s] of a packet sent at ``send_time_s``, or ``None`` if it is lost."""
@@ -44,6 +48,8 @@ def deliveries(channel: ChannelModel, send_time_s: float, size_bytes: int) -> li
 
 class IdealChannel:
     """Pass-through: every packet delivered at once."""
+
+    needs_size = False
 
     def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
         return send_time_s
@@ -122,7 +128,8 @@ class NetemParams:
         windows = self.outages_s
         if len(windows) % 2 or any(not math.isfinite(w) for w in windows) or \
                 any(windows[i] >= windows[i + 1] for i in range(0, len(windows), 2)):
-            raise ChannelConfigError(f"netem outages_s must be [start, end, ...] pairs with start < end, got {list(windows)!r}")
+            raise ChannelConfigError(f"netem outages_s must be [start, end, ...] pairs with start < end, "
+                                     f"got {list(windows)!r}")
 
 
 class NetemChannel:
@@ -131,6 +138,7 @@ class NetemChannel:
 
     def __init__(self, params: NetemParams) -> None:
         self.params = params
+        self.needs_size = params.rate_bps > 0.0
         self._rng = random.Random(params.seed)
         self._last_delivery_s = -math.inf
         self._link_free_s = -math.inf
@@ -155,9 +163,9 @@ class NetemChannel:
         if p.delay_distribution == "uniform":
             return (2.0 * u - 1.0) * p.jitter_s
         if p.delay_distribution == "normal":
-            return _NORMAL.inv_cdf(min(max(u, 1e-12), 1.0 - 1e-12)) * p.jitter_s
+            return float(_NORMAL.inv_cdf(min(max(u, 1e-12), 1.0 - 1e-12)) * p.jitter_s)
         a = _PARETO_SHAPE   # Pareto(a, x_m = 1): mean a/(a-1), std sqrt(a / ((a-1)^2 (a-2)))
-        z = (1.0 - u) ** (-1.0 / a)
+        z = float((1.0 - u) ** (-1.0 / a))
         return (z - a / (a - 1.0)) / math.sqrt(a / ((a - 1.0) ** 2 * (a - 2.0))) * p.jitter_s
 
     def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
@@ -189,64 +197,3 @@ class NetemChannel:
             copy = max(copy, self._last_delivery_s)
             self._last_delivery_s = copy
         return [first, copy]
-
-
-DIRECTIONS = ("uplink", "downlink")
-
-
-def _model_parameters() -> dict[str, frozenset[str]]:
-    from network_emulator.manet import ManetParams   # manet builds on this module
-    return {
-        "ideal": frozenset(),
-        "netem": frozenset(NetemParams.__dataclass_fields__),
-        "trace": frozenset({"trace_file", "flow", "loop"}),   # see network_emulator.traces
-        "manet": frozenset(ManetParams.__dataclass_fields__),
-    }
-
-
-MODEL_NAMES = ("ideal", "netem", "trace", "manet")
-
-
-def make_channel(spec: Mapping[str, Any], direction: str = "uplink",
-                 networks: dict[Any, Any] | None = None) -> ChannelModel:
-    """Build one direction's channel from a mapping such as ``{"model": "netem", "delay_s": 0.005}``.
-
-    Parameters of the other known models are ignored (a parameter file overlay that switches
-    the model cannot remove the previous model's values); unknown names are refused, so a typo
-    never silently falls back to a default. The ``manet`` model is one network carrying both
-    directions (uplink: machine to controller); channels built with the same ``networks`` dict
-    and equal parameters share it, so all topics contend for the same radio medium.
-    """
-    if direction not in DIRECTIONS:
-        raise ChannelConfigError(f"direction must be one of {list(DIRECTIONS)}, got {direction!r}")
-    parameters = _model_parameters()
-    model = spec.get("model", "ideal")
-    if model not in parameters:
-        raise ChannelConfigError(f"unknown channel model {model!r}; choose one of {list(MODEL_NAMES)}")
-    options = {k: v for k, v in spec.items() if k != "model"}
-    every_known = frozenset().union(*parameters.values())
-    unknown = sorted(set(options) - every_known)
-    if unknown:
-        raise ChannelConfigError(f"unknown {model} channel parameter(s) {unknown}; "
-                                 f"known: {sorted(parameters[model])}")
-    own = {k: v for k, v in options.items() if k in parameters[model]}
-    if model == "netem":
-        if "outages_s" in own:
-            own["outages_s"] = tuple(float(v) for v in own["outages_s"])
-        return NetemChannel(NetemParams(**own))
-    if model == "trace":
-        if "trace_file" not in own:
-            raise ChannelConfigError("the trace channel needs trace_file (a trace CSV) and flow (state|control)")
-        from network_emulator.traces import trace_channel  # traces builds on this module
-        return trace_channel(**own)
-    if model == "manet":
-        from network_emulator.manet import CONTROLLER, MACHINE, ManetChannel, ManetNetwork, manet_params
-        params = manet_params(own)
-        network = networks.get(params) if networks is not None else None
-        if network is None:
-            network = ManetNetwork(params)
-            if networks is not None:
-                networks[params] = network
-        ends = (MACHINE, CONTROLLER) if direction == "uplink" else (CONTROLLER, MACHINE)
-        return ManetChannel(network, *ends)
-    return IdealChannel()

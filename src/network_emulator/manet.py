@@ -53,7 +53,6 @@ import heapq
 import math
 import random
 from dataclasses import dataclass
-from typing import Any
 
 from network_emulator.channels import ChannelConfigError
 
@@ -151,7 +150,7 @@ class ManetParams:
     def range_m(self) -> float:
         """Distance at which the mean received power equals the sensitivity [m]."""
         budget = self.tx_power_dbm - self.sensitivity_dbm - self.reference_loss_db
-        return 10.0 ** (budget / (10.0 * self.path_loss_exponent))
+        return float(10.0 ** (budget / (10.0 * self.path_loss_exponent)))
 
 
 def paper_scenario(data_rate_mbps: float = 11.0, *, fading: str = "rayleigh", scenario: str = "mobile",
@@ -272,7 +271,7 @@ class ManetNetwork:
         ratio = 10.0 ** ((p.sensitivity_dbm - mean_dbm) / 10.0)   # needed power / mean power
         gain = self._rng.expovariate(1.0) if p.fading == "rayleigh" else \
             self._rng.gammavariate(p.nakagami_m, 1.0 / p.nakagami_m)
-        return gain >= ratio
+        return bool(gain >= ratio)
 
     # -- MAC ----------------------------------------------------------------------------------
     def _unicast(self, a: int, b: int, t: float, frame_bytes: int) -> tuple[float | None, bool, float]:
@@ -413,23 +412,9 @@ class ManetChannel:
 
     def __init__(self, network: ManetNetwork, source: int, destination: int) -> None:
         self.network = network
+        self.needs_size = network.params.payload_bytes == 0
         self.source = source
         self.destination = destination
 
     def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
         return self.network.send(self.source, self.destination, send_time_s, size_bytes)
-
-
-def manet_params(options: dict[str, Any]) -> ManetParams:
-    """:class:`ManetParams` from a parameter mapping, with types checked."""
-    fields = ManetParams.__dataclass_fields__
-    values: dict[str, Any] = {}
-    for name, value in options.items():
-        kind = fields[name].type
-        if kind == "float" and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        expected = {"float": float, "int": int, "str": str}[str(kind)]
-        if not isinstance(value, expected) or isinstance(value, bool):
-            raise ChannelConfigError(f"manet {name} must be a {expected.__name__}, got {value!r}")
-        values[name] = value
-    return ManetParams(**values)

@@ -7,6 +7,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from excavator_common.stats import percentiles
+from excavator_common.values import OK, Entry, entry
+
 
 @dataclass
 class FlowStatistics:
@@ -17,6 +20,8 @@ class FlowStatistics:
     delivered: int = 0
     dropped: int = 0
     duplicated: int = 0
+    policed: int = 0           # over the flow's rate limit: not carried (flood protection)
+    refused: int = 0           # from a sender not allowed on the flow: not carried
     _delays_s: deque[float] = field(default_factory=deque, repr=False)
     _late_s: deque[float] = field(default_factory=deque, repr=False)
 
@@ -28,6 +33,12 @@ class FlowStatistics:
 
     def on_duplicated(self) -> None:
         self.duplicated += 1
+
+    def on_policed(self) -> None:
+        self.policed += 1
+
+    def on_refused(self) -> None:
+        self.refused += 1
 
     def on_delivered(self, delay_s: float) -> None:
         self.delivered += 1
@@ -53,20 +64,17 @@ class FlowStatistics:
         """Counters and delay percentiles [ms] as a flat dict (for diagnostics and reports)."""
         values: dict[str, object] = {"sent": self.sent, "delivered": self.delivered,
                                      "dropped": self.dropped, "duplicated": self.duplicated,
+                                     "policed": self.policed, "refused": self.refused,
                                      "in_flight": self.in_flight}
         if self._delays_s:
-            d = np.asarray(self._delays_s) * 1e3
-            p50, p95, p99 = np.percentile(d, [50, 95, 99])
-            values.update(delay_p50_ms=f"{p50:.3f}", delay_p95_ms=f"{p95:.3f}",
-                          delay_p99_ms=f"{p99:.3f}", delay_max_ms=f"{d.max():.3f}")
+            p = percentiles(np.asarray(self._delays_s) * 1e3)
+            values.update({f"delay_{k}_ms": f"{v:.3f}" for k, v in p.items()})
         if self._late_s:
-            late = np.asarray(self._late_s) * 1e3
-            l50, l99 = np.percentile(late, [50, 99])
-            values.update(release_late_p50_ms=f"{l50:.3f}", release_late_p99_ms=f"{l99:.3f}",
-                          release_late_max_ms=f"{late.max():.3f}")
+            p = percentiles(np.asarray(self._late_s) * 1e3)
+            values.update({f"release_late_{k}_ms": f"{p[k]:.3f}" for k in ("p50", "p99", "max")})
         return values
 
 
-def flow_status_entry(topic: str, direction: str, flow: FlowStatistics) -> tuple[str, int, str, dict[str, object]]:
-    """One ``DiagnosticStatus`` entry (name, level, message, values) for a forwarded topic."""
-    return f"link {topic}", 0, direction, flow.summary()
+def flow_status_entry(topic: str, direction: str, flow: FlowStatistics) -> Entry:
+    """One status line for a forwarded topic."""
+    return entry(f"link {topic}", OK, direction, flow.summary())

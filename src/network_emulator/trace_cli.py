@@ -15,22 +15,27 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
+from excavator_common import names
+from excavator_common.params import ParameterFileError, load_parameter_files, node_parameters
+from excavator_common.stats import percentiles
+from network_emulator.channels import ChannelConfigError
+from network_emulator.config import link_specs
+from network_emulator.factory import make_channels
+from network_emulator.traces import Flow, PacketTrace, load_trace, record_trace, trace_figures, write_trace
 
-from excavator_batch.config import DEFAULT_PARAMS, load_stack_config
-from excavator_common.params import ParameterFileError
-from network_emulator.channels import ChannelConfigError, make_channel
-from network_emulator.traces import PacketTrace, load_trace, record_trace, trace_figures, write_trace
+DEFAULT_PARAMS = Path(__file__).resolve().parents[2] / "config" / "excavator.yaml"
 
 
 def summary(trace: PacketTrace) -> str:
     lines = []
-    for flow in ("state", "control"):
-        delays = trace.delays(flow)  # type: ignore[arg-type]
-        got = np.array([d for d in delays if d is not None]) * 1e3
+    flows: tuple[Flow, Flow] = ("state", "control")
+    for flow in flows:
+        delays = trace.delays(flow)
+        got = [d * 1e3 for d in delays if d is not None]
         lost = 100.0 * (len(delays) - len(got)) / max(len(delays), 1)
-        stats = (f"delay min/med/p95/p99/max {got.min():.2f}/{np.median(got):.2f}/{np.percentile(got, 95):.2f}/"
-                 f"{np.percentile(got, 99):.2f}/{got.max():.2f} ms" if len(got) else "nothing delivered")
+        p = percentiles(got)
+        stats = ("delay min/med/p95/p99/max " + "/".join(f"{p[k]:.2f}" for k in ("min", "p50", "p95", "p99", "max"))
+                 + " ms" if p else "nothing delivered")
         lines.append(f"{flow:8s} {len(delays):5d} packets, {lost:5.1f} % lost, {stats}")
     return "\n".join(lines)
 
@@ -47,11 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     options = parser.parse_args(argv)
     try:
         if options.command == "record":
-            config = load_stack_config(options.params_file or [DEFAULT_PARAMS])
-            networks: dict[object, object] = {}
-            trace = record_trace(make_channel(config.uplink.channel, "uplink", networks),
-                                 make_channel(config.downlink.channel, "downlink", networks),
-                                 packets=options.packets)
+            files = load_parameter_files(options.params_file or [DEFAULT_PARAMS])
+            uplink, downlink = link_specs(node_parameters(files, names.NETWORK_EMULATOR))
+            trace = record_trace(*make_channels(uplink.channel, downlink.channel), packets=options.packets)
             write_trace(trace, options.output)
             print(f"wrote {len(trace.records)} packets to {options.output}")
             print(summary(trace))

@@ -15,10 +15,14 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Literal, Sequence
+from typing import Literal
 
+import numpy as np
+
+from excavator_common.stats import percentiles
 from network_emulator.channels import ChannelConfigError, ChannelModel
 
 COLUMNS = ("seq", "state_send", "state_recv", "ctrl_send", "ctrl_recv", "dist_m")
@@ -106,6 +110,8 @@ def load_trace(path: Path | str) -> PacketTrace:
 class TraceChannel:
     """Replays one flow of a trace: the n-th packet sent gets the n-th recorded outcome."""
 
+    needs_size = False
+
     def __init__(self, delays: Sequence[float | None], loop: bool = True) -> None:
         if not delays:
             raise TraceError("the trace has no packets for this flow")
@@ -180,15 +186,9 @@ class TraceFigures:
 
 
 def _five(values: list[float]) -> tuple[float, ...]:
-    if not values:
-        return ()
-    ordered = sorted(values)
-    def quantile(q: float) -> float:   # linear interpolation, as numpy's default
-        position = q * (len(ordered) - 1)
-        low = int(position)
-        high = min(low + 1, len(ordered) - 1)
-        return ordered[low] + (ordered[high] - ordered[low]) * (position - low)
-    return tuple(1e3 * v for v in (ordered[0], quantile(0.5), quantile(0.95), quantile(0.99), ordered[-1]))
+    """(min, median, p95, p99, max) [ms] of delays [s]."""
+    p = percentiles(np.asarray(values) * 1e3)
+    return tuple(p[k] for k in ("min", "p50", "p95", "p99", "max")) if p else ()
 
 
 def trace_figures(traces: Iterable[PacketTrace]) -> TraceFigures:

@@ -1,4 +1,4 @@
-"""QoS profiles, named for what they carry.
+"""QoS profiles, named for what they carry, and the choice of profile for every topic.
 
 ``EXCAVATOR_LINK_QOS=reliable`` (the default, for one host): everything is reliable, so the
 network emulator is the only place where packets are lost and a recording tells exactly what
@@ -19,22 +19,34 @@ import os
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from excavator_common import topics
+
 LINK_QOS_MODES = ("reliable", "wireless")
-LINK_QOS = os.environ.get("EXCAVATOR_LINK_QOS", "reliable")
-if LINK_QOS not in LINK_QOS_MODES:
-    raise ValueError(f"EXCAVATOR_LINK_QOS must be one of {list(LINK_QOS_MODES)}, got {LINK_QOS!r}")
+LATCHED_STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def _stream() -> QoSProfile:
-    if LINK_QOS == "wireless":
+class LinkQosError(ValueError):
+    """``EXCAVATOR_LINK_QOS`` names no known mode."""
+
+
+def link_qos_mode() -> str:
+    """The QoS mode of the streams, from ``EXCAVATOR_LINK_QOS`` (checked when a node starts)."""
+    mode = os.environ.get("EXCAVATOR_LINK_QOS", "reliable")
+    if mode not in LINK_QOS_MODES:
+        raise LinkQosError(f"EXCAVATOR_LINK_QOS must be one of {list(LINK_QOS_MODES)}, got {mode!r}")
+    return mode
+
+
+def stream() -> QoSProfile:
+    """Sensor samples and commands."""
+    if link_qos_mode() == "wireless":
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.VOLATILE)
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
 
-SENSOR_STREAM = _stream()
-COMMAND_STREAM = _stream()
-LATCHED_STATE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                           reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+def for_topic(topic: str) -> QoSProfile:
+    """The profile the stack uses on ``topic``: latched for state that late joiners need."""
+    return LATCHED_STATE if topic in topics.LATCHED_TOPICS else stream()

@@ -26,11 +26,11 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from excavator_bags.bag import BagError, BagWriter, qos
+from excavator_bags.format import BagError, qos
+from excavator_bags.writer import BagWriter
 from excavator_common import names, topics
-from excavator_common.messages import message_class
-from excavator_common.qos import LATCHED_STATE
-from excavator_common.ros import StartupError, spin_node
+from excavator_ros.qos import LATCHED_STATE
+from excavator_ros.runtime import StartupError, message_class, spin_node
 
 # A deep reliable queue: a recorder starved of CPU for a few seconds still loses nothing. A
 # reliable reader does not match best-effort writers, so topics with one are read best-effort.
@@ -51,9 +51,8 @@ def offered_qos(profile: QoSProfile) -> Any:
 class RecorderNode(Node):
     drain_s = 2.0  # at shutdown, keep writing what is already queued for up to this long
 
-    def __init__(self, bag_path: Path, *, topic_list: list[str] | None = None, regex: str = "",
-                 exclude: str = "^/parameter_events$", compression: str = "none", max_file_bytes: int = 0,
-                 max_file_duration_s: float = 0.0) -> None:
+    def __init__(self, bag: BagWriter, *, topic_list: list[str] | None = None, regex: str = "",
+                 exclude: str = "^/parameter_events$") -> None:
         super().__init__(names.RECORDER)
         self.topic_list = set(topic_list or [])
         try:
@@ -63,12 +62,7 @@ class RecorderNode(Node):
             raise StartupError(f"bad topic regex: {exc}") from exc
         period = self.declare_parameter("discovery_period_s", 0.5).value
         statistics_period = self.declare_parameter("statistics_period_s", 10.0).value
-        try:
-            self.bag = BagWriter(bag_path, compression=compression, max_file_bytes=max_file_bytes,
-                                 max_file_duration_s=max_file_duration_s)
-            self.bag.open()
-        except (BagError, OSError) as exc:
-            raise StartupError(str(exc)) from exc
+        self.bag = bag
         self._subscribed: set[str] = set()
         self._reliable: dict[str, Any] = {}   # topic -> its reliable subscription (None once read best-effort)
         self._types: dict[str, str] = {}
@@ -80,7 +74,7 @@ class RecorderNode(Node):
         self.create_timer(period, self._discover)
         self.create_timer(BagWriter.flush_period_s, self.bag.flush)
         self.create_timer(statistics_period, lambda: self.get_logger().info(self.statistics()))
-        self.get_logger().info(f"recording to {bag_path}")
+        self.get_logger().info(f"recording to {bag.path}")
 
     def _wanted(self, topic: str) -> bool:
         if self.exclude is not None and self.exclude.search(topic):
@@ -98,9 +92,13 @@ class RecorderNode(Node):
             self.get_logger().warning(f"not recording {topic}: its type {type_name} is not installed ({exc})")
             return
         self._types[topic] = type_name
-        events = SubscriptionEventCallbacks(message_lost=lambda info, t=topic: self._on_lost(t, info))
-        subscription = self.create_subscription(cls, topic, lambda data, t=topic: self._write(t, data), profile,
-                                                raw=True, event_callbacks=events)
+        def lost(info: Any) -> None:
+            self._on_lost(topic, info)
+
+        def write(data: Any) -> None:
+            self._write(topic, data)
+        events = SubscriptionEventCallbacks(message_lost=lost)
+        subscription = self.create_subscription(cls, topic, write, profile, raw=True, event_callbacks=events)
         self._reliable[topic] = subscription if not best_effort else None
 
     def _on_lost(self, topic: str, info: Any) -> None:
@@ -149,8 +147,7 @@ class RecorderNode(Node):
                 f"{len(self.bag.files)} file(s); missed {missed} ({missed_text}); {per_topic}")
 
     def close(self) -> None:
-        self.bag.close()
-        self.get_logger().info(f"bag closed: {self.bag.path}; {self.statistics()}")
+        self.get_logger().info(f"recording stopped: {self.bag.path}; {self.statistics()}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -175,11 +172,15 @@ def main(argv: list[str] | None = None) -> int:
     if options.if_exists == "next" and output.exists():
         output = next(candidate for n in range(1, 10_000)
                       if not (candidate := output.with_name(f"{output.name}.{n}")).exists())
-    return spin_node(lambda: RecorderNode(output, topic_list=options.topics, regex=options.regex,
-                                          exclude=options.exclude, compression=options.compression,
-                                          max_file_bytes=options.max_file_size,
-                                          max_file_duration_s=options.max_file_duration),
-                     [argv[0], *ros_args])
+    try:
+        bag = BagWriter(output, compression=options.compression, max_file_bytes=options.max_file_size,
+                        max_file_duration_s=options.max_file_duration)
+    except BagError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    with bag:   # closed (index, metadata.yaml) after the node has stopped, whatever stopped it
+        return spin_node(lambda: RecorderNode(bag, topic_list=options.topics, regex=options.regex,
+                                              exclude=options.exclude), [argv[0], *ros_args])
 
 
 if __name__ == "__main__":

@@ -1,115 +1,27 @@
-"""Bag playback: republish a bag's messages with their original timing.
-
-:func:`select` and :class:`Timeline` are the plain core (which messages, and when each is due on
-the wall clock); :class:`Player` publishes them with rclpy, each topic with the QoS recorded in
-the bag, optionally publishing ``/clock`` for nodes with ``use_sim_time``.
-"""
+"""Bag playback over ROS: republish a bag's messages with their original timing, each topic with
+the QoS recorded in the bag, optionally publishing ``/clock`` for nodes with ``use_sim_time``."""
 
 from __future__ import annotations
 
-import re
+import signal
 import sys
 import time
-from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable
+from typing import Any
 
-from excavator_bags.bag import BagError, BagReader, RawMessage
+import rclpy
+from builtin_interfaces.msg import Time
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
 
-NS = 1_000_000_000
-
-
-@dataclass(frozen=True)
-class Selection:
-    """Which topics to play and under which names.
-
-    ``topics`` and ``regex`` select (either matches; both empty = every topic), ``exclude``
-    removes, ``remap`` maps recorded names to published ones.
-    """
-
-    topics: frozenset[str] = frozenset()
-    regex: str = ""
-    exclude: str = ""
-    remap: dict[str, str] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        for name in ("regex", "exclude"):
-            try:
-                re.compile(getattr(self, name))
-            except re.error as exc:
-                raise BagError(f"bad {name} {getattr(self, name)!r}: {exc}") from exc
-
-    def wants(self, topic: str) -> bool:
-        if self.exclude and re.search(self.exclude, topic):
-            return False
-        if not self.topics and not self.regex:
-            return True
-        return topic in self.topics or bool(self.regex and re.search(self.regex, topic))
-
-    def name(self, topic: str) -> str:
-        return self.remap.get(topic, topic)
-
-
-def parse_remaps(items: Sequence[str]) -> dict[str, str]:
-    """``/from:=/to`` pairs (as ``ros2 bag play --remap``)."""
-    out = {}
-    for item in items:
-        old, sep, new = item.partition(":=")
-        if not sep or not old.startswith("/") or not new.startswith("/"):
-            raise BagError(f"bad remap {item!r}: write /recorded_topic:=/published_topic")
-        out[old] = new
-    return out
-
-
-@dataclass(frozen=True)
-class Timeline:
-    """Maps bag time to wall time: a message logged at ``t`` is due ``(t - start) / rate`` after
-    playback begins; messages before ``start`` or after ``start + duration`` are skipped."""
-
-    start_ns: int
-    rate: float = 1.0
-    duration_ns: int | None = None
-
-    def __post_init__(self) -> None:
-        if not (self.rate > 0.0 and self.rate < float("inf")):
-            raise BagError(f"rate must be a positive number, got {self.rate!r}")
-
-    def due_s(self, log_time_ns: int) -> float | None:
-        """Seconds after playback begins at which to publish, or None to skip."""
-        offset = log_time_ns - self.start_ns
-        if offset < 0 or (self.duration_ns is not None and offset > self.duration_ns):
-            return None
-        return offset / NS / self.rate
-
-    def bag_time_ns(self, elapsed_s: float) -> int:
-        """The bag time reached ``elapsed_s`` after playback began (for ``/clock``)."""
-        return self.start_ns + round(elapsed_s * self.rate * NS)
-
-
-def due_messages(messages: Iterable[RawMessage], timeline: Timeline) -> Iterator[tuple[float, RawMessage]]:
-    """(due time [s], message) for the messages inside the timeline, in bag order."""
-    for message in messages:
-        due = timeline.due_s(message.log_time_ns)
-        if due is not None:
-            yield due, message
-        elif timeline.duration_ns is not None and message.log_time_ns > timeline.start_ns + timeline.duration_ns:
-            return
-
-
-def wait_until(deadline: float, on_idle: Callable[[], float | None] = lambda: None) -> None:
-    """Sleep until ``time.monotonic()`` reaches ``deadline``; the last 0.5 ms spins for precision.
-    ``on_idle`` runs while waiting and may return an earlier wake-up time (e.g. the next /clock)."""
-    while True:
-        now = time.monotonic()
-        if now >= deadline:
-            return
-        wake = on_idle()
-        target = min(deadline, wake) if wake is not None else deadline
-        if target - now > 0.0006:
-            time.sleep(target - now - 0.0005)
-        elif target >= deadline:
-            while time.monotonic() < deadline:
-                pass
-            return
+from excavator_bags.format import BagError
+from excavator_bags.info import bag_info
+from excavator_bags.playback import NS, Selection, Timeline, due_messages, parse_remaps, wait_until
+from excavator_bags.reader import BagReader
+from excavator_ros.runtime import message_class
 
 
 class Player:
@@ -117,13 +29,11 @@ class Player:
 
     def __init__(self, node: Any, reader: BagReader, selection: Selection, *, clock_hz: float = 0.0,
                  progress: Callable[[str], None] | None = None) -> None:
-        from excavator_common.messages import message_class
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         self.node = node
         self.reader = reader
         self.selection = selection
         self.progress = progress
-        info = reader.info()
+        info = bag_info(reader)
         self.bag_start_ns, self.bag_end_ns = info.start_ns, info.end_ns
         self.publishers: dict[str, Any] = {}
         self.skipped: dict[str, str] = {}
@@ -147,7 +57,6 @@ class Player:
         self.clock_pub = None
         self.clock_period_s = 1.0 / clock_hz if clock_hz > 0.0 else 0.0
         if clock_hz > 0.0:
-            from rosgraph_msgs.msg import Clock
             # as rosbag2 and rclpy's time source: best effort, the latest sample only
             self.clock_pub = node.create_publisher(Clock, "/clock", QoSProfile(
                 depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
@@ -197,7 +106,6 @@ class Player:
     def wait_for_all_acked(self, timeout_s: float = 2.0) -> None:
         """Give reliable subscribers the last messages before the publishers go away
         (``timeout_s`` in all)."""
-        from rclpy.duration import Duration
         deadline = time.monotonic() + timeout_s
         for publisher in self.publishers.values():
             remaining = deadline - time.monotonic()
@@ -205,20 +113,12 @@ class Player:
                 publisher.wait_for_all_acked(Duration(seconds=remaining))
 
     def _publish_clock(self, t_ns: int) -> None:
-        from builtin_interfaces.msg import Time
-        from rosgraph_msgs.msg import Clock
         assert self.clock_pub is not None
         self.clock_pub.publish(Clock(clock=Time(sec=t_ns // NS, nanosec=t_ns % NS)))
 
 
 def main(options: Any) -> int:
-    """``excavator-bag play`` (arguments parsed in :mod:`excavator_bags.cli`)."""
-    import signal
-
-    import rclpy
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
-
+    """``excavator-bag play`` (arguments parsed in :mod:`excavator_ros.bag_cli`)."""
     reader = BagReader(options.bag)
     selection = Selection(frozenset(options.topics), options.regex, options.exclude, parse_remaps(options.remap))
     # Ctrl-C and SIGTERM raise KeyboardInterrupt here, with the context still valid for a clean stop.

@@ -19,7 +19,13 @@ import sys
 import time
 from pathlib import Path
 
-from excavator_bags.bag import BagError, BagReader, recover
+from excavator_bags.export import export
+from excavator_bags.format import BagError
+from excavator_bags.info import bag_info
+from excavator_bags.reader import BagReader
+from excavator_bags.recover import recover
+from excavator_bags.report import write_report
+from excavator_ros import player
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -64,11 +70,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if options.command == "info":
             reader = BagReader(options.bag)
-            print(reader.info().format())
+            print(bag_info(reader).format())
             for problem in reader.problems:
                 print(f"warning: {problem}", file=sys.stderr)
         elif options.command == "play":
-            from excavator_bags import player
             return player.main(options)
         elif options.command == "recover":
             result = recover(options.bag)
@@ -78,7 +83,6 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"recovered {result.messages} messages on {len(result.topics)} topics into {options.bag}; "
                       f"the original files are kept in {result.kept_originals}")
         elif options.command in ("report", "compare"):
-            from excavator_bags.report import write_report
             bags = [options.bag] if options.command == "report" else options.bags
             out = options.out or (options.bag / "report" if options.bag.is_dir() else options.bag.with_suffix(".report"))
             started = time.perf_counter()
@@ -86,7 +90,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {out}/report.md, report.html, metrics.json and {len(metrics['figures'])} figures "
                   f"in {time.perf_counter() - started:.1f} s")
         else:
-            from excavator_bags.export import export
             out = options.out or (options.bag / "export" if options.bag.is_dir() else options.bag.with_suffix(".export"))
             written, problems = export(options.bag, out, options.format, set(options.topics) if options.topics else None)
             for problem in problems:

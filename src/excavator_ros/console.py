@@ -19,27 +19,24 @@ import argparse
 import os
 import sys
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import rclpy
 import yaml
-from diagnostic_msgs.msg import DiagnosticArray
-from nav_msgs.msg import Path as PathMsg
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from std_msgs.msg import Bool
-from trajectory_msgs.msg import JointTrajectory
 
-from excavator_common import messages as m
-from excavator_common import names, topics
-from excavator_common.qos import COMMAND_STREAM, LATCHED_STATE
-from excavator_common.ros import StartupError, declare_dataclass, now_ns
-from excavator_arm_control.trajectory import (ArmTrajectoryError, JointLimits, dig_cycle_key_poses,
-                                              validate_key_poses)
+from excavator_arm_control.trajectory import ArmTrajectoryError, dig_cycle_key_poses, validate_key_poses
+from excavator_base_control.mission import MissionError
+from excavator_common import codec, names, topics
+from excavator_common.values import ArmGoal, PathValue, Status
 from excavator_plant.arm_model import ArmParams
-from operator_console.mission import (Mission, MissionFileError, Workspace, load_arm_goal, load_mission,
-                                      parse_waypoint_args)
+from excavator_ros import qos
+from excavator_ros.runtime import StartupError, declare_config, message_class, now_ns
+from operator_console.mission import ConsoleConfig, Mission, load_arm_goal, load_mission, parse_waypoint_args
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -58,7 +55,7 @@ def parse_settings(words: list[str]) -> dict[str, object]:
     for word in words:
         name, sep, text = word.partition("=")
         if not sep or not name:
-            raise MissionFileError(f"setting {word!r} is not of the form NAME=VALUE")
+            raise MissionError(f"setting {word!r} is not of the form NAME=VALUE")
         settings[name] = yaml.safe_load(text)
     return settings
 
@@ -77,29 +74,47 @@ class Operator:
 
     def __init__(self) -> None:
         self.node = Node(names.OPERATOR_CONSOLE)
-        self.workspace = declare_dataclass(self.node, Workspace, "workspace")
-        self._mission_pub = self.node.create_publisher(PathMsg, topics.MISSION, LATCHED_STATE)
-        self._estop_pub = self.node.create_publisher(Bool, topics.remote(topics.ESTOP), COMMAND_STREAM)
-        self.arm_limits = declare_dataclass(self.node, JointLimits, "arm_limits")
-        self._goal_pub = self.node.create_publisher(JointTrajectory, topics.remote(topics.ARM_GOAL), LATCHED_STATE)
+        self.config = declare_config(self.node, ConsoleConfig)
+        self.workspace = self.config.workspace
+        self._mission_pub = self._publisher(topics.MISSION)
+        self._estop_pub = self._publisher(topics.remote(topics.ESTOP))
+        self._goal_pub = self._publisher(topics.remote(topics.ARM_GOAL))
         self.status: dict[str, str] = {}
         self.arm_status: dict[str, str] = {}
         self._goal_stamp = -1                 # stamp of the arm goal this console sent, if any
         self._arm_controller_alive = False    # an arm controller's status has been seen
-        self.node.create_subscription(DiagnosticArray, topics.MISSION_STATUS, self._on_status, LATCHED_STATE)
-        self.node.create_subscription(DiagnosticArray, topics.remote(topics.ARM_STATUS), self._on_arm_status,
-                                      LATCHED_STATE)
+        self.receivers: dict[str, object] = {}
+        self._subscribe(topics.MISSION_STATUS, self._on_status)
+        self._subscribe(topics.remote(topics.ARM_STATUS), self._on_arm_status)
 
-    def _on_status(self, msg: DiagnosticArray) -> None:
-        if msg.status:
-            self.status = m.diagnostic_values(msg.status[0]) | {"message": msg.status[0].message}
+    def _publisher(self, topic: str) -> Any:
+        return self.node.create_publisher(message_class(topics.KNOWN_TYPES[topic]), topic, qos.for_topic(topic))
 
-    def _on_arm_status(self, msg: DiagnosticArray) -> None:
+    def _subscribe(self, topic: str, callback: Callable[[Any], None]) -> None:
+        def receive(data: bytes) -> None:
+            try:
+                callback(codec.decode(topic, data))
+            except codec.MessageError:
+                pass      # a malformed status is not the operator's concern; the next one will do
+        self.receivers[topic] = receive
+        self.node.create_subscription(message_class(topics.KNOWN_TYPES[topic]), topic, receive,
+                                      qos.for_topic(topic), raw=True)
+
+    @staticmethod
+    def _first(status: Status) -> dict[str, str]:
+        name, _, message, values = status.entries[0]
+        return dict(values) | {"message": message}
+
+    def _on_status(self, status: Status) -> None:
+        if status.entries:
+            self.status = self._first(status)
+
+    def _on_arm_status(self, status: Status) -> None:
         self._arm_controller_alive = True
-        if msg.status and m.diagnostic_values(msg.status[0]).get("goal_stamp_ns") == str(self._goal_stamp):
-            self.arm_status = m.diagnostic_values(msg.status[0]) | {"message": msg.status[0].message}
+        if status.entries and self._first(status).get("goal_stamp_ns") == str(self._goal_stamp):
+            self.arm_status = self._first(status)
 
-    def send_arm_goal(self, key_poses, connect_timeout_s: float = 15.0) -> int:
+    def send_arm_goal(self, key_poses: Sequence[tuple[float, Sequence[float]]], connect_timeout_s: float = 15.0) -> int:
         """Publish an arm goal (validated by the caller) once an arm controller has reported.
 
         The controller's latched status arrives directly (remote placement) or through the
@@ -113,7 +128,8 @@ class Operator:
             self._goal_pub.topic_name), 3.0)
         stamp = now_ns(self.node)
         self._goal_stamp = stamp
-        self._goal_pub.publish(m.joint_trajectory(stamp, topics.ARM_JOINTS, key_poses))
+        self._goal_pub.publish(codec.encode(topics.remote(topics.ARM_GOAL), ArmGoal(stamp, tuple(
+            (float(t), tuple(float(v) for v in q)) for t, q in key_poses))))
         return stamp
 
     def wait_for_arm_goal(self, timeout_s: float) -> dict[str, str]:
@@ -121,7 +137,7 @@ class Operator:
             raise ConsoleError(f"arm goal not finished after {timeout_s:.0f} s (last status: {self.arm_status or 'none'})")
         return self.arm_status
 
-    def _spin_until(self, done, timeout_s: float) -> bool:
+    def _spin_until(self, done: Callable[[], bool], timeout_s: float) -> bool:
         deadline = time.monotonic() + timeout_s
         while not done():
             if time.monotonic() > deadline:
@@ -129,7 +145,7 @@ class Operator:
             rclpy.spin_once(self.node, timeout_sec=0.05)
         return True
 
-    def _wait_for_listener(self, publisher, node_name: str, script: str, timeout_s: float) -> None:
+    def _wait_for_listener(self, publisher: Any, node_name: str, script: str, timeout_s: float) -> None:
         """Wait until ``node_name`` itself subscribes (a recorder's subscription does not count)."""
         topic = publisher.topic_name
 
@@ -145,7 +161,8 @@ class Operator:
         """Publish the mission; returns its stamp [ns] (the key of its status)."""
         self._wait_for_listener(self._mission_pub, names.POSITION_CONTROLLER, "scripts/remote", connect_timeout_s)
         stamp = now_ns(self.node)
-        self._mission_pub.publish(m.path(stamp, mission.waypoints))
+        self._mission_pub.publish(codec.encode(topics.MISSION, PathValue(stamp, tuple(
+            (x, y, 0.0) for x, y in mission.waypoints))))
         return stamp
 
     def linger(self, timeout_s: float = 3.0) -> None:
@@ -172,17 +189,18 @@ class Operator:
         return self.status
 
     def reconfigure_link(self, settings: dict[str, object], timeout_s: float = 10.0) -> None:
-        """Set emulator parameters; raises ConsoleError with the emulator's reason if refused."""
+        """Set emulator parameters, all in one change (a MANET must change both directions at once);
+        raises ConsoleError with the emulator's reason if refused."""
         client = AsyncParameterClient(self.node, names.NETWORK_EMULATOR)
         if not client.wait_for_services(timeout_sec=timeout_s):
             raise ConsoleError(f"the network emulator's parameter services did not answer within {timeout_s:.0f} s: "
                                "is scripts/network running with the same ROS_DOMAIN_ID?")
-        future = client.set_parameters([Parameter(k, value=v) for k, v in settings.items()])
+        future = client.set_parameters_atomically([Parameter(k, value=v) for k, v in settings.items()])
         if not self._spin_until(future.done, timeout_s):
             raise ConsoleError("the network emulator did not answer the parameter change")
-        refused = [r.reason for r in future.result().results if not r.successful]
-        if refused:
-            raise RefusedError(f"the network emulator refused the change and keeps its channel: {'; '.join(refused)}")
+        result = future.result().result
+        if not result.successful:
+            raise RefusedError(f"the network emulator refused the change and keeps its channel: {result.reason}")
 
     def estop(self, engage: bool, repeat_s: float = 1.0, connect_timeout_s: float = 10.0) -> None:
         """Engage or release the e-stop; repeated at 10 Hz for ``repeat_s`` against packet loss."""
@@ -191,7 +209,7 @@ class Operator:
             self._wait_for_listener(self._estop_pub, names.POSITION_CONTROLLER, "scripts/remote", connect_timeout_s)
         end = time.monotonic() + repeat_s
         while time.monotonic() < end:
-            self._estop_pub.publish(Bool(data=engage))
+            self._estop_pub.publish(codec.encode(topics.remote(topics.ESTOP), engage))
             self._spin_until(lambda: False, 0.1)
 
 
@@ -251,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             print("network emulator reconfigured")
         elif options.command in ("dig", "arm-goal"):
             key_poses = dig_cycle_key_poses(ArmParams()) if options.command == "dig" else load_arm_goal(options.file)
-            validate_key_poses(key_poses, operator.arm_limits)
+            validate_key_poses(key_poses, operator.config.joint_limits)
             operator.send_arm_goal(key_poses)
             print(f"sent arm goal with {len(key_poses)} key poses over {key_poses[-1][0]:.1f} s", flush=True)
             if options.wait:
@@ -263,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
             operator.estop(options.command == "estop", options.repeat)
             print("e-stop engaged" if options.command == "estop" else "e-stop released")
         return EXIT_OK
-    except (MissionFileError, StartupError, ArmTrajectoryError) as exc:
+    except (MissionError, StartupError, ArmTrajectoryError) as exc:
         print(f"error: {exc}; nothing was sent", file=sys.stderr)
         return EXIT_BAD_INPUT
     except RefusedError as exc:

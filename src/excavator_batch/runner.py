@@ -1,0 +1,367 @@
+"""Batch runs: the distributed stack's own steppers and links, on one deterministic event clock.
+
+The very objects the ROS nodes adapt (:mod:`excavator_sides`, :mod:`network_emulator.link`) are
+wired here by topic, as the nodes are by their subscriptions: a value one stepper emits reaches
+every stepper with an input port on that topic, at once for a local hop (about 1 ms in the
+distributed stack) or, for a link topic, when the direction's link delivers it (or never). The
+plant samples on its clock, the controllers answer on arrival, the actuators apply on arrival;
+the operator's mission and arm goal are scripted events. Every topic the distributed stack
+records is written, with the same names, types and bytes, to an optional bag; the same
+configuration gives the same bag, bit for bit.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from excavator_arm_control.trajectory import dig_cycle_key_poses
+from excavator_bags.writer import BagWriter
+from excavator_base_control.position_controller import FINISHED, MissionState, MissionStatus
+from excavator_batch.config import StackConfig
+from excavator_common import codec, names, topics
+from excavator_common.guards import Source
+from excavator_common.values import NS, ArmGoal, JointSample, PathValue, PoseSample, Status
+from excavator_plant.arm_model import ArmModel
+from excavator_sides.arm import ArmController
+from excavator_sides.machine import PlantSide, VelocityLoop
+from excavator_sides.remote import PositionControllerSide
+from excavator_sides.stepper import Port, Stepper
+from network_emulator.config import make_links
+from network_emulator.link import Link
+from network_emulator.statistics import FlowStatistics
+
+
+class EventQueue:
+    """Events ordered by (time, insertion order): deterministic for equal times."""
+
+    def __init__(self) -> None:
+        self._heap: list[tuple[int, int, Callable[..., None], tuple[Any, ...]]] = []
+        self._seq = itertools.count()
+
+    def at(self, t_ns: int, fn: Callable[..., None], *args: Any) -> None:
+        heapq.heappush(self._heap, (t_ns, next(self._seq), fn, args))
+
+    def pop(self) -> tuple[int, Callable[..., None], tuple[Any, ...]]:
+        t_ns, _, fn, args = heapq.heappop(self._heap)
+        return t_ns, fn, args
+
+    def __bool__(self) -> bool:
+        return bool(self._heap)
+
+
+class Bus:
+    """Topic-wired delivery between steppers and across the two links, with an optional bag."""
+
+    def __init__(self, queue: EventQueue, uplink: Link, downlink: Link, bag: BagWriter | None = None) -> None:
+        self.queue = queue
+        self.bag = bag
+        self.links = (uplink, downlink)
+        self._ports: dict[str, list[tuple[Stepper, Port]]] = {}
+        self._crossing: dict[str, tuple[Link, str, str]] = {}
+        for link in self.links:
+            src, dst = (topics.machine, topics.remote) if link.direction == "uplink" else (topics.remote, topics.machine)
+            for flow in link.flows:
+                self._crossing[src(flow)] = (link, flow, dst(flow))
+        self.probes: dict[str, list[Callable[[int, Any], None]]] = {}
+        self.sides_stopped = False      # at the end: the links still deliver what is in flight, nobody answers
+        self._ticks: dict[int, int] = {}
+        self._sources: dict[str, Source] = {}
+
+    def add(self, stepper: Stepper) -> None:
+        for port in stepper.inputs:
+            self._ports.setdefault(port.topic, []).append((stepper, port))
+        self.drain(stepper, 0)
+
+    def probe(self, topic: str, fn: Callable[[int, Any], None]) -> None:
+        """Call ``fn(t_ns, value)`` for every value published on ``topic``."""
+        self.probes.setdefault(topic, []).append(fn)
+
+    def _source(self, sender: str) -> Source:
+        source = self._sources.get(sender)
+        if source is None:
+            source = self._sources[sender] = Source.fixed(sender)
+        return source
+
+    def publish(self, t_ns: int, topic: str, value: Any, sender: str) -> None:
+        data = None
+        if self.bag is not None:
+            data = codec.encode(topic, value)
+            self.bag.write(topic, codec.CODECS[topic].typename, t_ns, data)
+        for fn in self.probes.get(topic, ()):
+            fn(t_ns, value)
+        if self.sides_stopped:
+            return
+        for stepper, port in self._ports.get(topic, ()):
+            self.queue.at(t_ns, self._deliver, stepper, port, value, sender)
+        crossing = self._crossing.get(topic)
+        if crossing is not None:
+            link, flow, destination = crossing
+            if link.admit(t_ns, flow, self._source(sender)) is None:
+                size = len(data if data is not None else codec.encode(topic, value)) if link.channel.needs_size else 0
+                for arrival_s in link.send(t_ns / NS, flow, size):
+                    self.queue.at(max(t_ns, round(arrival_s * NS)), self._arrive, link, flow, destination, t_ns,
+                                  value)
+
+    def _arrive(self, t_ns: int, link: Link, flow: str, destination: str, sent_ns: int, value: Any) -> None:
+        link.delivered(flow, (t_ns - sent_ns) / NS)
+        self.publish(t_ns, destination, value, names.NETWORK_EMULATOR)
+
+    def _deliver(self, t_ns: int, stepper: Stepper, port: Port, value: Any, sender: str) -> None:
+        port.handler(t_ns, value, self._source(sender))
+        self.drain(stepper, t_ns)
+
+    def drain(self, stepper: Stepper, t_ns: int) -> None:
+        """Publish what ``stepper`` emitted and keep its tick scheduled."""
+        for topic, value in stepper.take_outputs():
+            self.publish(t_ns, topic, value, stepper.node_name)
+        due = stepper.next_tick_ns()
+        if due is not None and self._ticks.get(id(stepper)) != due:
+            self._ticks[id(stepper)] = due
+            self.queue.at(due, self._tick, stepper, due)
+
+    def _tick(self, t_ns: int, stepper: Stepper, due: int) -> None:
+        if self._ticks.get(id(stepper)) != due:
+            return
+        del self._ticks[id(stepper)]
+        stepper.tick(t_ns)
+        self.drain(stepper, t_ns)
+
+
+@dataclass
+class ArmRun:
+    """The arm's time series over the goal (one row per joint sample at the machine) and its figures."""
+
+    t: np.ndarray
+    q: np.ndarray
+    q_ref: np.ndarray
+    torque: np.ndarray
+    o3_error_m: np.ndarray
+    o4_error_m: np.ndarray
+    o3: np.ndarray
+    o3_ref: np.ndarray
+    stale_periods: int
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class BatchResult:
+    """Outcome of one batch run."""
+
+    status: MissionStatus | None
+    simulated_s: float
+    position_errors_m: list[float] = field(default_factory=list)
+    flows: dict[str, FlowStatistics] = field(default_factory=dict)
+    bag_path: Path | None = None
+    path: list[tuple[float, float, float]] = field(default_factory=list)        # machine (t, x, y) [s, m]
+    reference: list[tuple[float, float, float]] = field(default_factory=list)   # remote (t, x_ref, y_ref)
+    arm: ArmRun | None = None
+    arm_state: str = ""
+
+    @property
+    def mean_error_m(self) -> float:
+        return sum(self.position_errors_m) / len(self.position_errors_m) if self.position_errors_m else math.nan
+
+    @property
+    def max_error_m(self) -> float:
+        return max(self.position_errors_m, default=math.nan)
+
+
+def _arm_metrics(r: ArmRun) -> dict[str, Any]:
+    tau = r.torque
+    return {
+        "o3_max_m": float(r.o3_error_m.max()), "o3_mean_m": float(r.o3_error_m.mean()),
+        "o4_max_m": float(r.o4_error_m.max()), "o4_mean_m": float(r.o4_error_m.mean()),
+        "torque_rms_nm": np.sqrt((tau ** 2).mean(axis=0)).tolist(),
+        "torque_peak_nm": np.abs(tau).max(axis=0).tolist(),
+        # Chattering: mean change of the applied torque from one control period to the next.
+        "chatter_nm": np.abs(np.diff(tau, axis=0)).mean(axis=0).tolist(),
+        "stale_periods": r.stale_periods,
+    }
+
+
+class BatchRun:
+    """One run of the stack: a base mission, an arm goal, or both; call :meth:`run`.
+
+    ``waypoints``: the operator's mission, sent ``operator_delay_s`` after the plant's first
+    sample. ``arm_goal``: key poses (seconds from the goal's start, q), or ``"dig"`` for the default
+    dig cycle; the arm controller runs at ``arm_placement``. The run ends ``tail_s`` after every
+    job is finished, or at ``max_duration_s``.
+    """
+
+    def __init__(self, config: StackConfig, *, waypoints: Sequence[tuple[float, float]] | None = None,
+                 arm_goal: Sequence[tuple[float, Sequence[float]]] | str | None = None,
+                 arm_placement: str = "machine", bag_path: Path | None = None, operator_delay_s: float = 0.0,
+                 tail_s: float = 1.0, max_duration_s: float = 600.0) -> None:
+        if waypoints is None and arm_goal is None:
+            raise ValueError("a batch run needs a mission (waypoints), an arm goal, or both")
+        if isinstance(arm_goal, str) and arm_goal != "dig":
+            raise ValueError(f"arm_goal must be key poses or 'dig', got {arm_goal!r}")
+        self.config = config
+        self.waypoints = waypoints
+        self.arm_goal: Sequence[tuple[float, Sequence[float]]] | None = \
+            dig_cycle_key_poses(config.arm.arm) if isinstance(arm_goal, str) else arm_goal
+        self.bag_path = bag_path
+        self.operator_delay_ns = round(operator_delay_s * NS)
+        self.tail_ns = round(tail_s * NS)
+        self.max_ns = round(max_duration_s * NS)
+        plant_config = config.plant if self.arm_goal is not None else replace(
+            config.plant, arm_plant=replace(config.plant.arm_plant, enabled=False))
+        self.plant = PlantSide(plant_config)
+        self.steppers: list[Stepper] = [self.plant]
+        self.velocity: VelocityLoop | None = None
+        self.position: PositionControllerSide | None = None
+        self.arm: ArmController | None = None
+        if waypoints is not None:
+            self.velocity = VelocityLoop(config.velocity)
+            self.position = PositionControllerSide(config.position)
+            self.steppers += [self.velocity, self.position]
+        if self.arm_goal is not None:
+            self.arm = ArmController(replace(config.arm, placement=arm_placement))
+            self.steppers.append(self.arm)
+        self.uplink, self.downlink = make_links(config.uplink, config.downlink)
+        self.queue = EventQueue()
+        self._end_ns: int | None = None
+        self._done: set[str] = set()
+
+    # -- probes: what the result holds ------------------------------------------------------------
+    def _probes(self, bus: Bus, result: BatchResult) -> None:
+        poses: dict[int, tuple[float, float]] = {}
+
+        def pose(t_ns: int, s: PoseSample) -> None:
+            poses[s.stamp_ns] = (s.x, s.y)
+            result.path.append((s.stamp_ns / NS, s.x, s.y))
+
+        def reference(t_ns: int, r: PoseSample) -> None:
+            x, y = poses[r.stamp_ns]
+            result.position_errors_m.append(math.hypot(r.x - x, r.y - y))
+            result.reference.append((r.stamp_ns / NS, r.x, r.y))
+
+        def mission(t_ns: int, status: Status) -> None:
+            state = status.values("mission").get("state")
+            if state in {s.value for s in FINISHED} and int(status.values("mission")["mission_id"]) > 0:
+                self._finish("base", t_ns)
+
+        bus.probe(topics.machine(topics.ODOM), pose)
+        bus.probe(topics.BASE_REFERENCE, reference)
+        bus.probe(topics.MISSION_STATUS, mission)
+        if self.arm is not None:
+            def arm_status(t_ns: int, status: Status) -> None:
+                values = status.values("arm")
+                if values.get("state") in ("done", "refused") and int(values.get("goal_id", 0)) > 0:
+                    result.arm_state = values["state"]
+                    self._finish("arm", t_ns)
+            bus.probe(self.arm.status_topic, arm_status)
+
+    def _finish(self, job: str, t_ns: int) -> None:
+        self._done.add(job)
+        jobs = {"base"} if self.arm_goal is None else {"arm"} if self.waypoints is None else {"base", "arm"}
+        if jobs <= self._done and self._end_ns is None:
+            self._end_ns = t_ns + self.tail_ns
+
+    # -- arm time series ------------------------------------------------------------------------------
+    def _arm_recorder(self, bus: Bus) -> Callable[[], ArmRun]:
+        arm = self.arm
+        assert arm is not None
+        rows: list[tuple[float, tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = []
+        applied = [0, 0]   # commands the plant had accepted at the previous sample, stale periods
+
+        def sample(t_ns: int, s: JointSample) -> None:
+            if arm.tracking.status.goal_id == 0:
+                return
+            ref = arm.tracking.reference_at(s.stamp_ns / NS)
+            accepted = self.plant.arm_commands
+            if rows and accepted == applied[0]:
+                applied[1] += 1
+            applied[0] = accepted
+            if ref is not None:
+                rows.append((s.stamp_ns / NS, s.position, ref.q, s.effort))
+
+        bus.probe(topics.machine(topics.JOINT_STATES), sample)
+
+        def collect() -> ArmRun:
+            model = ArmModel(self.config.plant.arm)
+            q = np.array([r[1] for r in rows])
+            q_ref = np.array([r[2] for r in rows])
+            points = [model.points(x) for x in q]
+            points_ref = [model.points(x) for x in q_ref]
+            o3, o3_ref = np.array([p["O3"] for p in points]), np.array([p["O3"] for p in points_ref])
+            o4, o4_ref = np.array([p["O4"] for p in points]), np.array([p["O4"] for p in points_ref])
+            result = ArmRun(np.array([r[0] for r in rows]), q, q_ref, np.array([r[3] for r in rows]),
+                            np.linalg.norm(o3 - o3_ref, axis=1), np.linalg.norm(o4 - o4_ref, axis=1), o3, o3_ref,
+                            applied[1])
+            result.metrics = _arm_metrics(result)
+            return result
+
+        return collect
+
+    # -- run --------------------------------------------------------------------------------------------
+    def _operator(self, bus: Bus, first_ns: int) -> None:
+        at = first_ns + self.operator_delay_ns
+        if self.waypoints is not None:
+            mission = PathValue(at, tuple((float(x), float(y), 0.0) for x, y in self.waypoints))
+            self.queue.at(at, bus.publish, topics.MISSION, mission, names.OPERATOR_CONSOLE)
+        if self.arm_goal is not None:
+            goal = ArmGoal(at, tuple((float(t), tuple(float(v) for v in q)) for t, q in self.arm_goal))
+            self.queue.at(at, bus.publish, topics.remote(topics.ARM_GOAL), goal, names.OPERATOR_CONSOLE)
+
+    def _statistics(self, t_ns: int, bus: Bus) -> None:
+        bus.publish(t_ns, topics.NETWORK_STATISTICS, Status(t_ns, tuple(self.uplink.entries() + self.downlink.entries())),
+                    names.NETWORK_EMULATOR)
+        self.queue.at(t_ns + round(self.config.statistics_period_s * NS), self._statistics, bus)
+
+    def run(self) -> BatchResult:
+        """Run until every job is done (plus ``tail_s``) or ``max_duration_s``."""
+        if self.bag_path is None:
+            return self._run(None)
+        with BagWriter(self.bag_path) as bag:
+            return self._run(bag)
+
+    def _run(self, bag: BagWriter | None) -> BatchResult:
+        bus = Bus(self.queue, self.uplink, self.downlink, bag)
+        result = BatchResult(None, 0.0, bag_path=self.bag_path)
+        self._probes(bus, result)
+        collect_arm = self._arm_recorder(bus) if self.arm is not None else None
+        first_ns = self.plant.start(0)
+        for stepper in self.steppers:
+            start = getattr(stepper, "start", None)
+            if callable(start) and stepper is not self.plant:
+                start(0)
+            bus.add(stepper)
+        self._operator(bus, first_ns)
+        self.queue.at(0, self._statistics, bus)
+        t_ns = 0
+        while self.queue:
+            t_ns, fn, args = self.queue.pop()
+            if t_ns > self.max_ns or (self._end_ns is not None and t_ns > self._end_ns):
+                self.queue.at(t_ns, fn, *args)
+                break
+            fn(t_ns, *args)
+        # The sides stop first, as the launch scripts stop them before the emulator: what is in
+        # flight is still delivered (and recorded), so every packet is either delivered or lost.
+        bus.sides_stopped = True
+        end_ns = t_ns
+        while self.queue:
+            t_ns, fn, args = self.queue.pop()
+            if fn == bus._arrive:
+                fn(t_ns, *args)
+                end_ns = t_ns
+        self._statistics(end_ns, bus)
+        result.simulated_s = t_ns / NS
+        result.status = self.position.controller.status if self.position is not None else None
+        result.flows = {**self.uplink.flows, **self.downlink.flows}
+        if collect_arm is not None:
+            result.arm = collect_arm()
+        return result
+
+
+def mission_done(result: BatchResult) -> bool:
+    """Whether the run's base mission finished as done."""
+    return result.status is not None and result.status.state is MissionState.DONE

@@ -1,0 +1,430 @@
+"""The stack's one message encoder and decoder: values to and from CDR bytes through rosbags.
+
+Every node publishes the bytes :meth:`Codec.encode` makes and decodes what it receives with
+:meth:`Codec.decode`; the batch runner writes the same bytes into its bags. rosbags' serializer
+zeroes alignment padding, so the same values give the same bytes (batch bags are reproducible
+bit for bit). Decoding is bounded: a message larger than its type's limit
+(:data:`excavator_common.topics.MAX_BYTES`), or a path or trajectory with more points than its
+limit, is refused from its length alone, before anything is decoded. Decoding checks structure
+(joint names present and not repeated, array lengths consistent); what the numbers mean (finite,
+within limits, fresh) is for the receiving stepper to check.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Sequence
+from typing import Any, Generic, Protocol, TypeVar
+
+import numpy as np
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.store import Typestore
+
+from excavator_common import topics as t
+from excavator_common.values import (
+    NS,
+    ArmGoal,
+    ArmJog,
+    Drive,
+    JointSample,
+    PathValue,
+    PoseSample,
+    Status,
+    TorqueCommand,
+    VelocityCommand,
+)
+
+ODOM_FRAME = "odom"
+BASE_FRAME = "base_link"
+MAX_PATH_POINTS = 2000        # a mission or planned path with more poses is refused before decoding
+MAX_TRAJECTORY_POINTS = 200   # an arm goal with more key poses is refused before decoding
+
+STORE: Typestore = get_typestore(Stores.ROS2_JAZZY)
+_T = STORE.types
+Time, Header = _T["builtin_interfaces/msg/Time"], _T["std_msgs/msg/Header"]
+V = TypeVar("V")
+
+
+class MessageError(ValueError):
+    """A received message is malformed or too large; the text is short, whatever the message held."""
+
+    kind = "malformed"
+
+
+class OversizedMessage(MessageError):
+    """A message larger than its type's limit, or with more points than accepted (refused unread)."""
+
+    kind = "oversized"
+
+
+def brief(items: Sequence[Any], n: int = 4) -> str:
+    """At most ``n`` items of a sequence, and how many more there were (for bounded log lines)."""
+    shown = ", ".join(repr(x)[:40] for x in list(items[:n]))
+    return f"[{shown}{f', ... ({len(items) - n} more)' if len(items) > n else ''}]"
+
+
+def serialize(msg: Any, typename: str) -> bytes:
+    """CDR bytes (little-endian, zeroed padding) of a rosbags message object."""
+    return bytes(STORE.serialize_cdr(msg, typename))
+
+
+def deserialize(data: bytes | memoryview, typename: str) -> Any:
+    """A rosbags message object from CDR bytes. Bytes after the end of the message are ignored, as
+    rclpy does: its serializer leaves slack there (tens of bytes for messages with empty arrays),
+    which rosbags' own strict check refuses."""
+    if len(data) < 4 or data[0] != 0 or data[1] not in (0, 1):
+        raise MessageError(f"{typename}: not a CDR message (bad encapsulation header)")
+    msgdef = STORE.get_msgdef(typename)
+    func = msgdef.deserialize_cdr_le if data[1] else msgdef.deserialize_cdr_be
+    try:
+        msg, pos = func(memoryview(data)[4:], 0, msgdef.cls, STORE)
+    except Exception as exc:
+        raise MessageError(f"{typename}: malformed ({str(exc)[:80] or type(exc).__name__})") from exc
+    return msg
+
+
+def stamp(t_ns: int) -> Any:
+    return Time(sec=t_ns // NS, nanosec=t_ns % NS)
+
+
+def stamp_ns(time: Any) -> int:
+    return int(time.sec) * NS + int(time.nanosec)
+
+
+def header(t_ns: int, frame_id: str = "") -> Any:
+    return Header(stamp=stamp(t_ns), frame_id=frame_id)
+
+
+def yaw(q: Any) -> float:
+    """Planar yaw [rad] of a quaternion (not normalised)."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+class Codec(Protocol[V]):
+    """Encodes one kind of value as one message type, and decodes it back."""
+
+    typename: str
+
+    def encode(self, value: V) -> bytes: ...
+
+    def decode(self, data: bytes | memoryview) -> V: ...
+
+
+class _Bounded(Generic[V]):
+    """Shared size check: refuse what is larger than the type's limit before decoding."""
+
+    typename: str
+
+    def _check_size(self, data: bytes | memoryview) -> None:
+        limit = t.MAX_BYTES[self.typename]
+        if len(data) > limit:
+            raise OversizedMessage(f"{self.typename} of {len(data)} bytes exceeds the {limit}-byte limit")
+
+    def _message(self, data: bytes | memoryview) -> Any:
+        self._check_size(data)
+        return deserialize(data, self.typename)
+
+
+# -- nav_msgs/Odometry --------------------------------------------------------------------------------
+
+_Odometry = _T[t.ODOMETRY]
+_PoseCov, _Pose = _T["geometry_msgs/msg/PoseWithCovariance"], _T["geometry_msgs/msg/Pose"]
+_Point, _Quaternion = _T["geometry_msgs/msg/Point"], _T["geometry_msgs/msg/Quaternion"]
+_TwistCov, _Twist = _T["geometry_msgs/msg/TwistWithCovariance"], _T["geometry_msgs/msg/Twist"]
+_Vector3 = _T["geometry_msgs/msg/Vector3"]
+_ZERO36 = np.zeros(36)
+
+
+def _quaternion(theta: float) -> Any:
+    return _Quaternion(x=0.0, y=0.0, z=math.sin(theta / 2.0), w=math.cos(theta / 2.0))
+
+
+def _twist(v: float, omega: float) -> Any:
+    return _Twist(linear=_Vector3(x=float(v), y=0.0, z=0.0), angular=_Vector3(x=0.0, y=0.0, z=float(omega)))
+
+
+class OdometryCodec(_Bounded[PoseSample]):
+    """:class:`PoseSample` as planar Odometry (zero covariances) in odom -> base_link."""
+
+    typename = t.ODOMETRY
+
+    def encode(self, value: PoseSample) -> bytes:
+        msg = _Odometry(header=header(value.stamp_ns, ODOM_FRAME), child_frame_id=BASE_FRAME,
+                        pose=_PoseCov(pose=_Pose(position=_Point(x=float(value.x), y=float(value.y), z=0.0),
+                                                 orientation=_quaternion(value.theta)), covariance=_ZERO36),
+                        twist=_TwistCov(twist=_twist(value.v, value.omega), covariance=_ZERO36))
+        return serialize(msg, self.typename)
+
+    def decode(self, data: bytes | memoryview) -> PoseSample:
+        msg = self._message(data)
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
+        if math.isfinite(q.w) and q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w < 1e-12:
+            raise MessageError("odometry orientation is a zero quaternion")
+        return PoseSample(stamp_ns(msg.header.stamp), p.x, p.y, yaw(q), msg.twist.twist.linear.x,
+                          msg.twist.twist.angular.z)
+
+
+# -- geometry_msgs/TwistStamped -----------------------------------------------------------------------
+
+_TwistStamped = _T[t.TWIST_STAMPED]
+
+
+class TwistCodec(_Bounded[V]):
+    """A planar velocity (u1 = linear.x, u2 = angular.z): :class:`VelocityCommand` or :class:`Drive`."""
+
+    typename = t.TWIST_STAMPED
+
+    def __init__(self, kind: type[V]) -> None:
+        self.kind = kind
+
+    def encode(self, value: V) -> bytes:
+        v: Any = value
+        return serialize(_TwistStamped(header=header(v.stamp_ns, BASE_FRAME), twist=_twist(v.v, v.omega)),
+                         self.typename)
+
+    def decode(self, data: bytes | memoryview) -> V:
+        msg = self._message(data)
+        tw = msg.twist
+        if any(x != 0.0 for x in (tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y)):
+            raise MessageError("velocity has components a planar base cannot follow (linear.y/z, angular.x/y)")
+        return self.kind(stamp_ns(msg.header.stamp), tw.linear.x, tw.angular.z)  # type: ignore[call-arg]
+
+
+# -- std_msgs/Bool, std_msgs/String -------------------------------------------------------------------
+
+class BoolCodec(_Bounded[bool]):
+    typename = t.BOOL
+    _cls = _T[t.BOOL]
+
+    def encode(self, value: bool) -> bytes:
+        return serialize(self._cls(data=bool(value)), self.typename)
+
+    def decode(self, data: bytes | memoryview) -> bool:
+        return bool(self._message(data).data)
+
+
+class StringCodec(_Bounded[str]):
+    typename = t.STRING
+    _cls = _T[t.STRING]
+
+    def encode(self, value: str) -> bytes:
+        return serialize(self._cls(data=value), self.typename)
+
+    def decode(self, data: bytes | memoryview) -> str:
+        return str(self._message(data).data)
+
+
+# -- sensor_msgs/JointState ---------------------------------------------------------------------------
+
+_JointState = _T[t.JOINT_STATE]
+_EMPTY = np.zeros(0)
+
+
+class JointStateCodec(_Bounded[V]):
+    """JointState in a fixed joint order: a sample (positions and velocities, efforts optional), a
+    torque command (efforts) or a jog request (velocities). Joints may come in any order and others
+    may be present; the ones needed must be there, once, with every field the value needs."""
+
+    typename = t.JOINT_STATE
+
+    def __init__(self, kind: type[V], joints: Sequence[str]) -> None:
+        self.kind = kind
+        self.joints = tuple(joints)
+
+    def encode(self, value: V) -> bytes:
+        v: Any = value
+        if isinstance(v, TorqueCommand):
+            position, velocity, effort = _EMPTY, _EMPTY, np.array(v.torque, dtype=float)
+        elif isinstance(v, ArmJog):
+            position, velocity, effort = _EMPTY, np.array(v.rates, dtype=float), _EMPTY
+        else:
+            position, velocity, effort = (np.array(x, dtype=float) for x in (v.position, v.velocity, v.effort))
+        return serialize(_JointState(header=header(v.stamp_ns), name=list(self.joints), position=position,
+                                     velocity=velocity, effort=effort), self.typename)
+
+    def decode(self, data: bytes | memoryview) -> V:
+        msg = self._message(data)
+        names = list(msg.name)
+        n = len(names)
+        for field in ("position", "velocity", "effort"):
+            size = len(getattr(msg, field))
+            if size not in (0, n):
+                raise MessageError(f"joint state has {n} names but {size} {field} values")
+        index = {name: i for i, name in enumerate(names)}
+        if len(index) != n:
+            raise MessageError(f"joint state repeats joint names: {brief(names)}")
+        missing = [j for j in self.joints if j not in index]
+        if missing:
+            raise MessageError(f"joint state lacks joint(s) {missing}; got {brief(names)}")
+        order = [index[j] for j in self.joints]
+
+        def pick(field: str) -> tuple[float, ...]:
+            values = getattr(msg, field)
+            return tuple(float(values[i]) for i in order) if len(values) else ()
+
+        stamp_value = stamp_ns(msg.header.stamp)
+        needed = {TorqueCommand: ("effort",), ArmJog: ("velocity",)}.get(self.kind, ("position", "velocity"))
+        for field in needed:
+            if not len(getattr(msg, field)):
+                raise MessageError(f"joint state has no {field} values")
+        if self.kind is TorqueCommand:
+            return TorqueCommand(stamp_value, pick("effort"))  # type: ignore[return-value]
+        if self.kind is ArmJog:
+            return ArmJog(stamp_value, pick("velocity"))  # type: ignore[return-value]
+        return JointSample(stamp_value, pick("position"), pick("velocity"), pick("effort"))  # type: ignore[return-value]
+
+
+# -- diagnostic_msgs/DiagnosticArray ------------------------------------------------------------------
+
+_DiagnosticArray = _T[t.DIAGNOSTIC_ARRAY]
+_DiagnosticStatus, _KeyValue = _T["diagnostic_msgs/msg/DiagnosticStatus"], _T["diagnostic_msgs/msg/KeyValue"]
+
+
+class DiagnosticsCodec(_Bounded[Status]):
+    typename = t.DIAGNOSTIC_ARRAY
+
+    def encode(self, value: Status) -> bytes:
+        statuses = [_DiagnosticStatus(level=level, name=name, message=message, hardware_id="",
+                                      values=[_KeyValue(key=k, value=v) for k, v in values])
+                    for name, level, message, values in value.entries]
+        return serialize(_DiagnosticArray(header=header(value.stamp_ns), status=statuses), self.typename)
+
+    def decode(self, data: bytes | memoryview) -> Status:
+        msg = self._message(data)
+        return Status(stamp_ns(msg.header.stamp), tuple(
+            (s.name, int(s.level), s.message, tuple((kv.key, kv.value) for kv in s.values)) for s in msg.status))
+
+
+# -- nav_msgs/Path ------------------------------------------------------------------------------------
+
+_Path, _PoseStamped = _T[t.PATH], _T["geometry_msgs/msg/PoseStamped"]
+
+
+def _after_header(data: bytes | memoryview) -> int:
+    """Offset (from the start of ``data``) just after a leading std_msgs/Header, 4-aligned."""
+    length = int(struct.unpack_from("<I", data, 4 + 8)[0])
+    pos = 4 + 12 + length
+    return pos + (-(pos - 4) % 4)
+
+
+def _count(data: bytes | memoryview, pos: int) -> int:
+    return int(struct.unpack_from("<I", data, pos)[0])
+
+
+def _peek(data: bytes | memoryview, what: str, reader: Any) -> int:
+    """A sequence length read from the raw bytes (little-endian CDR only), before decoding."""
+    if len(data) < 20 or data[1] != 1:
+        return 0     # short, or big-endian: the full decode below decides
+    try:
+        return int(reader(data))
+    except struct.error as exc:
+        raise MessageError(f"{what}: truncated message") from exc
+
+
+class PathCodec(_Bounded[PathValue]):
+    """:class:`PathValue` as Path; more than :data:`MAX_PATH_POINTS` poses are refused unread."""
+
+    typename = t.PATH
+
+    def encode(self, value: PathValue) -> bytes:
+        head = header(value.stamp_ns, ODOM_FRAME)
+        poses = [_PoseStamped(header=head, pose=_Pose(position=_Point(x=float(x), y=float(y), z=0.0),
+                                                       orientation=_quaternion(theta)))
+                 for x, y, theta in value.points]
+        return serialize(_Path(header=head, poses=poses), self.typename)
+
+    def decode(self, data: bytes | memoryview) -> PathValue:
+        n = _peek(data, "path", lambda d: _count(d, _after_header(d)))   # O(1): before the size check
+        if n > MAX_PATH_POINTS:
+            raise OversizedMessage(f"path has {n} poses, more than the {MAX_PATH_POINTS} accepted")
+        msg = self._message(data)
+        return PathValue(stamp_ns(msg.header.stamp), tuple(
+            (p.pose.position.x, p.pose.position.y, yaw(p.pose.orientation)) for p in msg.poses))
+
+
+# -- trajectory_msgs/JointTrajectory ------------------------------------------------------------------
+
+_Trajectory, _TrajectoryPoint = _T[t.JOINT_TRAJECTORY], _T["trajectory_msgs/msg/JointTrajectoryPoint"]
+_Duration = _T["builtin_interfaces/msg/Duration"]
+
+
+def _trajectory_points(data: bytes | memoryview) -> int:
+    pos = _after_header(data)
+    names = _count(data, pos)
+    pos += 4
+    for _ in range(names):                   # each joint name: length, characters, alignment
+        pos += 4 + _count(data, pos)
+        pos += -(pos - 4) % 4
+    return _count(data, pos)
+
+
+class TrajectoryCodec(_Bounded[ArmGoal]):
+    """:class:`ArmGoal` as JointTrajectory (positions in this joint order; the joints may come in
+    any order); more than :data:`MAX_TRAJECTORY_POINTS` points are refused unread."""
+
+    typename = t.JOINT_TRAJECTORY
+
+    def __init__(self, joints: Sequence[str]) -> None:
+        self.joints = tuple(joints)
+
+    def encode(self, value: ArmGoal) -> bytes:
+        points = []
+        for t_s, q in value.key_poses:
+            ns = round(t_s * NS)
+            points.append(_TrajectoryPoint(positions=np.array(q, dtype=float), velocities=_EMPTY,
+                                           accelerations=_EMPTY, effort=_EMPTY,
+                                           time_from_start=_Duration(sec=ns // NS, nanosec=ns % NS)))
+        return serialize(_Trajectory(header=header(value.stamp_ns), joint_names=list(self.joints), points=points),
+                         self.typename)
+
+    def decode(self, data: bytes | memoryview) -> ArmGoal:
+        self._check_size(data)                                           # bounds the walk over the names
+        n = _peek(data, "arm goal", _trajectory_points)
+        if n > MAX_TRAJECTORY_POINTS:
+            raise OversizedMessage(f"arm goal has {n} points, more than the {MAX_TRAJECTORY_POINTS} accepted")
+        msg = self._message(data)
+        names = list(msg.joint_names)
+        if sorted(names) != sorted(self.joints):
+            raise MessageError(f"arm goal names joints {brief(names)}; expected {list(self.joints)}")
+        order = [names.index(j) for j in self.joints]
+        poses = []
+        for i, point in enumerate(msg.points, start=1):
+            if len(point.positions) != len(self.joints):
+                raise MessageError(f"arm goal point {i} has {len(point.positions)} positions, "
+                                   f"expected {len(self.joints)}")
+            d = point.time_from_start
+            poses.append((int(d.sec) + int(d.nanosec) * 1e-9, tuple(float(point.positions[k]) for k in order)))
+        return ArmGoal(stamp_ns(msg.header.stamp), tuple(poses))
+
+
+# -- which codec for which topic -----------------------------------------------------------------------
+
+_ODOM, _STATUS, _PATHS = OdometryCodec(), DiagnosticsCodec(), PathCodec()
+_BY_NAME: dict[str, Codec[Any]] = {
+    t.ODOM: _ODOM, t.CMD_VEL: TwistCodec(VelocityCommand), t.ESTOP: BoolCodec(),
+    t.JOINT_STATES: JointStateCodec(JointSample, t.ARM_JOINTS),
+    t.ARM_TORQUE_CMD: JointStateCodec(TorqueCommand, t.ARM_JOINTS),
+    t.ARM_REFERENCE: JointStateCodec(JointSample, t.ARM_JOINTS),
+    t.ARM_JOG: JointStateCodec(ArmJog, t.ARM_JOINTS), t.ARM_GOAL: TrajectoryCodec(t.ARM_JOINTS),
+    t.ARM_STATUS: _STATUS, t.BASE_STATUS_NAME: _STATUS,
+}
+CODECS: dict[str, Codec[Any]] = {
+    **{f"{ns}/{name}": codec for name, codec in _BY_NAME.items() for ns in (t.MACHINE_NS, t.REMOTE_NS)},
+    t.WHEEL_STATES: JointStateCodec(JointSample, t.WHEEL_JOINTS),
+    t.WHEEL_TORQUE_CMD: JointStateCodec(TorqueCommand, t.WHEEL_JOINTS),
+    t.ARM_HOLD_STATUS: _STATUS, t.MISSION: _PATHS, t.PLANNED_PATH: _PATHS, t.DRIVE: TwistCodec(Drive),
+    t.MISSION_STATUS: _STATUS, t.BASE_REFERENCE: _ODOM, t.NETWORK_STATISTICS: _STATUS, t.DIAGNOSTICS: _STATUS,
+    t.ROBOT_DESCRIPTION: StringCodec(),
+}
+"""The codec of every topic whose messages the stack encodes or decodes as values."""
+
+
+def encode(topic: str, value: Any) -> bytes:
+    """CDR bytes of ``value`` as the message type of ``topic``."""
+    return CODECS[topic].encode(value)
+
+
+def decode(topic: str, data: bytes | memoryview) -> Any:
+    """The value a message on ``topic`` carries; raises :class:`MessageError` (short text)."""
+    return CODECS[topic].decode(data)

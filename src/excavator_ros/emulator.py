@@ -1,0 +1,225 @@
+"""Network emulator node: the only place where packets between the two sides are delayed or lost.
+
+For every flow of its two links it subscribes to the sending side's copy of the topic as
+serialized bytes (any message type, discovered from the graph), lets the link admit the packet
+(rate limit, allowed senders) and decide when it arrives or that it is lost, and republishes the
+same bytes on the receiving side's copy at that time. A dedicated thread releases packets at
+their delivery times; per-flow statistics go to ``/network/statistics`` periodically and once more
+at shutdown. A direction's channel can be changed while running (``<direction>.channel.*``
+parameters): the new channel is built first, and a bad value is refused with the reason while
+the previous channel keeps running.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any, cast
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from rclpy.qos import DurabilityPolicy
+
+from excavator_common import codec, names, topics
+from excavator_common.guards import SETTLE_TIMEOUT_S, Refusals, Source
+from excavator_common.params import ParameterFileError
+from excavator_common.values import Status
+from excavator_ros import qos
+from excavator_ros.runtime import StartupError, log_sink, message_class, now_ns, spin_node
+from network_emulator.channels import ChannelConfigError
+from network_emulator.config import LinkSpec, link_specs, make_links
+from network_emulator.factory import DIRECTIONS, make_channels
+from network_emulator.link import Link
+
+RELEASE_SWITCH_INTERVAL_S = 0.0002
+
+
+@dataclass
+class Flow:
+    """One topic of one link: where packets come from and where they are released."""
+
+    link: Link
+    name: str
+    source: str
+    destination: str
+    publisher: Publisher | None = None
+
+
+class ReleaseScheduler(threading.Thread):
+    """Publishes queued packets at their release times (``time.monotonic`` seconds)."""
+
+    def __init__(self, lock: threading.Lock) -> None:
+        super().__init__(name="packet-release", daemon=True)
+        self._stats_lock = lock
+        self._cv = threading.Condition()
+        self._heap: list[tuple[float, int, Flow, bytes, float]] = []
+        self._seq = itertools.count()
+        self._running = True
+
+    def push(self, release_s: float, flow: Flow, data: bytes, received_s: float) -> None:
+        with self._cv:
+            heapq.heappush(self._heap, (release_s, next(self._seq), flow, data, received_s))
+            self._cv.notify()
+
+    def stop(self) -> int:
+        """Stop releasing; returns how many packets were still queued."""
+        with self._cv:
+            self._running = False
+            self._cv.notify()
+            return len(self._heap)
+
+    def run(self) -> None:
+        while True:
+            with self._cv:
+                while self._running and (not self._heap or self._heap[0][0] > time.monotonic()):
+                    timeout = self._heap[0][0] - time.monotonic() if self._heap else None
+                    self._cv.wait(timeout)
+                if not self._running:
+                    return
+                release_s, _, flow, data, received_s = heapq.heappop(self._heap)
+            late = time.monotonic() - release_s
+            assert flow.publisher is not None
+            flow.publisher.publish(data)
+            with self._stats_lock:
+                flow.link.delivered(flow.name, time.monotonic() - received_s, late)
+
+
+class NetworkEmulatorNode(Node):
+    def __init__(self) -> None:
+        super().__init__(names.NETWORK_EMULATOR, allow_undeclared_parameters=True,
+                         automatically_declare_parameters_from_overrides=True)
+        params = {name: self.get_parameter(name).value for name in self.get_parameters_by_prefix("")}
+        try:
+            self.specs = dict(zip(DIRECTIONS, link_specs(params, f"node {names.NETWORK_EMULATOR} parameters")))
+            self.links = dict(zip(DIRECTIONS, make_links(self.specs["uplink"], self.specs["downlink"])))
+        except (ChannelConfigError, ParameterFileError) as exc:
+            raise StartupError(str(exc)) from exc
+        self._lock = threading.Lock()
+        self.flows: list[Flow] = []
+        for direction, (src, dst) in (("uplink", (topics.machine, topics.remote)),
+                                      ("downlink", (topics.remote, topics.machine))):
+            spec = self.specs[direction]
+            for name in spec.topics:
+                self.flows.append(Flow(self.links[direction], name, src(name), dst(name)))
+            self.get_logger().info(f"{direction}: {list(spec.topics)} over {spec.channel.get('model', 'ideal')} "
+                                   f"{spec.channel}")
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._t0 = time.monotonic()
+        self._scheduler = ReleaseScheduler(self._lock)
+        self._scheduler.start()
+        self._stats_pub = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.NETWORK_STATISTICS,
+                                                qos.stream())
+        self.create_timer(float(params.get("statistics_period_s", 1.0)), self._publish_statistics)
+        self.create_timer(0.2, self._bind_discovered_topics)
+        self._held: dict[str, tuple[Flow, bytes, Any, float]] = {}   # latest packet per flow awaiting its sender's name
+        self.create_timer(0.02, self._release_held)
+        self.refusals = Refusals(log_sink(self), names.NETWORK_EMULATOR)
+        self._bind_discovered_topics()
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Live reconfiguration of a direction's channel (``uplink.channel.*``, ``downlink.channel.*``)."""
+        channels = {d: dict(spec.channel) for d, spec in self.specs.items()}
+        for param in params:
+            direction, _, rest = param.name.partition(".channel.")
+            if direction not in channels or not rest:
+                return SetParametersResult(successful=False, reason=f"{param.name} cannot change while running; "
+                                                                    "only uplink.channel.* and downlink.channel.* can")
+            channels[direction][rest] = param.value
+        changed = [d for d in DIRECTIONS if channels[d] != self.specs[d].channel]
+        try:
+            built = dict(zip(DIRECTIONS, make_channels(channels["uplink"], channels["downlink"])))
+        except ChannelConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        shared = any(getattr(c, "network", None) is not None for c in built.values())
+        with self._lock:
+            for direction in DIRECTIONS if shared else changed:
+                self.links[direction].channel = built[direction]
+        for direction in changed:
+            self.specs[direction] = LinkSpec(direction, self.specs[direction].topics, channels[direction],
+                                             self.specs[direction].rate_limits_hz, self.specs[direction].senders)
+            self.get_logger().info(f"{direction} channel reconfigured: {channels[direction]}")
+        return SetParametersResult(successful=True)
+
+    def _bind_discovered_topics(self) -> None:
+        """Bind flows: the stack's own topics at once (known types), others once discovered."""
+        pending = [f for f in self.flows if f.publisher is None]
+        if not pending:
+            return
+        graph = dict(self.get_topic_names_and_types())
+        for flow in pending:
+            type_name = topics.KNOWN_TYPES.get(flow.source) or next(iter(graph.get(flow.source) or []), None)
+            if type_name is None:
+                continue
+            publishers = self.get_publishers_info_by_topic(flow.source)
+            latched = flow.source in topics.LATCHED_TOPICS or (bool(publishers) and all(
+                p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers))
+            self._bind(flow, type_name, qos.LATCHED_STATE if latched else qos.stream())
+
+    def _bind(self, flow: Flow, type_name: str, profile: Any) -> None:
+        cls = message_class(type_name)
+        flow.publisher = self.create_publisher(cls, flow.destination, profile)
+        holder: list[Any] = []
+
+        def source() -> tuple[list[str], int]:
+            return [i.node_name for i in self.get_publishers_info_by_topic(flow.source)], holder[0].get_publisher_count()
+
+        holder.append(self.create_subscription(cls, flow.source, lambda data: self._on_packet(flow, cast(bytes, data),
+                                                                                                source), profile, raw=True))
+        self.get_logger().info(f"forwarding {flow.source} -> {flow.destination} ({type_name})")
+
+    def _on_packet(self, flow: Flow, data: bytes, query: Any) -> None:
+        source = Source(query)
+        if flow.name in flow.link.senders and not source.settled:
+            first = self._held.get(flow.source, (flow, data, query, time.monotonic()))[3]
+            self._held[flow.source] = (flow, data, query, first)
+            return
+        self._forward(flow, data, source)
+
+    def _forward(self, flow: Flow, data: bytes, source: Source) -> None:
+        received = time.monotonic()
+        with self._lock:
+            refused = flow.link.admit(now_ns(self), flow.name, source)
+            if refused is None:
+                copies = flow.link.send(received - self._t0, flow.name, len(data))
+        if refused is not None:
+            self.refusals(now_ns(self), refused[0], f"{flow.source}: {refused[1]}")
+            return
+        for delivery in copies:
+            self._scheduler.push(self._t0 + delivery, flow, data, received)
+
+    def _release_held(self) -> None:
+        """Forward held packets once the graph names their senders (or refuse them after
+        ``SETTLE_TIMEOUT_S``): the first packet of a new, legitimate sender is not lost for being early."""
+        for topic, (flow, data, query, since) in list(self._held.items()):
+            source = Source(query)
+            if source.settled or time.monotonic() - since >= SETTLE_TIMEOUT_S:
+                del self._held[topic]
+                self._forward(flow, data, source)
+
+    def _publish_statistics(self) -> None:
+        with self._lock:
+            entries = tuple(self.links["uplink"].entries() + self.links["downlink"].entries())
+        self._stats_pub.publish(codec.encode(topics.NETWORK_STATISTICS, Status(now_ns(self), entries)))
+
+    def close(self) -> None:
+        """Stop releasing packets and publish the final statistics."""
+        queued = self._scheduler.stop()
+        self._publish_statistics()
+        self.get_logger().info(f"stopped; {queued} packet(s) still in flight were discarded")
+
+
+def main(args: list[str] | None = None) -> int:
+    # The release thread must get the interpreter promptly when a packet is due, not after the
+    # default 5 ms switch interval of a busy subscription thread.
+    sys.setswitchinterval(RELEASE_SWITCH_INTERVAL_S)
+    return spin_node(NetworkEmulatorNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,89 @@
+"""The stack's nodes, each a :class:`StepperNode` around one stepper, and their entry points.
+
+    excavator-plant                 PlantSide: base and arm in real time, samples on a clock
+    excavator-velocity-controller   VelocityLoop: the PI loop (14)-(19) behind its supervisor
+    excavator-position-controller   PositionControllerSide: backstepping (20)-(22) per state packet
+    excavator-arm-controller        ArmController: CTC (23) or RC (24)-(35) per joint sample
+"""
+
+from __future__ import annotations
+
+from excavator_common import names, topics
+from excavator_common.values import NS
+from excavator_plant.arm_model import warm_up
+from excavator_ros.runtime import now_ns, spin_node
+from excavator_ros.stepper_node import StepperNode
+from excavator_sides.arm import ArmController, ArmControllerConfig
+from excavator_sides.machine import PlantConfig, PlantSide, VelocityLoop, VelocityLoopConfig
+from excavator_sides.remote import PositionControllerConfig, PositionControllerSide
+
+
+class PlantNode(StepperNode[PlantConfig]):
+    """The plant integrates in real time: a timer looks for due samples every ``tick_period_s``,
+    and sampling starts once ``wait_for_subscribers`` readers of the pose have matched (or after
+    ``start_timeout_s``), so the first sample reaches every consumer."""
+
+    def __init__(self) -> None:
+        warm_up()  # compile the arm core before anything is sampled
+        super().__init__(names.PLANT, PlantConfig, lambda config, log, started: PlantSide(config, log))
+        self.plant: PlantSide = self.stepper  # type: ignore[assignment]
+        self._pose_pub = self._outputs[topics.machine(topics.ODOM)]
+        s = self.config.plant
+        self.create_timer(s.tick_period_s, self._tick)
+        if s.wait_for_subscribers:
+            self.get_logger().info(f"waiting for {s.wait_for_subscribers} subscriber(s) of {self._pose_pub.topic_name} "
+                                   f"(at most {s.start_timeout_s} s)")
+
+    def _tick(self) -> None:
+        t = now_ns(self)
+        s = self.config.plant
+        if not self.plant.started and (self._pose_pub.get_subscription_count() >= s.wait_for_subscribers
+                                       or t - self.started_ns >= s.start_timeout_s * NS):
+            self.plant.start(t)
+            matched = self._pose_pub.get_subscription_count()
+            log = self.get_logger().info if matched >= s.wait_for_subscribers else self.get_logger().warning
+            log(f"base plant running ({matched} subscriber(s) of the pose): {self.plant.describe()}")
+        self.plant.tick(t)
+        self.publish_outputs()
+
+
+def velocity_node() -> StepperNode[VelocityLoopConfig]:
+    node = StepperNode(names.VELOCITY_CONTROLLER, VelocityLoopConfig,
+                       lambda config, log, started: VelocityLoop(config, log))
+    node.ready(node.stepper.describe())
+    return node
+
+
+def position_node() -> StepperNode[PositionControllerConfig]:
+    node = StepperNode(names.POSITION_CONTROLLER, PositionControllerConfig,
+                       lambda config, log, started: PositionControllerSide(config, log, started))
+    node.stepper.start(now_ns(node))  # type: ignore[attr-defined]
+    node.publish_outputs()
+    node.ready(node.stepper.describe())
+    return node
+
+
+def arm_node() -> StepperNode[ArmControllerConfig]:
+    warm_up()  # compile the arm core before the first joint state arrives
+    node = StepperNode(names.ARM_CONTROLLER, ArmControllerConfig,
+                       lambda config, log, started: ArmController(config, log, started))
+    node.stepper.start(now_ns(node))  # type: ignore[attr-defined]
+    node.publish_outputs()
+    node.ready(node.stepper.describe())
+    return node
+
+
+def plant_main(args: list[str] | None = None) -> int:
+    return spin_node(PlantNode, args)
+
+
+def velocity_main(args: list[str] | None = None) -> int:
+    return spin_node(velocity_node, args)
+
+
+def position_main(args: list[str] | None = None) -> int:
+    return spin_node(position_node, args)
+
+
+def arm_main(args: list[str] | None = None) -> int:
+    return spin_node(arm_node, args)

@@ -1,0 +1,159 @@
+"""rclpy plumbing shared by every node: configuration from parameters, start-up, shutdown, logging."""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import signal
+import sys
+import threading
+import time
+import typing
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.duration import Duration
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from excavator_common.guards import Log
+from excavator_common.params import ParameterFileError, from_parameters, parameter_fields
+from excavator_ros.qos import LinkQosError
+
+T = TypeVar("T")
+RCLError = _rclpy.RCLError
+
+# Units by the suffix of a parameter's name (SI throughout), for the parameter descriptors.
+_UNITS = (("_m_s2", "m/s^2"), ("_rad_s2", "rad/s^2"), ("_m_s", "m/s"), ("_rad_s", "rad/s"), ("_mps", "m/s"),
+          ("_nms_rad", "N m s/rad"), ("_nm_rad", "N m/rad"), ("_nms", "N m s/rad"), ("_nm", "N m"),
+          ("_kgm2", "kg m^2"), ("_kg", "kg"), ("_n_m2", "N/m^2"), ("_rad", "rad"), ("_s", "s"), ("_m", "m"),
+          ("_hz", "Hz"), ("_dbm", "dBm"), ("_db", "dB"), ("_mbps", "Mbit/s"), ("_bps", "bit/s"),
+          ("_bytes", "bytes"))
+
+
+class StartupError(RuntimeError):
+    """A node cannot start with the parameters it was given."""
+
+
+def unit(name: str) -> str:
+    """The SI unit a parameter's name announces ('' when it names none)."""
+    leaf = name.rsplit(".", 1)[-1]
+    return next((u for suffix, u in _UNITS if leaf.endswith(suffix)), "")
+
+
+def _descriptor(name: str, hint: Any, owner: str) -> ParameterDescriptor:
+    text = f"{owner}.{name}" + (f" [{unit(name)}]" if unit(name) else "") + " (read-only: restart the node to change it)"
+    d = ParameterDescriptor(description=text, read_only=True, dynamic_typing=True)
+    if typing.get_origin(hint) is tuple:
+        kind = typing.get_args(hint)[0]
+        d.type = ParameterType.PARAMETER_STRING_ARRAY if kind is str else ParameterType.PARAMETER_DOUBLE_ARRAY
+    return d
+
+
+def declare_config(node: Node, cls: type[T]) -> T:
+    """Declare every field of configuration ``cls`` as a read-only ROS parameter (the dataclass
+    defaults, the paper's values) and build ``cls`` from the values the node was given, exactly as
+    the batch runner builds it from the parameter files (:func:`from_parameters`)."""
+    values: dict[str, Any] = {}
+    for name, hint, default in parameter_fields(cls):
+        value = list(default) if isinstance(default, tuple) else default
+        try:
+            values[name] = node.declare_parameter(name, value, _descriptor(name, hint, cls.__name__)).value
+        except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+            raise StartupError(f"parameter {name}: {exc}") from exc
+    try:
+        return from_parameters(cls, values, source=f"node {node.get_name()} parameters")
+    except ParameterFileError as exc:
+        raise StartupError(str(exc)) from exc
+
+
+def now_ns(node: Node) -> int:
+    return int(node.get_clock().now().nanoseconds)
+
+
+def log_sink(node: Node) -> Log:
+    """A stepper's log sink writing to the node's ROS logger."""
+    logger = node.get_logger()
+
+    def log(level: int, text: str) -> None:
+        if level >= logging.ERROR:
+            logger.error(text)
+        elif level >= logging.WARNING:
+            logger.warning(text)
+        elif level >= logging.INFO:
+            logger.info(text)
+        else:
+            logger.debug(text)
+    return log
+
+
+def message_class(type_name: str) -> Any:
+    """The rclpy message class of a type name such as ``nav_msgs/msg/Odometry``."""
+    package, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
+
+
+def _drain(node: Node, executor: SingleThreadedExecutor) -> None:
+    """Handle what is already queued, for nodes that ask for it (``drain_s``, e.g. a recorder)."""
+    drain_s = getattr(node, "drain_s", 0.0)
+    if not drain_s:
+        return
+    deadline = time.monotonic() + drain_s
+    idle_since = time.monotonic()
+    while time.monotonic() < deadline and time.monotonic() - idle_since < 0.3:
+        before = node.handled_messages  # type: ignore[attr-defined]
+        executor.spin_once(timeout_sec=0.05)
+        if node.handled_messages != before:  # type: ignore[attr-defined]
+            idle_since = time.monotonic()
+
+
+def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Start-up and shutdown for every node; returns the exit code (2: refused configuration).
+
+    SIGINT and SIGTERM end the spin loop while the ROS context is still valid, so that a node's
+    ``close()`` can still publish (final statistics) and flush (a bag) before shutdown.
+    """
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        rclpy.init(args=args if args is not None else sys.argv, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as exc:    # e.g. a parameter file that is not valid YAML: the message names it
+        print(f"error: cannot start: {exc}", file=sys.stderr)
+        return 2
+    node: Node | None = None
+    executor = SingleThreadedExecutor()
+    try:
+        node = factory()
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (StartupError, LinkQosError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None and rclpy.ok():
+            _drain(node, executor)
+        if node is not None:
+            close = getattr(node, "close", None)
+            if callable(close) and rclpy.ok():
+                close()
+            if rclpy.ok():
+                # Reliable samples published just before shutdown (a last sample, final
+                # statistics) must reach every matched reader before the writers go away:
+                # 0.5 s in all, not per publisher, so that a stopping side stays well within 5 s.
+                deadline = time.monotonic() + 0.5
+                for publisher in node.publishers:
+                    remaining = deadline - time.monotonic()
+                    if remaining > 0.0:
+                        publisher.wait_for_all_acked(Duration(seconds=remaining))
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

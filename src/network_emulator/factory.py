@@ -1,0 +1,96 @@
+"""The one factory of channel models: ``{"model": ..., parameters}`` to a channel per direction.
+
+Models: ``ideal``; ``netem`` (:class:`NetemParams`); ``trace`` (replay a reference-format trace);
+``manet`` (the paper's 802.11b/DSR network, :class:`ManetParams`). A parameter of another known
+model is ignored (a parameter file overlay that switches the model cannot remove the previous
+model's values); a name no model knows is refused, so a typo never silently falls back to a
+default. A MANET is one radio network carrying both directions: :func:`make_channels` builds the
+one :class:`ManetNetwork` both directions' channels share, and refuses directions that describe
+different networks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from excavator_common.params import ParameterFileError, from_parameters
+from network_emulator.channels import ChannelConfigError, ChannelModel, IdealChannel, NetemChannel, NetemParams
+from network_emulator.manet import CONTROLLER, MACHINE, ManetChannel, ManetNetwork, ManetParams
+from network_emulator.traces import trace_channel
+
+DIRECTIONS = ("uplink", "downlink")
+
+
+@dataclass(frozen=True)
+class TraceParams:
+    """Replay of one flow of a trace file (see :mod:`network_emulator.traces`)."""
+
+    trace_file: str = ""
+    flow: str = "state"        # 'state' on the uplink, 'control' on the downlink
+    loop: bool = True
+
+
+@dataclass(frozen=True)
+class IdealParams:
+    """No parameters: every packet delivered at once."""
+
+
+MODELS: dict[str, type[Any]] = {"ideal": IdealParams, "netem": NetemParams, "trace": TraceParams,
+                                "manet": ManetParams}
+
+
+def parameters(spec: Mapping[str, Any]) -> Any:
+    """The parameter dataclass of a channel spec, checked (unknown names and bad values refused)."""
+    model = spec.get("model", "ideal")
+    if model not in MODELS:
+        raise ChannelConfigError(f"unknown channel model {model!r}; choose one of {list(MODELS)}")
+    cls = MODELS[model]
+    own = set(cls.__dataclass_fields__)
+    every = set().union(*(c.__dataclass_fields__ for c in MODELS.values()))
+    options = {k: v for k, v in spec.items() if k != "model"}
+    unknown = sorted(set(options) - every)
+    if unknown:
+        raise ChannelConfigError(f"unknown {model} channel parameter(s) {unknown}; known: {sorted(own)}")
+    try:
+        return from_parameters(cls, {k: v for k, v in options.items() if k in own}, source=f"{model} channel")
+    except ParameterFileError as exc:
+        raise ChannelConfigError(str(exc)) from exc
+
+
+def _channel(params: Any, direction: str, network: ManetNetwork | None) -> ChannelModel:
+    if isinstance(params, NetemParams):
+        return NetemChannel(params)
+    if isinstance(params, TraceParams):
+        if not params.trace_file:
+            raise ChannelConfigError("the trace channel needs trace_file (a trace CSV) and flow (state|control)")
+        return trace_channel(params.trace_file, params.flow, params.loop)
+    if isinstance(params, ManetParams):
+        assert network is not None
+        ends = (MACHINE, CONTROLLER) if direction == "uplink" else (CONTROLLER, MACHINE)
+        return ManetChannel(network, *ends)
+    return IdealChannel()
+
+
+def make_channels(uplink: Mapping[str, Any], downlink: Mapping[str, Any]) -> tuple[ChannelModel, ChannelModel]:
+    """The uplink and downlink channels of two specs (one shared network for a MANET)."""
+    up, down = parameters(uplink), parameters(downlink)
+    network = None
+    if isinstance(up, ManetParams) or isinstance(down, ManetParams):
+        if up != down:
+            differ = ("the models" if type(up) is not type(down) else ", ".join(
+                f"{k} ({getattr(up, k)!r} vs {getattr(down, k)!r})" for k in ManetParams.__dataclass_fields__
+                if getattr(up, k) != getattr(down, k)))
+            raise ChannelConfigError("a manet channel is one radio network for both directions: give the uplink "
+                                     f"and the downlink the same model and parameters (they differ in {differ})")
+        network = ManetNetwork(up)
+    return _channel(up, "uplink", network), _channel(down, "downlink", network)
+
+
+def make_channel(spec: Mapping[str, Any], direction: str = "uplink") -> ChannelModel:
+    """One direction's channel on its own (a MANET of its own: for tests and single flows)."""
+    if direction not in DIRECTIONS:
+        raise ChannelConfigError(f"direction must be one of {list(DIRECTIONS)}, got {direction!r}")
+    params = parameters(spec)
+    return _channel(params, direction, ManetNetwork(params) if isinstance(params, ManetParams) else None)

@@ -1,0 +1,86 @@
+"""A link: one direction of the network, with one channel model shared by all of its flows.
+
+As a netem qdisc shapes a whole interface, every topic (flow) of a direction goes through the same
+channel model: they share its loss process, its rate limit and, for a MANET, the radio medium.
+Per flow the link keeps statistics, polices the rate (a flood is cut at the link, before it
+reaches the other side) and admits only the senders allowed on the flow. The emulator node and
+the batch runner both drive links through :meth:`Link.admit`, :meth:`Link.send` and
+:meth:`Link.delivered`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from excavator_common import names, topics
+from excavator_common.guards import Authority, Source, TokenBucket
+from excavator_common.values import Entry
+from network_emulator.channels import ChannelModel, deliveries
+from network_emulator.statistics import FlowStatistics, flow_status_entry
+
+CONSOLES = (names.OPERATOR_CONSOLE, names.WEB_CONSOLE)
+DEFAULT_SENDERS: dict[str, tuple[str, ...]] = {
+    topics.ODOM: (names.PLANT,), topics.JOINT_STATES: (names.PLANT,), topics.ARM_STATUS: (names.ARM_CONTROLLER,),
+    topics.BASE_STATUS_NAME: (names.VELOCITY_CONTROLLER,), topics.CMD_VEL: (names.POSITION_CONTROLLER,),
+    topics.ESTOP: CONSOLES, topics.ARM_TORQUE_CMD: (names.ARM_CONTROLLER,), topics.ARM_GOAL: CONSOLES,
+    topics.ARM_JOG: CONSOLES,
+}
+"""Who may send on each flow by default (node names); flows not listed admit any sender."""
+DEFAULT_RATE_LIMITS_HZ: dict[str, float] = {
+    topics.ODOM: 200.0, topics.JOINT_STATES: 1000.0, topics.ARM_STATUS: 50.0, topics.BASE_STATUS_NAME: 50.0,
+    topics.CMD_VEL: 200.0, topics.ESTOP: 50.0, topics.ARM_TORQUE_CMD: 1000.0, topics.ARM_GOAL: 20.0,
+    topics.ARM_JOG: 100.0,
+}
+"""Packets per second a flow may carry by default: ten times the stack's own rate, at least 20/s."""
+
+
+class Link:
+    """One direction (``uplink``: machine to remote, ``downlink``: remote to machine)."""
+
+    def __init__(self, direction: str, channel: ChannelModel, flows: Sequence[str], *,
+                 rate_limits_hz: Mapping[str, float] | None = None,
+                 senders: Mapping[str, Sequence[str]] | None = None) -> None:
+        self.direction = direction
+        self.channel = channel
+        self.flows = {flow: FlowStatistics() for flow in flows}
+        limits = DEFAULT_RATE_LIMITS_HZ | dict(rate_limits_hz or {})
+        self._buckets = {f: TokenBucket(limits[f], max(5.0, limits[f] / 2.0)) for f in flows if limits.get(f, 0.0) > 0}
+        allowed = DEFAULT_SENDERS | {f: tuple(v) for f, v in (senders or {}).items()}
+        self.senders = {f: Authority.of(allowed[f]) for f in flows if f in allowed and allowed[f]}
+
+    def admit(self, now_ns: int, flow: str, source: Source) -> tuple[str, str] | None:
+        """None if a packet on ``flow`` may enter the channel, else (``policed`` or ``unauthorized``,
+        why); counted either way."""
+        stats = self.flows[flow]
+        bucket = self._buckets.get(flow)
+        if bucket is not None and not bucket.take(now_ns):
+            stats.on_policed()
+            return "policed", f"more than {bucket.rate_hz:g} packets/s on {flow}"
+        authority = self.senders.get(flow)
+        reason = authority.refusal(source) if authority is not None else None
+        if reason is not None:
+            stats.on_refused()
+            return "unauthorized", reason
+        return None
+
+    def send(self, now_s: float, flow: str, size_bytes: int) -> list[float]:
+        """Delivery times [s] of every copy of one packet: [] if the channel lost it."""
+        stats = self.flows[flow]
+        stats.on_sent()
+        copies = deliveries(self.channel, now_s, size_bytes)
+        if not copies:
+            stats.on_dropped()
+        for _ in copies[1:]:
+            stats.on_duplicated()
+        return copies
+
+    def delivered(self, flow: str, delay_s: float, late_s: float | None = None) -> None:
+        """A copy of a packet left the link ``delay_s`` after it entered (``late_s`` after it was due)."""
+        stats = self.flows[flow]
+        stats.on_delivered(delay_s)
+        if late_s is not None:
+            stats.on_released_late(late_s)
+
+    def entries(self) -> list[Entry]:
+        """Status lines, one per flow, for /network/statistics."""
+        return [flow_status_entry(flow, self.direction, stats) for flow, stats in self.flows.items()]

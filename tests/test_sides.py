@@ -1,0 +1,257 @@
+"""The command-path rules of the steppers, property-based: command age, the machine's own limits,
+sender authority, e-stop semantics under a flood, bounded refusal logs, and the remote side's
+own checks of what it receives."""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from excavator_base_control.position_controller import MissionState
+from excavator_base_control.supervisor import SupervisorState
+from excavator_common import names, topics
+from excavator_common.guards import Authority, Refusals, Source, TokenBucket, age_refusal
+from excavator_common.values import NS, JointSample, PathValue, PoseSample, TorqueCommand, VelocityCommand
+from excavator_sides.machine import PlantConfig, PlantSide, VelocityLoop, VelocityLoopConfig
+from excavator_sides.remote import PositionControllerConfig, PositionControllerSide
+
+PROPS = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+EMULATOR = Source.fixed(names.NETWORK_EMULATOR)
+CONSOLE = Source.fixed(names.OPERATOR_CONSOLE)
+T0 = 1_000 * NS
+finite = st.floats(-1e6, 1e6, allow_nan=False)
+anything = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([math.nan, math.inf, 1e300]))
+
+
+def _wheels(loop: VelocityLoop, t_ns: int, rates: tuple[float, float] = (0.0, 0.0)) -> TorqueCommand:
+    loop.on_wheels(t_ns, JointSample(t_ns, (0.0, 0.0), rates, ()), Source.fixed(names.PLANT))
+    return next(v for topic, v in loop.take_outputs() if topic == topics.WHEEL_TORQUE_CMD)
+
+
+@PROPS
+@given(age_s=st.floats(-10.0, 10.0), v=finite, w=finite)
+def test_a_command_applies_only_when_fresh_and_then_within_the_machine_limits(age_s, v, w):
+    loop = VelocityLoop(VelocityLoopConfig())
+    s = loop.config.loop
+    loop.on_command(T0, VelocityCommand(T0 - round(age_s * NS), v, w), EMULATOR)
+    fresh = -s.max_command_lead_s <= age_s <= s.max_command_age_s
+    state = loop.supervisor.state(T0 / NS)
+    assert (state is SupervisorState.RUNNING) == fresh
+    if fresh:
+        got_v, got_w = loop.supervisor.setpoint(T0 / NS)
+        assert abs(got_v) <= s.max_speed_m_s and abs(got_w) <= s.max_turn_rate_rad_s
+        assert got_v == max(-s.max_speed_m_s, min(s.max_speed_m_s, v))
+    else:
+        reason = "stale" if age_s > 0 else "future"
+        assert loop.refusals.counts == {reason: 1}
+
+
+def test_refused_commands_do_not_feed_the_watchdog():
+    loop = VelocityLoop(VelocityLoopConfig())
+    loop.on_command(T0, VelocityCommand(T0, 0.2, 0.0), EMULATOR)
+    for k in range(1, 20):                     # every later command is 3 s old: refused
+        t = T0 + k * NS // 20
+        loop.on_command(t, VelocityCommand(t - 3 * NS, 0.2, 0.0), EMULATOR)
+    assert loop.supervisor.state(T0 / NS + 0.95) is SupervisorState.COMM_LOST
+    assert loop.refusals.counts["stale"] == 19
+
+
+@PROPS
+@given(commands=st.lists(st.tuples(anything, anything), min_size=1, max_size=60))
+def test_no_sequence_of_commands_makes_the_setpoint_exceed_the_limits_or_jump(commands):
+    loop = VelocityLoop(VelocityLoopConfig())
+    s = loop.config.loop
+    dt = 0.01
+    previous = (0.0, 0.0)
+    for k, (v, w) in enumerate(commands):
+        t = T0 + k * round(dt * NS)
+        loop.on_command(t, VelocityCommand(t, v, w), EMULATOR)
+        _wheels(loop, t)
+        now = (loop.shaper.v, loop.shaper.omega)
+        assert all(math.isfinite(x) for x in now)
+        assert abs(now[0]) <= s.max_speed_m_s + 1e-12 and abs(now[1]) <= s.max_turn_rate_rad_s + 1e-12
+        assert abs(now[0] - previous[0]) <= s.max_accel_m_s2 * dt + 1e-12
+        assert abs(now[1] - previous[1]) <= s.max_angular_accel_rad_s2 * dt + 1e-12
+        previous = now
+
+
+publisher_lists = st.lists(st.sampled_from([names.NETWORK_EMULATOR, "bag_player", "_NODE_NAME_UNKNOWN_", "rogue"]),
+                           max_size=4)
+
+
+@PROPS
+@given(publishers=publisher_lists, unlisted=st.integers(0, 2))
+def test_authority_refuses_while_any_sender_is_unknown_or_not_allowed(publishers, unlisted):
+    authority = Authority.of([names.NETWORK_EMULATOR])
+    source = Source.fixed(*publishers) if not unlisted else Source(lambda: (publishers, len(publishers) + unlisted))
+    allowed = bool(publishers) and all(p == names.NETWORK_EMULATOR for p in publishers) and not unlisted
+    assert (authority.refusal(source) is None) == allowed
+
+
+def test_the_first_command_of_a_foreign_sender_is_refused_and_stops_the_base():
+    loop = VelocityLoop(VelocityLoopConfig())
+    loop.on_command(T0, VelocityCommand(T0, 0.3, 0.0), EMULATOR)
+    assert loop.supervisor.state(T0 / NS) is SupervisorState.RUNNING
+    rogue = Source.fixed(names.NETWORK_EMULATOR, "rogue")
+    loop.on_command(T0 + 1, VelocityCommand(T0, 1.0, 0.0), rogue)
+    assert loop.supervisor.state(T0 / NS) is SupervisorState.UNAUTHORIZED
+    assert loop.supervisor.setpoint(T0 / NS) == (0.0, 0.0)
+    loop.on_estop(T0 + 2, False, rogue)                          # a release is refused as well
+    assert loop.supervisor.state(T0 / NS) is SupervisorState.UNAUTHORIZED
+    loop.on_command(T0 + 3, VelocityCommand(T0, 0.3, 0.0), EMULATOR)   # the rogue is gone
+    assert loop.supervisor.state(T0 / NS) is SupervisorState.AWAITING_ENABLE
+    loop.on_estop(T0 + 4, False, EMULATOR)
+    assert loop.supervisor.state(T0 / NS) is SupervisorState.RUNNING
+
+
+@PROPS
+@given(toggles=st.lists(st.booleans(), min_size=2, max_size=400))
+def test_an_estop_flood_leaves_the_machine_stopped_until_a_later_deliberate_release(toggles):
+    loop = VelocityLoop(VelocityLoopConfig())
+    loop.on_command(T0, VelocityCommand(T0, 0.3, 0.0), EMULATOR)
+    toggles = [True, *toggles]
+    for k, engage in enumerate(toggles):                     # a 1 kHz toggle
+        loop.on_estop(T0 + k * NS // 1000, engage, EMULATOR)
+    end = T0 + len(toggles) * NS // 1000
+    assert loop.supervisor.state(end / NS) is SupervisorState.ESTOP
+    last_engage = max(k for k, engage in enumerate(toggles) if engage)
+    later = T0 + last_engage * NS // 1000 + round(1.01 * NS)
+    loop.on_command(later, VelocityCommand(later, 0.3, 0.0), EMULATOR)
+    loop.on_estop(later, False, EMULATOR)
+    assert loop.supervisor.state(later / NS) is SupervisorState.RUNNING
+
+
+def test_refusal_logs_are_throttled_and_bounded():
+    lines: list[str] = []
+    refusals = Refusals(lambda level, text: lines.append(text), "test")
+    for k in range(1000):                       # 1000 refusals in one second, with huge details
+        refusals(T0 + k * NS // 1000, "malformed", "x" * 100_000)
+        refusals(T0 + k * NS // 1000, "stale", "old")
+    refusals(T0 + NS + 1, "malformed", "again")
+    assert len(lines) == 3
+    assert all(len(line) < 500 for line in lines)
+    assert "999 more refused as malformed" in lines[2]
+    assert refusals.counts == {"malformed": 1001, "stale": 1000}
+
+
+def test_token_bucket_passes_the_rate_and_cuts_a_flood():
+    bucket = TokenBucket(50.0, 10.0)
+    passed = sum(bucket.take(T0 + k * NS // 1000) for k in range(2000))     # 1 kHz for 2 s
+    assert 100 <= passed <= 111
+
+
+def test_age_refusal_reasons():
+    assert age_refusal(T0, T0 - NS // 10, 0.5, 0.01) is None
+    assert age_refusal(T0, T0 - NS, 0.5, 0.01)[0] == "stale"
+    assert age_refusal(T0, T0 + 3600 * NS, 0.5, 0.01)[0] == "future"
+
+
+def test_the_plant_refuses_stale_foreign_and_malformed_torques():
+    plant = PlantSide(PlantConfig())
+    first = plant.start(0)
+    plant.tick(first + NS // 10)
+    plant.take_outputs()
+    now = first + NS // 10
+    velocity = Source.fixed(names.VELOCITY_CONTROLLER)
+    for cmd, source, reason in ((TorqueCommand(now - NS, (1.0, 1.0)), velocity, "stale"),
+                                (TorqueCommand(now + NS, (1.0, 1.0)), velocity, "future"),
+                                (TorqueCommand(now, (math.nan, 1.0)), velocity, "malformed"),
+                                (TorqueCommand(now, (1.0,)), velocity, "malformed"),
+                                (TorqueCommand(now, (1.0, 1.0)), Source.fixed("rogue"), "unauthorized")):
+        plant.on_wheel_torque(now, cmd, source)
+        assert plant.refusals.counts.get(reason), reason
+        assert plant.base.torque == (0.0, 0.0)
+    plant.on_wheel_torque(now, TorqueCommand(now, (1.0, 1.0)), velocity)
+    assert plant.base.torque == (1.0, 1.0)
+
+
+# -- remote side -------------------------------------------------------------------------------------
+
+def _remote() -> PositionControllerSide:
+    side = PositionControllerSide(PositionControllerConfig())
+    side.start(0)
+    side.on_state(T0, PoseSample(T0, 0.0, 0.0, 0.0, 0.0, 0.0), Source.fixed(names.NETWORK_EMULATOR))
+    side.take_outputs()
+    return side
+
+
+def _status(side: PositionControllerSide) -> dict[str, str]:
+    statuses = [v for topic, v in side.take_outputs() if topic == topics.MISSION_STATUS]
+    return statuses[-1].values("mission") | {"message": statuses[-1].entries[0][2]} if statuses else {}
+
+
+def test_a_foreign_mission_is_refused_without_touching_the_running_one():
+    side = _remote()
+    side.on_mission(T0, PathValue(T0, ((2.0, 0.0, 0.0),)), CONSOLE)
+    assert side.controller.status.state is MissionState.RUNNING
+    side.on_mission(T0 + 1, PathValue(T0 + 1, ((50.0, 0.0, 0.0),)), Source.fixed("rogue"))
+    assert side.controller.status.state is MissionState.RUNNING and side.controller.status.mission_id == 1
+    assert side.refusals.counts == {"unauthorized": 1}
+
+
+@pytest.mark.parametrize("points, reason", [
+    (((50.0, 0.0, 0.0),), "outside the workspace"),
+    (((1.0, math.nan, 0.0),), "not finite"),
+    (tuple((0.01 * i, 0.0, 0.0) for i in range(1, 300)), "more than the 200"),
+])
+def test_the_controller_checks_missions_itself_and_says_why_on_the_status(points, reason):
+    side = _remote()
+    side.on_mission(T0, PathValue(T0, points), CONSOLE)
+    status = _status(side)
+    assert status["state"] == "refused" and reason in status["message"]
+
+
+def test_a_mission_too_large_to_decode_is_refused_on_the_status():
+    side = _remote()
+    side.on_malformed(T0, topics.MISSION, "path has 200000 poses, more than the 2000 accepted")
+    status = _status(side)
+    assert status["state"] == "refused" and "200000 poses" in status["message"]
+
+
+@PROPS
+@given(x=st.floats(-5, 5), y=st.floats(-5, 5), theta=st.floats(-3.2, 3.2), t=st.floats(0.0, 60.0))
+def test_the_remote_side_never_commands_beyond_the_mission_limits(x, y, theta, t):
+    side = _remote()
+    side.on_mission(T0, PathValue(T0, ((3.0, 0.0, 0.0), (3.0, 3.0, 0.0))), CONSOLE)
+    stamp = T0 + round(t * NS)
+    side.on_state(stamp, PoseSample(stamp, x, y, theta, 0.0, 0.0), EMULATOR)
+    cmd = next(v for topic, v in side.take_outputs() if topic == topics.remote(topics.CMD_VEL))
+    limits = side.config.limits
+    assert abs(cmd.v) <= limits.max_speed_m_s and abs(cmd.omega) <= limits.max_turn_rate_rad_s
+    assert cmd.stamp_ns == stamp
+
+
+def test_after_an_outage_the_mission_pauses_and_is_replanned_from_the_pose():
+    from dataclasses import replace
+    config = PositionControllerConfig()
+    side = PositionControllerSide(replace(config, mission=replace(config.mission, comm_loss_abort_s=0.0)))
+    side.on_state(T0, PoseSample(T0, 0.0, 0.0, 0.0, 0.0, 0.0), EMULATOR)
+    side.on_mission(T0, PathValue(T0, ((3.0, 0.0, 0.0), (3.0, 3.0, 0.0))), CONSOLE)
+    for k in range(1, 40):                                  # 2 s of tracking
+        t = T0 + k * NS // 20
+        side.on_state(t, PoseSample(t, 0.0, 0.0, 0.0, 0.0, 0.0), EMULATOR)
+    gap_end = T0 + 5 * NS                                   # 3 s without a packet
+    side.on_state(gap_end, PoseSample(gap_end, 0.5, 0.0, 0.0, 0.0, 0.0), EMULATOR)
+    assert side.controller.status.state is MissionState.PAUSED
+    side.take_outputs()
+    for k in range(1, 12):                                  # packets flow again: zero commands, then a re-plan
+        t = gap_end + k * NS // 20
+        side.on_state(t, PoseSample(t, 0.5, 0.0, 0.0, 0.0, 0.0), EMULATOR)
+    out = side.take_outputs()
+    assert side.controller.status.state is MissionState.RUNNING and side.controller.replans == 1
+    assert any(topic == topics.PLANNED_PATH for topic, _ in out)
+    planned = next(v for topic, v in out if topic == topics.PLANNED_PATH)
+    assert planned.points[0][:2] == (0.5, 0.0)              # from where the machine is
+    refs = [v for topic, v in out if topic == topics.BASE_REFERENCE]
+    assert refs and all(math.hypot(r.x - 0.5, r.y) < 0.05 for r in refs)   # no sprint to catch up
+
+
+def test_a_handler_log_line_names_the_stepper():
+    lines: list[tuple[int, str]] = []
+    loop = VelocityLoop(VelocityLoopConfig(), lambda level, text: lines.append((level, text)))
+    loop.on_command(T0, VelocityCommand(T0 - 10 * NS, 0.1, 0.0), EMULATOR)
+    assert lines and lines[0][0] == logging.ERROR and "velocity_controller" in lines[0][1] and "stale" in lines[0][1]
