@@ -141,7 +141,8 @@ def main() -> None:
     if options.counter:
         counter_main(*options.counter)
         return
-    os.environ.update(ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    os.environ.update(ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="SYSTEM_DEFAULT",
+                 FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds.xml"))
     throughput(options.seconds)
     if not options.skip_report:
         report_time()

@@ -30,7 +30,8 @@ def main() -> None:
                         help="comma-separated message rates [1/s], run together (default 20,100,2000)")
     options = parser.parse_args()
     STREAMS = {f"bench_{float(r):g}hz": float(r) for r in options.rates.split(",")}
-    os.environ.update(ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    os.environ.update(ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="SYSTEM_DEFAULT",
+                 FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds.xml"))
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node

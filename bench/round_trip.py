@@ -127,7 +127,8 @@ def main() -> None:
 
     def env() -> dict[str, str]:
         e = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)),
-                 ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONPATH=str(REPO / "src"))
+                 ROS_AUTOMATIC_DISCOVERY_RANGE="SYSTEM_DEFAULT",
+                 FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds.xml"), PYTHONPATH=str(REPO / "src"))
         return e
 
     common = ["--samples", str(options.samples), "--rate", str(options.rate)]

@@ -58,7 +58,8 @@ def soak(minutes: float) -> None:
     from excavator_bags.reader import BagReader
     from excavator_common import topics
     tmp = Path(tempfile.mkdtemp(prefix="soak-"))
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="SYSTEM_DEFAULT",
+                 FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds.xml"),
                EXCAVATOR_LOG_ROOT=str(tmp / "logs"), EXCAVATOR_RUN_ID="soak", PYTHONUNBUFFERED="1")
     logs = tmp / "logs" / "soak"
     logs.mkdir(parents=True)
@@ -125,7 +126,8 @@ def stress(seconds: float) -> None:
     from excavator_common.values import JointSample, PoseSample, VelocityCommand
     from excavator_ros import qos
     SENSOR_STREAM = COMMAND_STREAM = qos.stream()
-    os.environ.update(ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    os.environ.update(ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="SYSTEM_DEFAULT",
+                 FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds.xml"))
     tmp = Path(tempfile.mkdtemp(prefix="stress-"))
     emulator = subprocess.Popen([str(BIN / "excavator-network-emulator"), "--ros-args", "--params-file",
                                  str(REPO / "config" / "excavator.yaml"), "--params-file",

@@ -1,11 +1,36 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<!-- Fast DDS participant defaults for the stack (used by the launch scripts through
-     FASTRTPS_DEFAULT_PROFILES_FILE, the Fast DDS 2.x name). Processes that start together on a busy machine miss each
-     other's first discovery announcements; announcing every 100 ms for the first 5 s and every
-     second afterwards (instead of 5 x 100 ms, then every 3 s) bounds the discovery delay. -->
+<!-- Fast DDS participant defaults for the stack, used by the launch scripts and the tests through
+     FASTRTPS_DEFAULT_PROFILES_FILE (the Fast DDS 2.x name) with ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT,
+     so that rmw_fastrtps takes its transports from here instead of building its own.
+
+     Transport: UDPv4 on the loopback interface only, discovery by unicast to the local host's
+     participant ports (no multicast): nothing beyond this host is discovered, as with the
+     LOCALHOST range. No shared-memory transport: when a new reader appears (a restarted recorder,
+     a console), the first send to its shared-memory port opens the port on the sending thread,
+     which health-checks it and could block a publisher (the plant's sampling loop) for up to 1 s;
+     a send over UDP never waits for a reader. See the README, "Readers never stall writers".
+
+     Discovery: processes that start together on a busy machine miss each other's first
+     announcements; announcing every 100 ms for the first 5 s and every second afterwards (instead
+     of 5 x 100 ms, then every 3 s) bounds the discovery delay. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <transport_descriptors>
+    <transport_descriptor>
+      <transport_id>loopback_udp</transport_id>
+      <type>UDPv4</type>
+      <maxInitialPeersRange>32</maxInitialPeersRange>
+      <sendBufferSize>4194304</sendBufferSize>
+      <receiveBufferSize>4194304</receiveBufferSize>
+      <interfaceWhiteList><address>127.0.0.1</address></interfaceWhiteList>
+    </transport_descriptor>
+  </transport_descriptors>
   <participant profile_name="excavator_participant" is_default_profile="true">
     <rtps>
+      <userTransports><transport_id>loopback_udp</transport_id></userTransports>
+      <useBuiltinTransports>false</useBuiltinTransports>
+      <defaultUnicastLocatorList>
+        <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+      </defaultUnicastLocatorList>
       <builtin>
         <discovery_config>
           <initialAnnouncements>
@@ -15,6 +40,12 @@
           <leaseAnnouncement><sec>1</sec><nanosec>0</nanosec></leaseAnnouncement>
           <leaseDuration><sec>10</sec><nanosec>0</nanosec></leaseDuration>
         </discovery_config>
+        <initialPeersList>
+          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+        </initialPeersList>
+        <metatrafficUnicastLocatorList>
+          <locator><udpv4><address>127.0.0.1</address></udpv4></locator>
+        </metatrafficUnicastLocatorList>
       </builtin>
     </rtps>
   </participant>

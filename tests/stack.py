@@ -32,7 +32,7 @@ def logged_pids(logs: Path) -> list[int]:
 
 def isolated_env(log_root: Path) -> dict[str, str]:
     env = dict(os.environ)
-    env.update(ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    env.update(ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="SYSTEM_DEFAULT",
                FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds.xml"),
                EXCAVATOR_LOG_ROOT=str(log_root), EXCAVATOR_RUN_ID="run", PYTHONUNBUFFERED="1")
     return env
@@ -63,11 +63,12 @@ class Stack:
         for node, text in READY.items():
             self.wait_for_log(node, text, 60.0)
 
-    def wait_for_log(self, node: str, text: str, timeout_s: float) -> None:
+    def wait_for_log(self, node: str, text: str, timeout_s: float, times: int = 1) -> None:
+        """Wait until ``node``'s log holds ``text`` ``times`` times (a restarted node appends to it)."""
         deadline = time.monotonic() + timeout_s
         path = self.logs / f"{node}.log"
         while time.monotonic() < deadline:
-            if path.exists() and text in path.read_text():
+            if path.exists() and path.read_text().count(text) >= times:
                 return
             time.sleep(0.1)
         raise TimeoutError(f"{node} did not log {text!r} within {timeout_s} s")

@@ -30,6 +30,7 @@ from excavator_common import codec, names, topics
 from excavator_common.guards import Source
 from excavator_common.values import JointSample, PoseSample, TorqueCommand, VelocityCommand
 from excavator_ros.runtime import now_ns
+from stack import REPO
 
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 NS = 1_000_000_000
@@ -123,7 +124,8 @@ def ros_context():
     import os
     import random
     os.environ["ROS_DOMAIN_ID"] = str(random.randint(101, 200))
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SYSTEM_DEFAULT"
+    os.environ["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(REPO / "config" / "fastdds.xml")
     rclpy.init()
     yield
     rclpy.try_shutdown()

@@ -57,9 +57,9 @@ def namespaces():
 
 def test_mission_with_the_sides_on_two_hosts(namespaces, tmp_path):
     (machine, machine_ip), (remote, remote_ip) = namespaces
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               FASTDDS_BUILTIN_TRANSPORTS="UDPv4", EXCAVATOR_LOG_ROOT=str(tmp_path / "logs"),
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(101, 200)), EXCAVATOR_LOG_ROOT=str(tmp_path / "logs"),
                EXCAVATOR_RUN_ID="run", PYTHONUNBUFFERED="1")
+    env.pop("FASTRTPS_DEFAULT_PROFILES_FILE", None)
     logs = tmp_path / "logs" / "run"
     logs.mkdir(parents=True)
     bag = tmp_path / "bag"
@@ -80,10 +80,9 @@ def test_mission_with_the_sides_on_two_hosts(namespaces, tmp_path):
         while time.monotonic() < deadline and not all(
                 (logs / f"{n}.log").exists() and t in (logs / f"{n}.log").read_text() for n, t in ready.items()):
             time.sleep(0.2)
-        console_env = dict(env, ROS_STATIC_PEERS=machine_ip, EXCAVATOR_LINK_QOS="wireless")
-        result = subprocess.run(["ip", "netns", "exec", remote, str(REPO / ".venv" / "bin" / "excavator-console"),
-                                 "mission", str(REPO / "config" / "missions" / "short.yaml"), "--wait",
-                                 "--timeout", "90"], env=console_env, capture_output=True, text=True, timeout=150)
+        result = subprocess.run(["ip", "netns", "exec", remote, str(REPO / "scripts" / "console"), "--peer", machine_ip,
+                                 "--link-qos", "wireless", "mission", str(REPO / "config" / "missions" / "short.yaml"),
+                                 "--wait", "--timeout", "90"], env=env, capture_output=True, text=True, timeout=150)
         assert result.returncode == 0, result.stdout + result.stderr
     finally:
         hung = False

@@ -22,13 +22,30 @@ ensure_venv() {
     export PATH="$VENV/bin:$PATH"
 }
 
-# ROS 2 environment: a discovery range of LOCALHOST unless the caller chose otherwise.
+# ROS 2 environment. Fast DDS takes its transports and discovery from config/fastdds.xml (UDP on
+# the loopback interface, unicast discovery of this host only; see the file for why), or, with
+# --peer HOST, from a profile generated for this host and those peers.
 ros_env() {
-    export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
+    export ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT
     export ROS_DOMAIN_ID="${ROS_DOMAIN_ID:-0}"
-    export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$REPO/config/fastdds.xml}"
+    if [ -n "${EXCAVATOR_PEERS:-}" ]; then
+        export FASTRTPS_DEFAULT_PROFILES_FILE="$REPO/log/fastdds-peers-$(echo "$EXCAVATOR_PEERS" | tr -c 'A-Za-z0-9.\n' '_').xml"
+        mkdir -p "$REPO/log"
+        peers_profile "$EXCAVATOR_PEERS" >"$FASTRTPS_DEFAULT_PROFILES_FILE"
+    else
+        export FASTRTPS_DEFAULT_PROFILES_FILE="${FASTRTPS_DEFAULT_PROFILES_FILE:-$REPO/config/fastdds.xml}"
+    fi
     export RCUTILS_COLORIZED_OUTPUT=0
     export PYTHONUNBUFFERED=1
+}
+# The profile of config/fastdds.xml, opened to other hosts: UDP on every interface, discovery by
+# unicast to this host and to each peer (space-separated host names or addresses) only.
+peers_profile() {
+    local peer locators="<locator><udpv4><address>127.0.0.1</address></udpv4></locator>"
+    for peer in $1; do locators+="<locator><udpv4><address>$peer</address></udpv4></locator>"; done
+    sed -e '/<interfaceWhiteList>/d' -e '/<defaultUnicastLocatorList>/,/<\/defaultUnicastLocatorList>/d' \
+        -e '/<metatrafficUnicastLocatorList>/,/<\/metatrafficUnicastLocatorList>/d' \
+        -e "s#<locator><udpv4><address>127.0.0.1</address></udpv4></locator>#$locators#" "$REPO/config/fastdds.xml"
 }
 
 # Per-run log folder, shared by the scripts of one run through EXCAVATOR_RUN_ID.
@@ -39,7 +56,7 @@ run_logs() {
 }
 
 # Parameter files: config/excavator.yaml, then every --params-file FILE given to the script.
-# Deployment across hosts: --peer HOST (repeatable) adds HOST to ROS_STATIC_PEERS, the only hosts
+# Deployment across hosts: --peer HOST (repeatable) adds HOST to EXCAVATOR_PEERS, the only hosts
 # discovered besides this one; --link-qos wireless makes the sensor and command streams
 # best-effort with shallow queues (EXCAVATOR_LINK_QOS), as a lossy radio link needs.
 PARAMS=("$REPO/config/excavator.yaml")
@@ -50,7 +67,7 @@ parse_params() {
             --params-file) [ -f "${2:-}" ] || { echo "error: --params-file needs an existing file, got '${2:-}'" >&2; exit 2; }
                            PARAMS+=("$(cd "$(dirname "$2")" && pwd)/$(basename "$2")"); shift 2 ;;
             --peer) [ -n "${2:-}" ] || { echo "error: --peer needs a host name or address" >&2; exit 2; }
-                    export ROS_STATIC_PEERS="${ROS_STATIC_PEERS:+$ROS_STATIC_PEERS;}$2"; shift 2 ;;
+                    export EXCAVATOR_PEERS="${EXCAVATOR_PEERS:+$EXCAVATOR_PEERS }$2"; shift 2 ;;
             --link-qos) case "${2:-}" in reliable|wireless) export EXCAVATOR_LINK_QOS="$2" ;;
                             *) echo "error: --link-qos must be 'reliable' or 'wireless', got '${2:-}'" >&2; exit 2 ;; esac
                         shift 2 ;;
@@ -80,9 +97,10 @@ start() {
 # Restart process i with the command it was started with (appending to its log).
 restart() {
     local i="$1"
-    eval "setsid ${COMMANDS[$i]} >>\"\$LOG_DIR/\${NAMES[\$i]}.log\" 2>&1 &"
-    PIDS[$i]=$!
     RESTARTS[$i]=$((RESTARTS[$i] + 1))
+    # The restarted process knows it is one (a restarted velocity loop waits for the operator's release).
+    eval "EXCAVATOR_RESTART_COUNT=${RESTARTS[$i]} setsid ${COMMANDS[$i]} >>\"\$LOG_DIR/\${NAMES[\$i]}.log\" 2>&1 &"
+    PIDS[$i]=$!
     echo "[$(basename "$0")] restarted ${NAMES[$i]} (pid $!, restart ${RESTARTS[$i]} of $MAX_RESTARTS), log: $LOG_DIR/${NAMES[$i]}.log" >&2
 }
 stop_all() {

@@ -110,6 +110,10 @@ class Codec(Protocol[V]):
 
     def decode(self, data: bytes | memoryview) -> V: ...
 
+    def example(self) -> V:
+        """A value of this codec's kind (for warming it up)."""
+        ...
+
 
 class _Bounded(Generic[V]):
     """Shared size check: refuse what is larger than the type's limit before decoding."""
@@ -149,6 +153,9 @@ class OdometryCodec(_Bounded[PoseSample]):
 
     typename = t.ODOMETRY
 
+    def example(self) -> PoseSample:
+        return PoseSample(0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
     def encode(self, value: PoseSample) -> bytes:
         msg = _Odometry(header=header(value.stamp_ns, ODOM_FRAME), child_frame_id=BASE_FRAME,
                         pose=_PoseCov(pose=_Pose(position=_Point(x=float(value.x), y=float(value.y), z=0.0),
@@ -178,6 +185,9 @@ class TwistCodec(_Bounded[V]):
     def __init__(self, kind: type[V]) -> None:
         self.kind = kind
 
+    def example(self) -> V:
+        return self.kind(0, 0.0, 0.0)  # type: ignore[call-arg]
+
     def encode(self, value: V) -> bytes:
         v: Any = value
         return serialize(_TwistStamped(header=header(v.stamp_ns, BASE_FRAME), twist=_twist(v.v, v.omega)),
@@ -197,6 +207,9 @@ class BoolCodec(_Bounded[bool]):
     typename = t.BOOL
     _cls = _T[t.BOOL]
 
+    def example(self) -> bool:
+        return False
+
     def encode(self, value: bool) -> bytes:
         return serialize(self._cls(data=bool(value)), self.typename)
 
@@ -207,6 +220,9 @@ class BoolCodec(_Bounded[bool]):
 class StringCodec(_Bounded[str]):
     typename = t.STRING
     _cls = _T[t.STRING]
+
+    def example(self) -> str:
+        return ""
 
     def encode(self, value: str) -> bytes:
         return serialize(self._cls(data=value), self.typename)
@@ -231,6 +247,14 @@ class JointStateCodec(_Bounded[V]):
     def __init__(self, kind: type[V], joints: Sequence[str]) -> None:
         self.kind = kind
         self.joints = tuple(joints)
+
+    def example(self) -> V:
+        zeros = (0.0,) * len(self.joints)
+        if self.kind is TorqueCommand:
+            return TorqueCommand(0, zeros)  # type: ignore[return-value]
+        if self.kind is ArmJog:
+            return ArmJog(0, zeros)  # type: ignore[return-value]
+        return JointSample(0, zeros, zeros, zeros)  # type: ignore[return-value]
 
     def encode(self, value: V) -> bytes:
         v: Any = value
@@ -284,6 +308,9 @@ _DiagnosticStatus, _KeyValue = _T["diagnostic_msgs/msg/DiagnosticStatus"], _T["d
 class DiagnosticsCodec(_Bounded[Status]):
     typename = t.DIAGNOSTIC_ARRAY
 
+    def example(self) -> Status:
+        return Status(0, (("x", 0, "", (("k", "v"),)),))
+
     def encode(self, value: Status) -> bytes:
         statuses = [_DiagnosticStatus(level=level, name=name, message=message, hardware_id="",
                                       values=[_KeyValue(key=k, value=v) for k, v in values])
@@ -327,6 +354,9 @@ class PathCodec(_Bounded[PathValue]):
 
     typename = t.PATH
 
+    def example(self) -> PathValue:
+        return PathValue(0, ((0.0, 0.0, 0.0),))
+
     def encode(self, value: PathValue) -> bytes:
         head = header(value.stamp_ns, ODOM_FRAME)
         poses = [_PoseStamped(header=head, pose=_Pose(position=_Point(x=float(x), y=float(y), z=0.0),
@@ -367,6 +397,9 @@ class TrajectoryCodec(_Bounded[ArmGoal]):
 
     def __init__(self, joints: Sequence[str]) -> None:
         self.joints = tuple(joints)
+
+    def example(self) -> ArmGoal:
+        return ArmGoal(0, ((1.0, (0.0,) * len(self.joints)),))
 
     def encode(self, value: ArmGoal) -> bytes:
         points = []
@@ -418,6 +451,14 @@ CODECS: dict[str, Codec[Any]] = {
     t.ROBOT_DESCRIPTION: StringCodec(),
 }
 """The codec of every topic whose messages the stack encodes or decodes as values."""
+
+
+def warm_up(topic_names: Sequence[str]) -> None:
+    """Encode and decode one message of each topic now: rosbags builds a type's serializer on first
+    use (tens of milliseconds), which a node must not pay for in its first control period."""
+    for topic in topic_names:
+        codec = CODECS[topic]
+        codec.decode(codec.encode(codec.example()))
 
 
 def encode(topic: str, value: Any) -> bytes:

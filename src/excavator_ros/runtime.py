@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import os
 import signal
 import sys
 import threading
@@ -16,7 +17,8 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -72,6 +74,12 @@ def declare_config(node: Node, cls: type[T]) -> T:
         raise StartupError(str(exc)) from exc
 
 
+def restart_count() -> int:
+    """How many times the launch script has restarted this process (``EXCAVATOR_RESTART_COUNT``)."""
+    value = os.environ.get("EXCAVATOR_RESTART_COUNT", "0")
+    return int(value) if value.isdigit() else 0
+
+
 def now_ns(node: Node) -> int:
     return int(node.get_clock().now().nanoseconds)
 
@@ -98,7 +106,7 @@ def message_class(type_name: str) -> Any:
     return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
-def _drain(node: Node, executor: SingleThreadedExecutor) -> None:
+def _drain(node: Node, executor: Executor) -> None:
     """Handle what is already queued, for nodes that ask for it (``drain_s``, e.g. a recorder)."""
     drain_s = getattr(node, "drain_s", 0.0)
     if not drain_s:
@@ -127,7 +135,11 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int
         print(f"error: cannot start: {exc}", file=sys.stderr)
         return 2
     node: Node | None = None
-    executor = SingleThreadedExecutor()
+    # rclpy's C++ event-queue executor: about 70 us of CPU per received message against about 290 us
+    # for the SingleThreadedExecutor (bench/executor_cost.py), which decides whether a flood on one
+    # topic starves the other processes on a 2-core machine. No callback of the stack takes a
+    # MessageInfo (which this executor does not support in this rclpy).
+    executor = EventsExecutor()
     try:
         node = factory()
         executor.add_node(node)

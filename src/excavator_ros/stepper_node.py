@@ -36,6 +36,7 @@ class StepperNode(Node, Generic[C]):
         self.config: C = declare_config(self, config_cls)
         self.started_ns = now_ns(self)
         self.stepper = build(self.config, log_sink(self), self.started_ns)
+        codec.warm_up([*self.stepper.outputs, *(p.topic for p in self.stepper.inputs)])
         self._outputs = {topic: self.create_publisher(message_class(KNOWN_TYPES[topic]), topic,
                                                          qos.for_topic(topic))
                             for topic in self.stepper.outputs}
