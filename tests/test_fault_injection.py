@@ -154,7 +154,8 @@ def test_velocity_loop_killed_the_wheels_brake_and_it_comes_back(running):
     killed = kill(stack, "velocity_controller")
     stack.wait_for_log("plant", "wheel watchdog", 10.0)
     stack.wait_for_log("machine", "restarted velocity_controller", 20.0)
-    stack.wait_for_log("velocity_controller", "ready", 60.0)
+    stack.wait_for_log("velocity_controller", "ready", 60.0, times=2)
+    ready = time.time()
     time.sleep(2.0)
     finish(stack)
     commands = [_stamp(m) / NS for _, _, m in read_messages(stack.bag, {topics.WHEEL_TORQUE_CMD})]
@@ -169,8 +170,12 @@ def test_velocity_loop_killed_the_wheels_brake_and_it_comes_back(running):
     moving = max(abs(w) for t, ws, _ in wheels if last - 0.5 < t < last for w in ws)
     print(f"wheel rate {moving:.2f} rad/s before, {max(rates_1s):.3f} rad/s 1 s after the loop died")
     assert moving > 1.0 and max(rates_1s) < 0.25 * moving
-    restarted = [t for t, v in base_status(stack.bag) if t > last + 1.0]
+    restarted = [(t, v["state"]) for t, v in base_status(stack.bag) if t > last + 1.0]
     assert restarted, "the restarted velocity loop published no status"
+    print(f"the restarted loop's first status {restarted[0][0] - ready:.2f} s after it reported ready: "
+          f"{sorted({s for _, s in restarted})}")
+    # The mission's commands kept coming, but a restarted loop waits for the operator's release.
+    assert {s for _, s in restarted} == {"awaiting_enable"}
 
 
 def test_an_unexpected_command_publisher_stops_the_machine_until_released(running, monkeypatch):
@@ -182,7 +187,8 @@ def test_an_unexpected_command_publisher_stops_the_machine_until_released(runnin
     from excavator_common.values import VelocityCommand
     from excavator_ros import qos
     stack, _ = running
-    monkeypatch.setenv("ROS_DOMAIN_ID", stack.env["ROS_DOMAIN_ID"])
+    for name in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        monkeypatch.setenv(name, stack.env[name])
     rclpy.init()
     rogue = Node("rogue_teleop")
     pub = rogue.create_publisher(TwistStamped, topics.machine(topics.CMD_VEL), qos.stream())

@@ -144,6 +144,29 @@ def test_token_bucket_passes_the_rate_and_cuts_a_flood():
     assert 100 <= passed <= 111
 
 
+@PROPS
+@given(n=st.integers(50, 1500), engages=st.sets(st.integers(0, 1499), max_size=60),
+       sender=st.sampled_from([names.OPERATOR_CONSOLE, "rogue"]))
+def test_the_link_polices_floods_and_senders_and_no_release_flood_hides_an_engage(n, engages, sender):
+    from network_emulator.channels import IdealChannel
+    from network_emulator.link import Link, is_urgent
+    link = Link("downlink", IdealChannel(), [topics.ESTOP])
+    source = Source.fixed(sender)
+    toggles = [k in engages for k in range(n)]           # a flood of releases, engages among them
+    admitted, last_engage = [], -math.inf
+    for k, engage in enumerate(toggles):                 # 1 kHz: twenty times the flow's limit
+        t = T0 + k * NS // 1000
+        refused = link.admit(t, topics.ESTOP, source, is_urgent(topics.ESTOP, engage))
+        admitted.append(refused is None)
+        if engage:                                       # from anyone; only engages use the engages' share
+            assert refused is None or (refused[0] == "policed" and t - last_engage < 21 * NS // 1000)
+            last_engage = t if refused is None else last_engage
+        elif sender == "rogue":
+            assert refused is not None and refused[0] in ("policed", "unauthorized")
+    for urgent in (False, True):                          # each kind: the burst, then 50/s
+        assert sum(ok for ok, engage in zip(admitted, toggles) if engage is urgent) <= 25 + 50 * len(toggles) / 1000 + 1
+
+
 def test_age_refusal_reasons():
     assert age_refusal(T0, T0 - NS // 10, 0.5, 0.01) is None
     assert age_refusal(T0, T0 - NS, 0.5, 0.01)[0] == "stale"
@@ -169,6 +192,47 @@ def test_the_plant_refuses_stale_foreign_and_malformed_torques():
     assert plant.base.torque == (1.0, 1.0)
 
 
+@pytest.mark.parametrize(("policy", "first_state"), [("operator", SupervisorState.AWAITING_ENABLE),
+                                                    ("automatic", SupervisorState.RUNNING)])
+def test_a_restarted_velocity_loop_waits_for_the_release_under_the_operator_policy(policy, first_state):
+    from excavator_base_control.velocity_pi import VelocityLoopSettings
+    loop = VelocityLoop(VelocityLoopConfig(loop=VelocityLoopSettings(resume_policy=policy)), restarted=True)
+    loop.on_command(T0, VelocityCommand(T0, 0.2, 0.0), EMULATOR)
+    assert loop.supervisor.state(T0 / NS) is first_state
+    loop.on_estop(T0 + NS, False, EMULATOR)       # the release, through the emulator
+    loop.on_command(T0 + NS, VelocityCommand(T0 + NS, 0.2, 0.0), EMULATOR)
+    assert loop.supervisor.state(T0 / NS + 1.0) is SupervisorState.RUNNING
+
+
+@pytest.mark.parametrize("stall_s", [0.15, 0.4, 1.0])
+def test_a_stalled_velocity_loop_never_makes_the_base_sprint_when_it_resumes(stall_s):
+    # The loop process stalls (CPU starved, paused) while cruising at 0.3 m/s: the plant brakes after
+    # 0.1 s; the backlog of wheel samples is then handled at once, its torques refused as stale. The
+    # loop must not wind up against the brake: the samples' applied torques are not its own.
+    plant, loop = PlantSide(PlantConfig()), VelocityLoop(VelocityLoopConfig())
+    first = plant.start(0)
+    ms, backlog, peak = NS // 1000, [], 0.0
+    stall = (first + 5 * NS, first + 5 * NS + round(stall_s * NS))
+    for t in range(first, first + 8 * NS, ms):
+        plant.tick(t)
+        backlog += [v for topic, v in plant.take_outputs() if topic == topics.WHEEL_STATES]
+        if not stall[0] <= t < stall[1]:
+            if (t - first) % (50 * ms) == 0:
+                loop.on_command(t, VelocityCommand(t - 20 * ms, 0.3, 0.0), EMULATOR)
+            for sample in backlog:
+                loop.on_wheels(t, sample, Source.fixed(names.PLANT))
+            backlog.clear()
+            for topic, cmd in loop.take_outputs():
+                if topic == topics.WHEEL_TORQUE_CMD:
+                    plant.on_wheel_torque(t + ms // 2, cmd, Source.fixed(names.VELOCITY_CONTROLLER))
+        if t >= stall[0]:
+            peak = max(peak, plant.base.body_velocity[0])
+    assert plant.refusals.counts.get("stale", 0) >= round(stall_s * 100) - 11
+    assert loop.unfollowed > 0
+    assert peak <= 1.15 * 0.3, f"{peak:.3f} m/s after a {stall_s} s stall"
+    assert abs(plant.base.body_velocity[0] - 0.3) < 0.01      # and it settles back on the setpoint
+
+
 # -- remote side -------------------------------------------------------------------------------------
 
 def _remote() -> PositionControllerSide:
@@ -191,6 +255,7 @@ def test_a_foreign_mission_is_refused_without_touching_the_running_one():
     side.on_mission(T0 + 1, PathValue(T0 + 1, ((50.0, 0.0, 0.0),)), Source.fixed("rogue"))
     assert side.controller.status.state is MissionState.RUNNING and side.controller.status.mission_id == 1
     assert side.refusals.counts == {"unauthorized": 1}
+    assert "['rogue'] not allowed" in _status(side)["last_refusal"]
 
 
 @pytest.mark.parametrize("points, reason", [
@@ -205,11 +270,14 @@ def test_the_controller_checks_missions_itself_and_says_why_on_the_status(points
     assert status["state"] == "refused" and reason in status["message"]
 
 
-def test_a_mission_too_large_to_decode_is_refused_on_the_status():
+def test_a_mission_too_large_to_decode_is_refused_on_the_status_and_control_goes_on():
     side = _remote()
-    side.on_malformed(T0, topics.MISSION, "path has 200000 poses, more than the 2000 accepted")
+    side.on_mission(T0, PathValue(T0, ((2.0, 0.0, 0.0),)), CONSOLE)
+    side.take_outputs()
+    side.on_malformed(T0, topics.MISSION, "path has 200000 poses, more than the 2000 accepted", "oversized")
     status = _status(side)
-    assert status["state"] == "refused" and "200000 poses" in status["message"]
+    assert status["state"] == "running" and "200000 poses" in status["last_refusal"]
+    assert status["refused_oversized"] == "1"
 
 
 @PROPS
@@ -228,7 +296,8 @@ def test_the_remote_side_never_commands_beyond_the_mission_limits(x, y, theta, t
 def test_after_an_outage_the_mission_pauses_and_is_replanned_from_the_pose():
     from dataclasses import replace
     config = PositionControllerConfig()
-    side = PositionControllerSide(replace(config, mission=replace(config.mission, comm_loss_abort_s=0.0)))
+    side = PositionControllerSide(replace(config, mission=replace(config.mission, comm_loss_abort_s=0.0,
+                                                                  max_tracking_error_m=0.0)))
     side.on_state(T0, PoseSample(T0, 0.0, 0.0, 0.0, 0.0, 0.0), EMULATOR)
     side.on_mission(T0, PathValue(T0, ((3.0, 0.0, 0.0), (3.0, 3.0, 0.0))), CONSOLE)
     for k in range(1, 40):                                  # 2 s of tracking
@@ -248,6 +317,32 @@ def test_after_an_outage_the_mission_pauses_and_is_replanned_from_the_pose():
     assert planned.points[0][:2] == (0.5, 0.0)              # from where the machine is
     refs = [v for topic, v in out if topic == topics.BASE_REFERENCE]
     assert refs and all(math.hypot(r.x - 0.5, r.y) < 0.05 for r in refs)   # no sprint to catch up
+
+
+@pytest.mark.parametrize("abort_s", [0.0, 0.5])
+def test_a_machine_that_falls_behind_unseen_is_replanned_or_aborted_never_chased(abort_s):
+    # Commands lost on the way down while states still come up: the machine stands still, the remote
+    # side sees no gap. Past max_tracking_error_m the mission is re-planned from the pose (pause-and-
+    # re-plan mode) or aborted; no command ever asks for more than the mission limit.
+    from dataclasses import replace
+    config = PositionControllerConfig()
+    side = PositionControllerSide(replace(config, mission=replace(config.mission, comm_loss_abort_s=abort_s)))
+    limit = config.limits.max_speed_m_s
+    side.on_state(T0, PoseSample(T0, 0.0, 0.0, 0.0, 0.0, 0.0), EMULATOR)
+    side.on_mission(T0, PathValue(T0, ((3.0, 0.0, 0.0), (3.0, 3.0, 0.0))), CONSOLE)
+    errors, commands = [], []
+    for k in range(1, 200):                                 # 10 s standing at the start
+        t = T0 + k * NS // 20
+        side.on_state(t, PoseSample(t, 0.0, 0.0, 0.0, 0.0, 0.0), EMULATOR)
+        errors.append(side.controller.status.position_error_m)
+        commands += [v.v for topic, v in side.take_outputs() if topic == topics.remote(topics.CMD_VEL)]
+    assert max(e for e in errors if not math.isnan(e)) <= config.mission.max_tracking_error_m + 0.01
+    assert max(commands) <= limit
+    if abort_s:
+        assert side.controller.status.state is MissionState.ABORTED
+        assert "m from its reference" in side.controller.status.message
+    else:
+        assert side.controller.status.state is MissionState.RUNNING and side.controller.replans >= 2
 
 
 def test_a_handler_log_line_names_the_stepper():

@@ -44,7 +44,9 @@ STOPPED_STATES = frozenset({SupervisorState.COMM_LOST, SupervisorState.AWAITING_
 class CommandSupervisor:
     """Holds the last accepted setpoint and decides what the velocity loop tracks."""
 
-    def __init__(self, timeout_s: float = 0.5, resume_policy: str = "operator", release_hold_s: float = 1.0) -> None:
+    def __init__(self, timeout_s: float = 0.5, resume_policy: str = "operator", release_hold_s: float = 1.0,
+                 needs_enable: bool = False) -> None:
+        """``needs_enable``: start as after a stop (a restarted loop waits for the operator's release)."""
         if not (math.isfinite(timeout_s) and timeout_s > 0.0):
             raise ValueError(f"watchdog timeout must be finite and > 0, got {timeout_s!r}")
         if resume_policy not in RESUME_POLICIES:
@@ -54,7 +56,7 @@ class CommandSupervisor:
         self.release_hold_s = release_hold_s
         self.estop_latched = False
         self.intruders: tuple[str, ...] = ()
-        self._needs_enable = False
+        self._needs_enable = needs_enable
         self._setpoint = (0.0, 0.0)
         self._last_command_s: float | None = None
         self._last_engage_s = -math.inf

@@ -3,7 +3,10 @@
 The paper's Table 1 calls them PD; equations (16)-(17) are PI. The loop is discrete (forward
 Euler integral) at the machine's wheel-sample period, with wheel torque limits and
 conditional-integration anti-windup: an integration step is skipped whenever the resulting
-wheel torque would be clipped, so the integral never winds up against the actuator limit.
+wheel torque would be clipped, so the integral never winds up against the actuator limit, and
+whenever the caller says the actuator is not applying the loop's torques (the machine's wheel
+brake took over, or the loop's commands were refused as stale), so that the loop does not wind
+up against a brake and sprint when its commands apply again.
 """
 
 from __future__ import annotations
@@ -71,6 +74,10 @@ class SetpointShaper:
         return (max(-s.max_speed_m_s, min(s.max_speed_m_s, v)),
                 max(-s.max_turn_rate_rad_s, min(s.max_turn_rate_rad_s, omega)))
 
+    def restart_from(self, v: float, omega: float) -> None:
+        """Bumpless restart: the next setpoints ramp from the measured (v, w) (after a brake)."""
+        self.v, self.omega = self.clamp(v, omega)
+
     def step(self, v_target: float, omega_target: float, dt_s: float, stop: bool) -> tuple[float, float]:
         """The setpoint for this period: toward the clamped target, or zero at once on a stop."""
         if stop:
@@ -106,15 +113,17 @@ class VelocityPI:
         u_w = g.kp_w * e_w + g.ki_w * i_w                    # (17)
         return 0.5 * u_v + 0.5 * u_w, 0.5 * u_v - 0.5 * u_w  # (18), (19)
 
-    def update(self, v_ref: float, w_ref: float, v: float, w: float, dt_s: float) -> tuple[float, float]:
-        """One loop period of ``dt_s`` [s]; returns saturated (tau_R, tau_L) [N m]."""
+    def update(self, v_ref: float, w_ref: float, v: float, w: float, dt_s: float,
+               integrate: bool = True) -> tuple[float, float]:
+        """One loop period of ``dt_s`` [s]; returns saturated (tau_R, tau_L) [N m]. With
+        ``integrate`` false the integrators hold (the actuator is not following the loop)."""
         e_v = v_ref - v                                      # (14)
         e_w = w_ref - w                                      # (15)
         i_v = self.integral_v + e_v * dt_s
         i_w = self.integral_w + e_w * dt_s
         tau_r, tau_l = self._torques(e_v, e_w, i_v, i_w)
         lim = self.torque_limit_nm
-        if abs(tau_r) <= lim and abs(tau_l) <= lim:
+        if integrate and abs(tau_r) <= lim and abs(tau_l) <= lim:
             self.integral_v, self.integral_w = i_v, i_w
         else:
             tau_r, tau_l = self._torques(e_v, e_w, self.integral_v, self.integral_w)

@@ -11,7 +11,7 @@ from __future__ import annotations
 from excavator_common import names, topics
 from excavator_common.values import NS
 from excavator_plant.arm_model import warm_up
-from excavator_ros.runtime import now_ns, spin_node
+from excavator_ros.runtime import now_ns, restart_count, spin_node
 from excavator_ros.stepper_node import StepperNode
 from excavator_sides.arm import ArmController, ArmControllerConfig
 from excavator_sides.machine import PlantConfig, PlantSide, VelocityLoop, VelocityLoopConfig
@@ -49,7 +49,7 @@ class PlantNode(StepperNode[PlantConfig]):
 
 def velocity_node() -> StepperNode[VelocityLoopConfig]:
     node = StepperNode(names.VELOCITY_CONTROLLER, VelocityLoopConfig,
-                       lambda config, log, started: VelocityLoop(config, log))
+                       lambda config, log, started: VelocityLoop(config, log, restarted=restart_count() > 0))
     node.ready(node.stepper.describe())
     return node
 

@@ -12,6 +12,7 @@ also clamps and slews every setpoint to the machine's own limits.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 from excavator_base_control.supervisor import STOPPED_STATES, CommandSupervisor, SupervisorState
@@ -269,16 +270,22 @@ class VelocityLoop(Stepper):
 
     node_name = names.VELOCITY_CONTROLLER
 
-    def __init__(self, config: VelocityLoopConfig, log: Log = no_log) -> None:
+    def __init__(self, config: VelocityLoopConfig, log: Log = no_log, restarted: bool = False) -> None:
+        """``restarted``: this loop replaces one that died; under the ``operator`` resume policy the
+        base stays stopped until the operator's release, as after any other stop."""
         super().__init__(log)
         self.config = config
         loop = config.loop
+        self.restarted = restarted
         self.pi = VelocityPI(config.gains, loop.torque_limit_nm)
-        self.supervisor = CommandSupervisor(loop.watchdog_timeout_s, loop.resume_policy, loop.release_hold_s)
+        self.supervisor = CommandSupervisor(loop.watchdog_timeout_s, loop.resume_policy, loop.release_hold_s,
+                                            needs_enable=restarted and loop.resume_policy == "operator")
         self.shaper = SetpointShaper(loop)
         self.authority = Authority.of(config.authority.allowed_publishers)
         self.wheel_authority = Authority.of(config.authority.wheel_state_publishers)
         self.clamped = 0
+        self.unfollowed = 0                 # wheel samples whose applied torque was not the loop's
+        self._sent: deque[tuple[float, float]] = deque(maxlen=3)
         self._last_sample_ns: int | None = None
         self._state = SupervisorState.WAITING
         self._next_status_ns = 0
@@ -354,17 +361,29 @@ class VelocityLoop(Stepper):
         state = self.supervisor.state(now_s)
         if state is not self._state:
             self._report_transition(state)
+        measured = body_velocity(sample.velocity[0], sample.velocity[1], self.config.base)
+        following = self._following(sample.effort)
+        if not following:               # the brake took over: hold the integrators, ramp again from here
+            self.unfollowed += 1
+            self.shaper.restart_from(*measured)
         target = self.supervisor.setpoint(now_s)
         setpoint = self.shaper.step(*target, dt, stop=state is not SupervisorState.RUNNING)
-        measured = body_velocity(sample.velocity[0], sample.velocity[1], self.config.base)
-        tau = self.pi.update(*setpoint, *measured, dt)
+        tau = self.pi.update(*setpoint, *measured, dt, integrate=following)
+        self._sent.append(tau)
         self.emit(topics.WHEEL_TORQUE_CMD, TorqueCommand(sample.stamp_ns, tau))
         if sample.stamp_ns >= self._next_status_ns or state is not self._state:
             self._next_status_ns = sample.stamp_ns + round(loop.status_period_s * NS)
-            counts = {**self.refusals.summary(), "clamped": self.clamped}
+            counts = {**self.refusals.summary(), "clamped": self.clamped, "unfollowed": self.unfollowed}
             self.emit(topics.BASE_STATUS, Status(sample.stamp_ns, (base_status_entry(state, setpoint, measured,
                                                                                      counts),)))
         self._state = state
+
+    def _following(self, applied: tuple[float, ...]) -> bool:
+        """Whether the wheel torques the plant applied before this sample (its effort field) are one of
+        the loop's last commands; a sample without efforts counts as following."""
+        if len(applied) != 2 or not self._sent:
+            return True
+        return any(abs(applied[0] - tau[0]) <= 1e-6 and abs(applied[1] - tau[1]) <= 1e-6 for tau in self._sent)
 
     def _report_transition(self, state: SupervisorState) -> None:
         if state is SupervisorState.COMM_LOST:
@@ -380,5 +399,7 @@ class VelocityLoop(Stepper):
         loop = self.config.loop
         return (f"watchdog {loop.watchdog_timeout_s} s, commands at most {loop.max_command_age_s} s old, resume "
                 f"{loop.resume_policy}, limits {loop.max_speed_m_s} m/s {loop.max_turn_rate_rad_s} rad/s, "
-                f"commands only from {sorted(self.authority.allowed)}")
+                f"commands only from {sorted(self.authority.allowed)}"
+                + ("; restarted: the base stays stopped until released" if self.supervisor.state(0.0)
+                   is SupervisorState.AWAITING_ENABLE else ""))
 
