@@ -148,6 +148,8 @@ position_controller:
       retime_gap_s: 0.5          # with 0 above: a gap this long pauses the mission ...
       retime_settle_s: 0.5       # ... re-planned from the machine's pose once packets flow this long again
       max_waypoints: 200
+      command_headroom: 0.05     # trajectories are timed within 95 % of the limits: room for corrections
+      max_tracking_error_m: 0.25 # further from the reference: re-planned (0 above) or aborted, never chased
     authority:                   # who may send missions, and state packets (SECURITY.md)
       console_publishers: [operator_console, operator_web]
       state_publishers: [network_emulator]

@@ -13,7 +13,10 @@ it stopped), the reference must not run on without it: with ``comm_loss_abort_s`
 mission is aborted; with 0 (experiments over networks with outages, automatic resume at the
 machine) it is paused, answered with zero commands, and once packets flow again for
 ``retime_settle_s`` it is re-planned from where the machine is through the waypoints it had not
-reached, so the base never sprints to catch up.
+reached, so the base never sprints to catch up. The same holds when the machine falls behind
+for a reason the remote side cannot see (commands lost on the way down while states still come
+up): a position error above ``max_tracking_error_m`` re-plans the mission from the machine's
+pose (with ``comm_loss_abort_s`` 0) or aborts it.
 """
 
 from __future__ import annotations
@@ -76,10 +79,12 @@ class MissionSettings:
     retime_settle_s: float = 0.5     # ...which is re-planned once packets have flowed this long again
     max_waypoints: int = 200
     command_headroom: float = 0.05   # trajectories are timed within (1 - this) x the limits: room for corrections
+    max_tracking_error_m: float = 0.25  # a larger error re-plans (comm_loss_abort_s 0) or aborts; 0 = never
 
     def __post_init__(self) -> None:
         require_positive(self, "goal_tolerance_m", "retime_gap_s", "max_waypoints")
-        require_non_negative(self, "comm_loss_abort_s", "settle_timeout_s", "retime_settle_s", "command_headroom")
+        require_non_negative(self, "comm_loss_abort_s", "settle_timeout_s", "retime_settle_s", "command_headroom",
+                             "max_tracking_error_m")
         require_choice(self, "reference_time", ("stamp", "arrival"))
         if self.command_headroom >= 1.0:
             raise ValueError(f"command_headroom must be below 1, got {self.command_headroom!r}")
@@ -198,6 +203,19 @@ class PositionController:
                                      self._status.position_error_m,
                                      f"re-planned from the machine's pose: {len(remaining)} waypoint(s) left")
 
+    def _fell_behind(self, sample_time_s: float, pose: tuple[float, float, float], arrival_time_s: float,
+                     error: float) -> Command:
+        """The machine is further from its reference than ``max_tracking_error_m``: re-plan from its
+        pose (pause-and-re-plan mode, waypoint missions), else abort rather than sprint after it."""
+        reason = f"the machine is {error:.2f} m from its reference (limit {self.settings.max_tracking_error_m} m)"
+        if self.settings.comm_loss_abort_s > 0.0 or not isinstance(self.trajectory, WaypointTrajectory):
+            self.abort(f"{reason}; send the mission again")
+            return ZERO
+        self._replan(arrival_time_s)
+        if self._status.state is not MissionState.RUNNING:
+            return ZERO
+        return self.on_state(sample_time_s, pose, arrival_time_s)
+
     def on_state(self, sample_time_s: float, pose: tuple[float, float, float],
                  arrival_time_s: float) -> Command:
         """A state packet arrived: return the command to send back (event-driven controller)."""
@@ -222,6 +240,8 @@ class PositionController:
         self._elapsed_s = max(self._elapsed_s, elapsed)
         ref = self.trajectory.sample(elapsed)
         error = math.hypot(ref.x - pose[0], ref.y - pose[1])
+        if 0.0 < s.max_tracking_error_m < error:
+            return self._fell_behind(sample_time_s, pose, arrival_time_s, error)
         duration = self.trajectory.duration_s
         progress = min(1.0, max(0.0, elapsed / duration)) if duration > 0 else 1.0
         state, message = MissionState.RUNNING, self._status.message

@@ -25,7 +25,7 @@ from excavator_base_control.position_controller import (
 )
 from excavator_base_control.trajectory import MotionLimits, TrajectoryError, WaypointTrajectory
 from excavator_common import names, topics
-from excavator_common.guards import Authority, Log, SampleAcceptance, Source, age_refusal, no_log
+from excavator_common.guards import Authority, Log, SampleAcceptance, Source, age_refusal, bounded, no_log
 from excavator_common.values import NS, OK, WARN, Entry, PathValue, PoseSample, Status, VelocityCommand, entry
 from excavator_sides.stepper import Port, Stepper
 
@@ -51,13 +51,15 @@ class PositionControllerConfig:
     authority: OperatorAuthority = field(default_factory=OperatorAuthority)
 
 
-def mission_status_entry(status: MissionStatus, mission_stamp_ns: int, counts: dict[str, int]) -> Entry:
+def mission_status_entry(status: MissionStatus, mission_stamp_ns: int, counts: dict[str, int],
+                         last_refusal: str = "") -> Entry:
     """The mission's status line; ``mission_stamp_ns`` (the mission message's stamp) lets the sender
-    recognise the status of its own mission."""
+    recognise the status of its own mission; ``last_refusal`` says why the last refused input was."""
     level = WARN if status.state in (MissionState.ABORTED, MissionState.REFUSED, MissionState.PAUSED) else OK
     return entry("mission", level, status.message or status.state.value, {
         "mission_id": status.mission_id, "mission_stamp_ns": mission_stamp_ns, "state": status.state.value,
-        "progress": f"{status.progress:.3f}", "position_error_m": f"{status.position_error_m:.4f}", **counts})
+        "progress": f"{status.progress:.3f}", "position_error_m": f"{status.position_error_m:.4f}", **counts,
+        **({"last_refusal": last_refusal} if last_refusal else {})})
 
 
 class PositionControllerSide(Stepper):
@@ -73,13 +75,14 @@ class PositionControllerSide(Stepper):
         self.state_authority = Authority.of(config.authority.state_publishers)
         self.started_ns = started_ns
         self.mission_stamp_ns = 0
+        self.last_refusal = ""
         self._pending: PathValue | None = None
         self._published: MissionStatus | None = None
         self._next_status_ns = 0
         self._replans = 0
         self.inputs = (Port(topics.remote(topics.ODOM), self.on_state, authority=True, max_rate_hz=400.0),
                        Port(topics.MISSION, self.on_mission, authority=True, max_rate_hz=10.0),
-                       Port(topics.remote(topics.ESTOP), self.on_estop),
+                       Port(topics.remote(topics.ESTOP), self.on_estop, max_rate_hz=50.0),   # the machine latches it
                        Port(topics.remote(topics.BASE_STATUS_NAME), self.on_machine_status, authority=True,
                             max_rate_hz=100.0))
         self.outputs = (topics.remote(topics.CMD_VEL), topics.BASE_REFERENCE, topics.MISSION_STATUS,
@@ -89,7 +92,7 @@ class PositionControllerSide(Stepper):
     def publish_status(self, now_ns: int) -> None:
         status = self.controller.status
         self.emit(topics.MISSION_STATUS, Status(now_ns, (mission_status_entry(
-            status, self.mission_stamp_ns, self.refusals.summary()),)))
+            status, self.mission_stamp_ns, self.refusals.summary(), self.last_refusal),)))
         previous = self._published
         if previous is None or (status.state, status.message) != (previous.state, previous.message):
             self.info(f"mission {status.mission_id}: {status.state.value} {status.message}")
@@ -113,9 +116,12 @@ class PositionControllerSide(Stepper):
 
     # -- missions ------------------------------------------------------------------------------------
     def on_malformed(self, now_ns: int, topic: str, reason: str, kind: str = "malformed") -> None:
+        """A mission that cannot even be decoded (too many poses, garbage) is refused on the status,
+        and whatever runs keeps running: its sender is unknown, so it may not stop the mission."""
         super().on_malformed(now_ns, topic, reason, kind)
         if topic == topics.MISSION:
-            self._refuse(now_ns, f"mission message refused: {reason}")
+            self.last_refusal = bounded(f"mission message refused ({kind}): {reason}")
+            self.publish_status(now_ns)
 
     def _refuse(self, now_ns: int, reason: str) -> None:
         self.error(f"mission refused: {reason}")
@@ -126,6 +132,8 @@ class PositionControllerSide(Stepper):
         reason = self.console_authority.refusal(source)
         if reason is not None:
             self.refusals(now_ns, "unauthorized", f"mission: {reason}")
+            self.last_refusal = bounded(f"mission refused (unauthorized): {reason}")
+            self.publish_status(now_ns)
             return
         if mission.stamp_ns < self.started_ns:
             self.warning("ignoring a mission sent before this controller started; send it again to run it")
