@@ -35,7 +35,7 @@ from excavator_sides.machine import PlantSide, VelocityLoop
 from excavator_sides.remote import PositionControllerSide
 from excavator_sides.stepper import Port, Stepper
 from network_emulator.config import make_links
-from network_emulator.link import Link
+from network_emulator.link import Link, is_urgent
 from network_emulator.statistics import FlowStatistics
 
 
@@ -104,7 +104,7 @@ class Bus:
         crossing = self._crossing.get(topic)
         if crossing is not None:
             link, flow, destination = crossing
-            if link.admit(t_ns, flow, self._source(sender)) is None:
+            if link.admit(t_ns, flow, self._source(sender), is_urgent(flow, value)) is None:
                 size = len(data if data is not None else codec.encode(topic, value)) if link.channel.needs_size else 0
                 for arrival_s in link.send(t_ns / NS, flow, size):
                     self.queue.at(max(t_ns, round(arrival_s * NS)), self._arrive, link, flow, destination, t_ns,

@@ -35,7 +35,7 @@ from excavator_ros.runtime import StartupError, log_sink, message_class, now_ns,
 from network_emulator.channels import ChannelConfigError
 from network_emulator.config import LinkSpec, link_specs, make_links
 from network_emulator.factory import DIRECTIONS, make_channels
-from network_emulator.link import Link
+from network_emulator.link import URGENT, Link, is_urgent
 
 RELEASE_SWITCH_INTERVAL_S = 0.0002
 
@@ -113,6 +113,7 @@ class NetworkEmulatorNode(Node):
         self._t0 = time.monotonic()
         self._scheduler = ReleaseScheduler(self._lock)
         self._scheduler.start()
+        codec.warm_up([topics.NETWORK_STATISTICS])
         self._stats_pub = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.NETWORK_STATISTICS,
                                                 qos.stream())
         self.create_timer(float(params.get("statistics_period_s", 1.0)), self._publish_statistics)
@@ -174,17 +175,30 @@ class NetworkEmulatorNode(Node):
         self.get_logger().info(f"forwarding {flow.source} -> {flow.destination} ({type_name})")
 
     def _on_packet(self, flow: Flow, data: bytes, query: Any) -> None:
+        """Police first (a flood costs no graph query), then hold a packet whose sender the graph
+        cannot name yet, then the sender check and the channel."""
+        urgent = False
+        if flow.name in URGENT:
+            try:
+                urgent = is_urgent(flow.name, codec.decode(flow.source, data))
+            except codec.MessageError:
+                pass                     # not urgent; the receiver refuses it
+        with self._lock:
+            refused = flow.link.police(now_ns(self), flow.name, urgent)
+        if refused is not None:
+            self.refusals(now_ns(self), refused[0], f"{flow.source}: {refused[1]}")
+            return
         source = Source(query)
-        if flow.name in flow.link.senders and not source.settled:
+        if flow.link.needs_sender(flow.name, urgent) and not source.settled:
             first = self._held.get(flow.source, (flow, data, query, time.monotonic()))[3]
             self._held[flow.source] = (flow, data, query, first)
             return
-        self._forward(flow, data, source)
+        self._forward(flow, data, source, urgent)
 
-    def _forward(self, flow: Flow, data: bytes, source: Source) -> None:
+    def _forward(self, flow: Flow, data: bytes, source: Source, urgent: bool = False) -> None:
         received = time.monotonic()
         with self._lock:
-            refused = flow.link.admit(now_ns(self), flow.name, source)
+            refused = flow.link.authorize(flow.name, source, urgent)
             if refused is None:
                 copies = flow.link.send(received - self._t0, flow.name, len(data))
         if refused is not None:

@@ -10,7 +10,8 @@ the batch runner both drive links through :meth:`Link.admit`, :meth:`Link.send` 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 from excavator_common import names, topics
 from excavator_common.guards import Authority, Source, TokenBucket
@@ -32,6 +33,16 @@ DEFAULT_RATE_LIMITS_HZ: dict[str, float] = {
     topics.ARM_JOG: 100.0,
 }
 """Packets per second a flow may carry by default: ten times the stack's own rate, at least 20/s."""
+URGENT: dict[str, Callable[[Any], bool]] = {topics.ESTOP: lambda engage: engage is True}
+"""Packets never held or refused for their sender, and policed apart from the rest of their flow:
+an e-stop engage. As at the machine, anyone may stop it, and a flood of releases cannot use up the
+engages' share of the rate (a flood of engages is cut at the same rate: one engage latches)."""
+
+
+def is_urgent(flow: str, value: Any) -> bool:
+    """Whether the decoded ``value`` on ``flow`` bypasses the rate limit (see :data:`URGENT`)."""
+    test = URGENT.get(flow)
+    return test is not None and test(value)
 
 
 class Link:
@@ -45,21 +56,34 @@ class Link:
         self.flows = {flow: FlowStatistics() for flow in flows}
         limits = DEFAULT_RATE_LIMITS_HZ | dict(rate_limits_hz or {})
         self._buckets = {f: TokenBucket(limits[f], max(5.0, limits[f] / 2.0)) for f in flows if limits.get(f, 0.0) > 0}
+        self._urgent_buckets = {f: TokenBucket(limits[f], max(5.0, limits[f] / 2.0)) for f in self._buckets if f in URGENT}
         allowed = DEFAULT_SENDERS | {f: tuple(v) for f, v in (senders or {}).items()}
         self.senders = {f: Authority.of(allowed[f]) for f in flows if f in allowed and allowed[f]}
 
-    def admit(self, now_ns: int, flow: str, source: Source) -> tuple[str, str] | None:
+    def admit(self, now_ns: int, flow: str, source: Source, urgent: bool = False) -> tuple[str, str] | None:
         """None if a packet on ``flow`` may enter the channel, else (``policed`` or ``unauthorized``,
-        why); counted either way."""
-        stats = self.flows[flow]
-        bucket = self._buckets.get(flow)
+        why); counted either way: :meth:`police`, then :meth:`authorize`."""
+        return self.police(now_ns, flow, urgent) or self.authorize(flow, source, urgent)
+
+    def police(self, now_ns: int, flow: str, urgent: bool = False) -> tuple[str, str] | None:
+        """The rate limit, checked first since it costs nothing: an ``urgent`` packet
+        (:func:`is_urgent`) has an allowance of its own."""
+        bucket = (self._urgent_buckets if urgent else self._buckets).get(flow)
         if bucket is not None and not bucket.take(now_ns):
-            stats.on_policed()
+            self.flows[flow].on_policed()
             return "policed", f"more than {bucket.rate_hz:g} packets/s on {flow}"
-        authority = self.senders.get(flow)
+        return None
+
+    def needs_sender(self, flow: str, urgent: bool = False) -> bool:
+        """Whether :meth:`authorize` asks ``source`` who sent a packet on ``flow``."""
+        return not urgent and flow in self.senders
+
+    def authorize(self, flow: str, source: Source, urgent: bool = False) -> tuple[str, str] | None:
+        """The sender check (none for an ``urgent`` packet)."""
+        authority = self.senders.get(flow) if self.needs_sender(flow, urgent) else None
         reason = authority.refusal(source) if authority is not None else None
         if reason is not None:
-            stats.on_refused()
+            self.flows[flow].on_refused()
             return "unauthorized", reason
         return None
 
