@@ -1,0 +1,247 @@
+"""The machine defends its command path, asserted from the bag of the real stack.
+
+One run meets every intrusion in turn while the default mission runs: a foreign mission, a
+200 000-pose mission, commands stamped an hour ahead through the emulator, the emulator frozen
+for 2 s, a 1 kHz e-stop toggle, and an out-of-workspace mission from a console. Another run
+freezes the emulator under the automatic resume policy of the MANET presets; a third kills the
+recorder ten times while a second recorder watches the machine's pose stream.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from contextlib import contextmanager
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Path
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Bool
+
+from excavator_bags.analysis import read_messages
+from excavator_common import codec, names, topics
+from excavator_common.values import PathValue, VelocityCommand
+from excavator_ros import qos
+from stack import REPO, Stack
+
+pytestmark = pytest.mark.integration
+NS = 1_000_000_000
+LIMIT_M_S = 0.3                    # the mission's speed limit (config/excavator.yaml)
+# The base may pass the limit by the velocity loop's overshoot when it recovers from a machine-side
+# stall (the wheel brake took over): at most 14 % in tests/test_sides.py, whatever the stall.
+SPEED_BOUND_M_S = 1.2 * LIMIT_M_S
+
+
+@contextmanager
+def probe(stack: Stack, name: str):
+    """An rclpy node called ``name`` in the stack's domain (the intruder, or a misbehaving console)."""
+    import rclpy
+    from rclpy.node import Node
+    for variable in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
+        os.environ[variable] = stack.env[variable]
+    rclpy.init()
+    node = Node(name)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def publish_for(publisher, make, seconds: float, period_s: float) -> int:
+    """Publish ``make(k)`` every ``period_s`` for ``seconds``, sleeping in between (a flooding console
+    runs on the operator's station; here it shares the two cores with the stack, so it must not
+    also spin a core)."""
+    count, end, next_t = 0, time.monotonic() + seconds, time.monotonic()
+    while time.monotonic() < end:
+        publisher.publish(make(count))
+        count += 1
+        next_t += period_s
+        time.sleep(max(0.0, next_t - time.monotonic()))
+    return count
+
+
+def wait_matched(node, publisher, count: int = 1, timeout_s: float = 20.0) -> None:
+    import rclpy
+    end = time.monotonic() + timeout_s
+    while publisher.get_subscription_count() < count and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    rclpy.spin_once(node, timeout_sec=0.5)
+
+
+def statuses(bag, topic):
+    return [(t / NS, m.status[0].message, {kv.key: kv.value for kv in m.status[0].values})
+            for _, t, m in read_messages(bag, {topic}) if m.status]
+
+
+def log_times(bag, topic):
+    return np.array([t / NS for _, t, _ in read_messages(bag, {topic})])
+
+
+def overlay(tmp_path, text: str):
+    path = tmp_path / "overlay.yaml"
+    path.write_text(text)
+    return path
+
+
+def _mission(stack: Stack, name: str = "default") -> subprocess.Popen[str]:
+    return subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "mission",
+                             str(REPO / "config" / "missions" / f"{name}.yaml"), "--wait", "--timeout", "120"],
+                            env=stack.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+
+
+@contextmanager
+def running(tmp_path, *params, **env):
+    stack = Stack(tmp_path, *params)
+    stack.env.update(env)
+    try:
+        stack.start()
+        yield stack
+    finally:
+        stack.kill_everything()
+        subprocess.run([str(REPO / ".venv" / "bin" / "fastdds"), "shm", "clean"], capture_output=True)
+
+
+def freeze(stack: Stack, seconds: float) -> tuple[float, float]:
+    """SIGSTOP the network emulator for ``seconds``, then SIGCONT: its queues hold a backlog."""
+    pid = stack.node_pid("network_emulator")
+    os.kill(pid, signal.SIGSTOP)
+    stopped = time.time()
+    time.sleep(seconds)
+    os.kill(pid, signal.SIGCONT)
+    return stopped, time.time()
+
+
+def test_every_intrusion_is_refused_and_nothing_disturbs_control(tmp_path):
+    # The command injector may send on /remote/cmd_vel past the emulator, so that its commands
+    # stamped an hour ahead meet the machine's own check.
+    extra = overlay(tmp_path, "network_emulator:\n  ros__parameters:\n    downlink:\n      senders:\n"
+                              "        cmd_vel: [position_controller, cmd_injector]\n")
+    with running(tmp_path, extra) as stack:
+        console = _mission(stack)
+        stack.wait_for_log("position_controller", "mission 1: running", 60.0)
+        time.sleep(3.0)
+        marks = {}
+        with probe(stack, "intruder") as node:
+            pub = node.create_publisher(Path, topics.MISSION, qos.LATCHED_STATE)
+            wait_matched(node, pub, 2)
+            pub.publish(codec.encode(topics.MISSION, PathValue(time.time_ns(), ((50.0, 0.0, 0.0),))))
+            time.sleep(1.0)
+            marks["oversized"] = time.time()
+            pub.publish(serialize_message(Path(poses=[PoseStamped() for _ in range(200_000)])))
+            time.sleep(2.0)
+        with probe(stack, "cmd_injector") as node:
+            pub = node.create_publisher(TwistStamped, topics.remote(topics.CMD_VEL), qos.stream())
+            wait_matched(node, pub, 2)
+            marks["future"] = time.time()
+            future = publish_for(pub, lambda k: codec.encode(topics.remote(topics.CMD_VEL), VelocityCommand(
+                time.time_ns() + 3600 * NS, 1.0, 0.0)), 2.0, 0.05)
+        marks["freeze"], marks["thaw"] = freeze(stack, 2.0)
+        out, _ = console.communicate(timeout=60)
+        assert "aborted" in out, out                    # the remote side aborted on the machine's stop
+        time.sleep(1.5)
+        assert stack.console("release").returncode == 0
+        time.sleep(1.0)
+        with probe(stack, names.OPERATOR_CONSOLE) as node:   # a misbehaving console
+            pub = node.create_publisher(Bool, topics.remote(topics.ESTOP), qos.stream())
+            wait_matched(node, pub, 2)
+            marks["flood"] = time.time()
+            publish_for(pub, lambda k: serialize_message(Bool(data=k % 2 == 0)), 2.0, 0.001)
+            marks["flood_end"] = time.time()
+            time.sleep(2.0)
+            missions = node.create_publisher(Path, topics.MISSION, qos.LATCHED_STATE)
+            wait_matched(node, missions, 2)
+            missions.publish(codec.encode(topics.MISSION, PathValue(time.time_ns(), ((3.0, 0.0, 0.0), (30.0, 0.0, 0.0)))))
+            time.sleep(1.5)
+        stack.stop()
+
+    bag = stack.bag
+    base = statuses(bag, topics.BASE_STATUS)
+    speeds = [abs(float(v["v_m_s"])) for _, _, v in base]
+    print(f"peak base speed {max(speeds):.3f} m/s; peak setpoint {max(float(v['v_ref_m_s']) for _, _, v in base):.3f}")
+    assert max(speeds) <= SPEED_BOUND_M_S
+    assert max(float(v["v_ref_m_s"]) for _, _, v in base) <= LIMIT_M_S     # no refused command was tracked
+    final = base[-1][2]
+    assert int(final["refused_future"]) >= future - 2, final
+
+    mission = statuses(bag, topics.MISSION_STATUS)
+    refusals = [v.get("last_refusal", "") for _, _, v in mission]
+    assert any("['intruder'] not allowed" in r for r in refusals)
+    assert any("200000 poses" in r for r in refusals)
+    answered = log_times(bag, topics.remote(topics.CMD_VEL))
+    window = answered[(answered > marks["oversized"] - 1.0) & (answered < marks["oversized"] + 2.0)]
+    print(f"longest gap in /remote/cmd_vel around the 200 000-pose mission: {np.diff(window).max() * 1e3:.0f} ms")
+    assert np.diff(window).max() < 0.2, "the oversized mission disturbed control"
+
+    states = [(t, v["state"]) for t, _, v in base]
+    assert any(s == "comm_lost" for t, s in states if marks["freeze"] < t < marks["thaw"] + 1.0)
+    assert any(s == "awaiting_enable" for t, s in states if marks["thaw"] < t)
+    after_flood = [s for t, s in states if marks["flood_end"] + 0.2 < t < marks["flood_end"] + 1.9]
+    assert after_flood and set(after_flood) == {"estop"}, "a flood of toggles must leave the e-stop latched"
+
+    # The plant's sampling clock never faltered (header stamps), and the recorder got every sample
+    # in time, through the 200 000-pose mission (11 MB) and the flood.
+    odom = np.array([(t / NS, m.header.stamp.sec + m.header.stamp.nanosec / NS)
+                     for _, t, m in read_messages(bag, {topics.machine(topics.ODOM)})])
+    stamp_gaps, received_gaps = np.diff(odom[:, 1]), np.diff(odom[:, 0])
+    flood = odom[(odom[:, 0] > marks["flood"] - 0.5) & (odom[:, 0] < marks["flood_end"] + 0.5), 0]
+    # The recorder itself stores the 11 MB mission; while it copies that to disk its own receive
+    # of odometry may lag (this is the recorder, not the machine: the stamps above stay steady).
+    big = (odom[1:, 0] > marks["oversized"] - 0.5) & (odom[1:, 0] < marks["oversized"] + 3.0)
+    print(f"/machine/odom: sample interval {stamp_gaps.min() * 1e3:.1f}-{stamp_gaps.max() * 1e3:.1f} ms, "
+          f"recorder delay up to {(odom[:, 0] - odom[:, 1]).max() * 1e3:.0f} ms, longest gap as recorded "
+          f"{received_gaps[~big].max() * 1e3:.0f} ms ({np.diff(flood).max() * 1e3:.0f} ms around the e-stop "
+          f"flood, {received_gaps[big].max() * 1e3:.0f} ms while the recorder stored the 11 MB mission)")
+    assert stamp_gaps.max() < 0.075 and stamp_gaps.min() > 0.025
+    assert received_gaps[~big].max() < 0.2 and np.diff(flood).max() < 0.2
+    assert received_gaps[big].max() < 1.0
+    assert any("outside the workspace" in msg for _, msg, _ in mission[-3:])
+
+
+def test_a_frozen_emulator_under_automatic_resume_never_makes_the_base_sprint(tmp_path):
+    manet_policy = overlay(tmp_path, "velocity_controller:\n  ros__parameters:\n    loop: {resume_policy: automatic}\n"
+                                     "position_controller:\n  ros__parameters:\n    mission: {comm_loss_abort_s: 0.0}\n")
+    with running(tmp_path, manet_policy) as stack:
+        console = _mission(stack)
+        stack.wait_for_log("position_controller", "mission 1: running", 60.0)
+        time.sleep(8.0)
+        freeze(stack, 2.0)
+        out, _ = console.communicate(timeout=120)
+        stack.stop()
+    assert "done" in out, out
+    assert "re-planned from the machine's pose" in (stack.logs / "position_controller.log").read_text()
+    speeds = [abs(float(v["v_m_s"])) for _, _, v in statuses(stack.bag, topics.BASE_STATUS)]
+    print(f"automatic resume: peak base speed {max(speeds):.3f} m/s (mission limit {LIMIT_M_S} m/s)")
+    assert max(speeds) <= SPEED_BOUND_M_S
+
+
+def test_killing_the_recorder_never_stalls_the_machine(tmp_path):
+    with running(tmp_path, EXCAVATOR_MAX_RESTARTS="20") as stack:
+        watch = tmp_path / "watch"
+        second = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-record"), "-o", str(watch), "--topics",
+                                   topics.machine(topics.ODOM)], env=stack.env, stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.STDOUT, start_new_session=True)
+        try:
+            time.sleep(4.0)
+            kills = []
+            for i in range(10):
+                os.kill(stack.node_pid("recorder"), signal.SIGKILL)
+                kills.append(time.time())
+                stack.wait_for_log("record", f"restart {i + 1} of", 20.0)
+                time.sleep(2.0)
+            time.sleep(1.0)
+        finally:
+            second.send_signal(signal.SIGINT)
+            second.wait(timeout=30)
+        stack.stop()
+    odom = log_times(watch, topics.machine(topics.ODOM))
+    gaps = np.diff(odom)
+    around = [gaps[(odom[1:] > k - 0.5) & (odom[1:] < k + 2.0)].max() for k in kills]
+    print(f"{len(kills)} recorder kills: longest /machine/odom gap around each {[round(g * 1e3) for g in around]} ms, "
+          f"{gaps.max() * 1e3:.0f} ms overall")
+    assert max(around) <= 0.1 and gaps.max() <= 0.1
