@@ -6,19 +6,29 @@ VENV="$REPO/.venv"
 PY="${PYTHON:-python3}"
 
 # Create or update the virtual environment when pyproject.toml changed since the last install.
+# Arguments: the extras to install (default: test), e.g. `ensure_venv test,ns3`.
 ensure_venv() {
-    local stamp="$VENV/.installed-$(sha256sum "$REPO/pyproject.toml" | cut -c1-16)"
+    local extras="${1:-test}" hash stamp wanted have
+    hash="$(sha256sum "$REPO/pyproject.toml" | cut -c1-16)"
     if [ ! -x "$VENV/bin/python" ]; then
         echo "[setup] creating virtual environment in $VENV" >&2
-        "$PY" -m venv "$VENV" || { echo "error: '$PY -m venv' failed; install Python 3.10+ with venv" >&2; return 1; }
+        "$PY" -m venv "$VENV" || { echo "error: '$PY -m venv' failed; install Python 3.11+ with venv" >&2; return 1; }
     fi
-    if [ ! -e "$stamp" ]; then
-        echo "[setup] installing the project and its pinned dependencies (first run takes a minute)" >&2
-        "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade pip >&2 &&
-        "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -e "$REPO[test]" >&2 ||
-            { echo "error: installing dependencies failed (see above)" >&2; return 1; }
-        rm -f "$VENV"/.installed-* && touch "$stamp"
-    fi
+    # Satisfied by an install of this pyproject.toml with at least these extras.
+    for stamp in "$VENV"/.installed-"$hash"-*; do
+        [ -e "$stamp" ] || continue
+        have=",${stamp##*-},"
+        for wanted in ${extras//,/ }; do
+            [[ "$have" == *",$wanted,"* ]] || continue 2
+        done
+        export PATH="$VENV/bin:$PATH"
+        return 0
+    done
+    echo "[setup] installing the project with [$extras] and its pinned dependencies (first run takes minutes)" >&2
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --upgrade pip >&2 &&
+    "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -e "$REPO[$extras]" >&2 ||
+        { echo "error: installing dependencies failed (see above)" >&2; return 1; }
+    rm -f "$VENV"/.installed-* && touch "$VENV/.installed-$hash-$extras"
     export PATH="$VENV/bin:$PATH"
 }
 

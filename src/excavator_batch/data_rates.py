@@ -1,9 +1,10 @@
 """``excavator-data-rates``: the paper's Figure 13 experiment, the base mission over the wireless
 network at 802.11b's four data rates.
 
-For each data rate and seed the default base mission runs in batch over the ``manet`` channel
-model (the paper's Table 3 scenario: 13 mobile nodes, DSR, fading; one network carries both
-directions), and the tracking error, packet loss and delay percentiles are collected. Writes
+For each data rate and seed the default base mission runs in batch over the paper's Table 3
+network (13 mobile nodes, DSR, fading; one network carries both directions), simulated by the fast
+``manet`` model or, with ``--engine ns3``, co-simulated packet by packet in the real ns-3
+(``pip install '.[ns3]'``), and the tracking error, packet loss and delay percentiles are collected. Writes
 ``table.md``, ``metrics.json`` and ``trajectories.png`` (actual trajectories against the
 reference, one panel per rate, as the paper's Figure 13) into the output folder.
 """
@@ -57,11 +58,11 @@ class RateRun:
         return values
 
 
-def manet_overrides(rate_mbps: float, seed: int, fading: str) -> dict[str, dict[str, Any]]:
+def manet_overrides(rate_mbps: float, seed: int, fading: str, engine: str = "manet") -> dict[str, dict[str, Any]]:
     """Parameters putting both directions over one paper-scenario network carrying, as in the paper,
     only the state and control flows; like the paper's runs, the mission rides through outages
     (automatic resume at the machine; paused and re-planned, not aborted, at the remote side)."""
-    channel = {"model": "manet", "data_rate_mbps": rate_mbps, "seed": seed, "fading": fading}
+    channel = {"model": engine, "data_rate_mbps": rate_mbps, "seed": seed, "fading": fading}
     emulator: dict[str, Any] = {"uplink.topics": [topics.ODOM], "downlink.topics": [topics.CMD_VEL]}
     for direction in ("uplink", "downlink"):
         emulator.update({f"{direction}.channel.{k}": v for k, v in channel.items()})
@@ -70,12 +71,13 @@ def manet_overrides(rate_mbps: float, seed: int, fading: str) -> dict[str, dict[
 
 
 def run_rates(files: Sequence[Path], waypoints: Sequence[tuple[float, float]], rates: Sequence[float],
-              seeds: Sequence[int], fading: str = "rayleigh", progress: bool = True) -> list[RateRun]:
+              seeds: Sequence[int], fading: str = "rayleigh", progress: bool = True,
+              engine: str = "manet") -> list[RateRun]:
     runs = []
     for rate in rates:
         for seed in seeds:
             started = time.perf_counter()
-            config = load_stack_config(files, manet_overrides(rate, seed, fading))
+            config = load_stack_config(files, manet_overrides(rate, seed, fading, engine))
             result = BatchRun(config, waypoints=waypoints).run()
             runs.append(RateRun(rate, seed, result))
             if progress:
@@ -143,6 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rates", type=float, nargs="+", default=list(DATA_RATES_MBPS), help="data rates [Mbps]")
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5], help="network seeds per rate")
     parser.add_argument("--fading", choices=("rayleigh", "nakagami", "none"), default="rayleigh")
+    parser.add_argument("--engine", choices=("manet", "ns3"), default="manet",
+                        help="the fast model (default) or the real ns-3, co-simulated (pip install '.[ns3]')")
     parser.add_argument("--out", type=Path, default=REPO_ROOT / "reports" / "data-rates")
     options = parser.parse_args(argv)
     bad = [r for r in options.rates if r not in DATA_RATES_MBPS]
@@ -151,9 +155,9 @@ def main(argv: list[str] | None = None) -> int:
     files = options.params_file or [DEFAULT_PARAMS]
     try:
         mission = load_mission(options.mission, load_stack_config(files).position.workspace)
-        print(f"base mission {mission.name!r} over the MANET model, {len(options.rates)} rates x "
-              f"{len(options.seeds)} seeds, fading {options.fading}:", flush=True)
-        runs = run_rates(files, mission.waypoints, options.rates, options.seeds, options.fading)
+        print(f"base mission {mission.name!r} over the MANET ({'ns-3' if options.engine == 'ns3' else 'fast model'}), "
+              f"{len(options.rates)} rates x {len(options.seeds)} seeds, fading {options.fading}:", flush=True)
+        runs = run_rates(files, mission.waypoints, options.rates, options.seeds, options.fading, engine=options.engine)
     except (ParameterFileError, MissionError, ChannelConfigError, TrajectoryError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -36,6 +36,7 @@ from excavator_sides.remote import PositionControllerSide
 from excavator_sides.stepper import Port, Stepper
 from network_emulator.config import make_links
 from network_emulator.link import Link, is_urgent
+from network_emulator.ns3_engine import CoSimulatedChannel, Ns3CoSimulation
 from network_emulator.statistics import FlowStatistics
 
 
@@ -48,6 +49,10 @@ class EventQueue:
 
     def at(self, t_ns: int, fn: Callable[..., None], *args: Any) -> None:
         heapq.heappush(self._heap, (t_ns, next(self._seq), fn, args))
+
+    def peek_ns(self) -> int:
+        """Time of the next event [ns]."""
+        return self._heap[0][0]
 
     def pop(self) -> tuple[int, Callable[..., None], tuple[Any, ...]]:
         t_ns, _, fn, args = heapq.heappop(self._heap)
@@ -106,6 +111,13 @@ class Bus:
             link, flow, destination = crossing
             if link.admit(t_ns, flow, self._source(sender), is_urgent(flow, value)) is None:
                 size = len(data if data is not None else codec.encode(topic, value)) if link.channel.needs_size else 0
+                if isinstance(link.channel, CoSimulatedChannel):
+                    def arrive(arrival_s: float, link: Link = link, flow: str = flow, destination: str = destination,
+                               value: Any = value) -> None:
+                        self.queue.at(max(t_ns, round(arrival_s * NS)), self._arrive, link, flow, destination, t_ns,
+                                      value)
+                    link.send_later(t_ns / NS, flow, size, arrive)
+                    return
                 for arrival_s in link.send(t_ns / NS, flow, size):
                     self.queue.at(max(t_ns, round(arrival_s * NS)), self._arrive, link, flow, destination, t_ns,
                                   value)
@@ -226,7 +238,10 @@ class BatchRun:
         if self.arm_goal is not None:
             self.arm = ArmController(replace(config.arm, placement=arm_placement))
             self.steppers.append(self.arm)
-        self.uplink, self.downlink = make_links(config.uplink, config.downlink)
+        self.uplink, self.downlink = make_links(config.uplink, config.downlink, simulated_time=True)
+        # An ns-3 co-simulation is advanced to each event's time before the event runs.
+        self.cosims: list[Ns3CoSimulation] = list({id(c.cosim): c.cosim for c in (self.uplink.channel,
+                                                   self.downlink.channel) if isinstance(c, CoSimulatedChannel)}.values())
         self.queue = EventQueue()
         self._end_ns: int | None = None
         self._done: set[str] = set()
@@ -319,10 +334,25 @@ class BatchRun:
 
     def run(self) -> BatchResult:
         """Run until every job is done (plus ``tail_s``) or ``max_duration_s``."""
-        if self.bag_path is None:
-            return self._run(None)
-        with BagWriter(self.bag_path) as bag:
-            return self._run(bag)
+        try:
+            if self.bag_path is None:
+                return self._run(None)
+            with BagWriter(self.bag_path) as bag:
+                return self._run(bag)
+        finally:
+            for cosim in self.cosims:
+                cosim.close()
+
+    def _pop(self) -> tuple[int, Callable[..., None], tuple[Any, ...]]:
+        """The next event, once every co-simulated network has reached its time (a network that
+        delivers a packet before then stops there, and the delivery becomes the next event)."""
+        while True:
+            target = self.queue.peek_ns() / NS
+            behind = [cosim for cosim in self.cosims if cosim.now_s < target - 1e-9]
+            if not behind:
+                return self.queue.pop()
+            for cosim in behind:
+                cosim.advance(target)
 
     def _run(self, bag: BagWriter | None) -> BatchResult:
         bus = Bus(self.queue, self.uplink, self.downlink, bag)
@@ -339,7 +369,7 @@ class BatchRun:
         self.queue.at(0, self._statistics, bus)
         t_ns = 0
         while self.queue:
-            t_ns, fn, args = self.queue.pop()
+            t_ns, fn, args = self._pop()
             if t_ns > self.max_ns or (self._end_ns is not None and t_ns > self._end_ns):
                 self.queue.at(t_ns, fn, *args)
                 break
@@ -348,6 +378,9 @@ class BatchRun:
         # flight is still delivered (and recorded), so every packet is either delivered or lost.
         bus.sides_stopped = True
         end_ns = t_ns
+        for cosim in self.cosims:        # decide the fate of every packet still in ns-3
+            while cosim.in_flight:
+                cosim.advance(t_ns / NS + cosim.params.lost_after_s + 1e-3)
         while self.queue:
             t_ns, fn, args = self.queue.pop()
             if fn == bus._arrive:

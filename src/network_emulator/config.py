@@ -50,9 +50,10 @@ def link_specs(params: Mapping[str, Any], source: str = "parameters") -> tuple[L
     return up, down
 
 
-def make_links(uplink: LinkSpec, downlink: LinkSpec) -> tuple[Link, Link]:
-    """Both directions' links, their channels built together (one network for a MANET)."""
-    up, down = make_channels(uplink.channel, downlink.channel)
+def make_links(uplink: LinkSpec, downlink: LinkSpec, *, simulated_time: bool = False) -> tuple[Link, Link]:
+    """Both directions' links, their channels built together (one network for a MANET;
+    ``simulated_time``: see :func:`~network_emulator.factory.make_channels`)."""
+    up, down = make_channels(uplink.channel, downlink.channel, simulated_time=simulated_time)
     return (Link("uplink", up, uplink.topics, rate_limits_hz=uplink.rate_limits_hz, senders=uplink.senders),
             Link("downlink", down, downlink.topics, rate_limits_hz=downlink.rate_limits_hz,
                  senders=downlink.senders))

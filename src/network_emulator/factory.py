@@ -1,7 +1,9 @@
 """The one factory of channel models: ``{"model": ..., parameters}`` to a channel per direction.
 
 Models: ``ideal``; ``netem`` (:class:`NetemParams`); ``trace`` (replay a reference-format trace);
-``manet`` (the paper's 802.11b/DSR network, :class:`ManetParams`). A parameter of another known
+``manet`` (the paper's 802.11b/DSR network, :class:`ManetParams`); ``ns3`` (the same network in
+the real ns-3, :mod:`network_emulator.ns3_engine`, in simulated time only: the batch runner
+co-simulates with it and ``excavator-trace record`` records traces from it). A parameter of another known
 model is ignored (a parameter file overlay that switches the model cannot remove the previous
 model's values); a name no model knows is refused, so a typo never silently falls back to a
 default. A MANET is one radio network carrying both directions: :func:`make_channels` builds the
@@ -18,6 +20,7 @@ from typing import Any
 from excavator_common.params import ParameterFileError, from_parameters
 from network_emulator.channels import ChannelConfigError, ChannelModel, IdealChannel, NetemChannel, NetemParams
 from network_emulator.manet import CONTROLLER, MACHINE, ManetChannel, ManetNetwork, ManetParams
+from network_emulator.ns3_engine import CoSimulatedChannel, Ns3CoSimulation, Ns3Params
 from network_emulator.traces import trace_channel
 
 DIRECTIONS = ("uplink", "downlink")
@@ -38,7 +41,7 @@ class IdealParams:
 
 
 MODELS: dict[str, type[Any]] = {"ideal": IdealParams, "netem": NetemParams, "trace": TraceParams,
-                                "manet": ManetParams}
+                                "manet": ManetParams, "ns3": Ns3Params}
 
 
 def parameters(spec: Mapping[str, Any]) -> Any:
@@ -60,6 +63,10 @@ def parameters(spec: Mapping[str, Any]) -> Any:
 
 
 def _channel(params: Any, direction: str, network: ManetNetwork | None) -> ChannelModel:
+    if isinstance(params, Ns3Params):
+        raise ChannelConfigError("model ns3 runs in simulated time: in the batch runner (excavator-batch, "
+                                 "excavator-data-rates --engine ns3) and in `excavator-trace record`; for the live "
+                                 "emulator record a trace with it and replay that with model: trace")
     if isinstance(params, NetemParams):
         return NetemChannel(params)
     if isinstance(params, TraceParams):
@@ -73,9 +80,18 @@ def _channel(params: Any, direction: str, network: ManetNetwork | None) -> Chann
     return IdealChannel()
 
 
-def make_channels(uplink: Mapping[str, Any], downlink: Mapping[str, Any]) -> tuple[ChannelModel, ChannelModel]:
-    """The uplink and downlink channels of two specs (one shared network for a MANET)."""
+def make_channels(uplink: Mapping[str, Any], downlink: Mapping[str, Any], *,
+                  simulated_time: bool = False) -> tuple[ChannelModel, ChannelModel]:
+    """The uplink and downlink channels of two specs (one shared network for a MANET). With
+    ``simulated_time`` (the batch runner), ``ns3`` gives the two directions of one
+    :class:`~network_emulator.ns3_engine.Ns3CoSimulation`."""
     up, down = parameters(uplink), parameters(downlink)
+    if simulated_time and isinstance(up, Ns3Params):
+        if up != down:
+            raise ChannelConfigError("model ns3 is one radio network for both directions: give the uplink and the "
+                                     "downlink the same model and parameters")
+        cosim = Ns3CoSimulation(up)
+        return CoSimulatedChannel(cosim, True), CoSimulatedChannel(cosim, False)
     network = None
     if isinstance(up, ManetParams) or isinstance(down, ManetParams):
         if up != down:

@@ -98,6 +98,13 @@ class Link:
             stats.on_duplicated()
         return copies
 
+    def send_later(self, now_s: float, flow: str, size_bytes: int, deliver: Callable[[float], None]) -> None:
+        """:meth:`send` through a co-simulated channel (ns-3): ``deliver(arrival_s)`` is called
+        when the channel delivers the packet, the loss is counted when it gives up."""
+        stats = self.flows[flow]
+        stats.on_sent()
+        self.channel.submit(now_s, size_bytes, deliver, stats.on_dropped)  # type: ignore[attr-defined]
+
     def delivered(self, flow: str, delay_s: float, late_s: float | None = None) -> None:
         """A copy of a packet left the link ``delay_s`` after it entered (``late_s`` after it was due)."""
         stats = self.flows[flow]

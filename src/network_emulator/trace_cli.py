@@ -7,6 +7,8 @@
 by a control packet) through the emulator's uplink and downlink channels as configured in the
 parameter files, and writes the reference CSV format; replay it with the channel model
 ``trace`` (``trace_file``, ``flow: state`` on the uplink, ``flow: control`` on the downlink).
+With ``model: ns3`` the packets go through the real ns-3 (``pip install '.[ns3]'``), one child
+process per seed (``--seeds 1-20`` writes one trace per seed, ``{seed}`` in the output name).
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ from excavator_common.params import ParameterFileError, load_parameter_files, no
 from excavator_common.stats import percentiles
 from network_emulator.channels import ChannelConfigError
 from network_emulator.config import link_specs
-from network_emulator.factory import make_channels
+from network_emulator.factory import make_channels, parameters
+from network_emulator.ns3_engine import Ns3Params, simulate_seeds
 from network_emulator.traces import Flow, PacketTrace, load_trace, record_trace, trace_figures, write_trace
 
 DEFAULT_PARAMS = Path(__file__).resolve().parents[2] / "config" / "excavator.yaml"
@@ -40,13 +43,30 @@ def summary(trace: PacketTrace) -> str:
     return "\n".join(lines)
 
 
+def _seeds(text: str) -> list[int]:
+    """'1-20' or '1,3,5' to a list of seeds."""
+    try:
+        seeds: list[int] = []
+        for part in text.split(","):
+            first, _, last = part.partition("-")
+            seeds.extend(range(int(first), int(last or first) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds must look like 1-20 or 1,3,5, got {text!r}") from None
+    if not seeds:
+        raise argparse.ArgumentTypeError(f"no seeds in {text!r}")
+    return seeds
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="excavator-trace", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     rec = sub.add_parser("record", help="record a trace from the configured channel models")
     rec.add_argument("--params-file", type=Path, action="append", help="ROS parameter file, repeatable")
     rec.add_argument("--packets", type=int, default=2400, help="state packets (default 2400 = 120 s)")
-    rec.add_argument("-o", "--output", type=Path, required=True, help="trace CSV to write")
+    rec.add_argument("-o", "--output", type=Path, required=True,
+                     help="trace CSV to write ({seed} in the name is replaced by each seed's number)")
+    rec.add_argument("--seeds", type=_seeds, help="model ns3 only: seeds to run, e.g. 1-20 or 1,3,5 "
+                     "(default: the parameter file's seed)")
     info = sub.add_parser("info", help="loss and delay figures of one or more traces (pooled)")
     info.add_argument("trace", type=Path, nargs="+")
     options = parser.parse_args(argv)
@@ -54,10 +74,30 @@ def main(argv: list[str] | None = None) -> int:
         if options.command == "record":
             files = load_parameter_files(options.params_file or [DEFAULT_PARAMS])
             uplink, downlink = link_specs(node_parameters(files, names.NETWORK_EMULATOR))
-            trace = record_trace(*make_channels(uplink.channel, downlink.channel), packets=options.packets)
-            write_trace(trace, options.output)
-            print(f"wrote {len(trace.records)} packets to {options.output}")
-            print(summary(trace))
+            engine = parameters(uplink.channel)
+            if isinstance(engine, Ns3Params):
+                if parameters(downlink.channel) != engine:
+                    raise ChannelConfigError("model ns3 is one radio network: give the uplink and the downlink "
+                                             "the same parameters")
+                seeds = options.seeds or [engine.seed]
+                if len(seeds) > 1 and "{seed}" not in str(options.output):
+                    raise ChannelConfigError("several seeds need {seed} in the output name, e.g. -o trace_s{seed}.csv")
+                print(f"ns-3: {len(seeds)} run(s) of {options.packets} packets, each in its own process ...",
+                      flush=True)
+                results = simulate_seeds(engine, seeds, packets=options.packets)
+                runs = [(str(options.output).replace("{seed}", str(seed)), r.trace) for seed, r in zip(seeds, results)]
+                print("ns-3 wall time per run: " + ", ".join(f"seed {seed} {r.setup_s:.1f} s import and set-up + "
+                                                            f"{r.run_s:.1f} s simulation"
+                                                            for seed, r in zip(seeds, results)))
+            else:
+                runs = [(str(options.output), record_trace(*make_channels(uplink.channel, downlink.channel),
+                                                           packets=options.packets))]
+            for path, trace in runs:
+                write_trace(trace, path)
+                print(f"wrote {len(trace.records)} packets to {path}")
+                print(summary(trace))
+            if len(runs) > 1:
+                print("pooled:", trace_figures([trace for _, trace in runs]).row())
         else:
             traces = [load_trace(path) for path in options.trace]
             for path, trace in zip(options.trace, traces):

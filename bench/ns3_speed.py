@@ -1,0 +1,61 @@
+"""The fast MANET model against the ns-3 engine: run time of the same scenario, side by side.
+
+    .venv/bin/python bench/ns3_speed.py [--seeds 1,2]
+
+For every scenario (mobile with and without fading, fixed 30 m with fading, fixed 110 m where
+relays carry every packet) at 1 and 11 Mbps, runs the reference protocol (2400 state packets,
+each answered) through the fast model in process and through ns-3 (one child process per run),
+alternately, and prints the wall time of each, the ratio (ns-3's simulation alone, and with its
+7-15 s of import and set-up), and the round-trip loss of both. Needs ``pip install '.[ns3]'``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import time
+
+from network_emulator.manet import CONTROLLER, MACHINE, ManetChannel, ManetNetwork, ManetParams
+from network_emulator.ns3_engine import Ns3Params, simulate
+from network_emulator.traces import record_trace, trace_figures
+
+SCENARIOS = {"mobile, fading": {"scenario": "mobile", "fading": "rayleigh"},
+             "mobile, no fading": {"scenario": "mobile", "fading": "none"},
+             "fixed 30 m, fading": {"scenario": "fixed", "fixed_distance_m": 30.0, "fading": "rayleigh"},
+             "fixed 110 m, fading": {"scenario": "fixed", "fixed_distance_m": 110.0, "fading": "rayleigh"}}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", default="1", help="comma-separated seeds (default 1)")
+    options = parser.parse_args()
+    seeds = [int(s) for s in options.seeds.split(",")]
+    print(f"{'scenario':22s} {'Mbps':>4s} {'fast [s]':>9s} {'ns-3 sim [s]':>12s} {'ns-3 total [s]':>14s} "
+          f"{'ratio sim':>9s} {'ratio total':>11s}  round-trip loss fast / ns-3")
+    worst = float("inf")
+    for label, settings in SCENARIOS.items():
+        for rate in (1.0, 11.0):
+            fast_s, sim_s, total_s, fast_traces, ns3_traces = [], [], [], [], []
+            for seed in seeds:
+                params = ManetParams(data_rate_mbps=rate, seed=seed, **settings)  # type: ignore[arg-type]
+                started = time.perf_counter()
+                network = ManetNetwork(params)
+                fast_traces.append(record_trace(ManetChannel(network, MACHINE, CONTROLLER),
+                                                ManetChannel(network, CONTROLLER, MACHINE), packets=2400))
+                fast_s.append(time.perf_counter() - started)
+                started = time.perf_counter()
+                run = simulate(Ns3Params(**dataclasses.asdict(params)))
+                total_s.append(time.perf_counter() - started)
+                sim_s.append(run.run_s)
+                ns3_traces.append(run.trace)
+            fast, sim, total = (statistics.median(v) for v in (fast_s, sim_s, total_s))
+            worst = min(worst, sim / fast)
+            print(f"{label:22s} {rate:4.0f} {fast:9.3f} {sim:12.2f} {total:14.1f} {sim / fast:9.0f}x "
+                  f"{total / fast:10.0f}x  {trace_figures(fast_traces).round_trip_loss_pct:5.1f} % / "
+                  f"{trace_figures(ns3_traces).round_trip_loss_pct:5.1f} %", flush=True)
+    print(f"smallest ratio (ns-3 simulation time / fast model): {worst:.0f}x (goal >= 100x)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,340 @@
+"""The real ns-3 as a network engine: the paper's scenario (Table 3) simulated packet by packet.
+
+The scenario is C++ (``ns3_scenario.cc``, compiled at run time through the ``ns3`` wheel's cppyy
+bindings, since the simulator cannot call back into Python) and follows
+``shared/spec/network-reference.md``: 802.11b DSSS ad hoc (data at ``data_rate_mbps``, ACKs and
+broadcasts at 1 Mbps), ``ConstantRateWifiManager``, log-distance path loss, Nakagami fading with
+m0 = m1 = m2 = ``nakagami_m`` (``rayleigh`` is m = 1), random way-point over a
+``RandomRectanglePositionAllocator``, DSR with ns-3's defaults, pre-filled ARP caches,
+``RngSeedManager`` seed 12345 and run ``seed``. ns-3 runs one simulation per process and takes
+7-15 s to import, so every run happens in a child process (:func:`simulate`), and several seeds
+run in parallel (:func:`simulate_seeds`).
+
+The engine takes the ``manet`` model's parameters (:class:`Ns3Params`); the MAC and DSR
+settings that the fast model exposes (retry limit, contention window, DSR timers, ...) are ns-3's
+own defaults here, and a value other than the default is refused rather than ignored.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from network_emulator.channels import ChannelConfigError
+from network_emulator.manet import ManetParams
+from network_emulator.traces import PacketTrace, TraceRecord, load_trace, write_trace
+
+SCENARIO_SOURCE = Path(__file__).with_name("ns3_scenario.cc")
+INSTALL_HINT = "install the ns-3 engine with `.venv/bin/pip install '.[ns3]'` (the `ns3` wheel from PyPI)"
+# The fast model's MAC and DSR settings; the engine uses ns-3's own values for them.
+NS3_OWN_SETTINGS = ("ack_rate_mbps", "broadcast_rate_mbps", "retry_limit", "cw_min", "cw_max", "broadcast_jitter_s",
+                    "nonprop_request_timeout_s", "request_period_s", "max_request_period_s",
+                    "maintenance_timeout_s", "maintenance_retries", "mac_queue_max_delay_s", "send_buffer_timeout_s")
+_simulated_here = False
+
+
+class Ns3Error(ChannelConfigError):
+    """The ns-3 engine is missing, refused its parameters or failed to run."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Ns3Run:
+    """One engine run: its trace, the time to import ns-3 and compile the scenario, and the time
+    the simulation itself took [s, wall clock]."""
+
+    trace: PacketTrace
+    setup_s: float
+    run_s: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Ns3Params(ManetParams):
+    """The ``manet`` parameters, for the ns-3 engine; ``seed`` is ns-3's run number (>= 1)."""
+
+    seed: int = 1
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        defaults = ManetParams()
+        changed = [name for name in NS3_OWN_SETTINGS if getattr(self, name) != getattr(defaults, name)]
+        if changed:
+            raise Ns3Error(f"the ns3 engine uses ns-3's own MAC and DSR settings; {changed} cannot be set "
+                           "(use model: manet to vary them)")
+        if self.seed < 1:
+            raise Ns3Error(f"ns3 seed is ns-3's run number and must be >= 1, got {self.seed}")
+        if 0 < self.payload_bytes < 4:
+            raise Ns3Error(f"ns3 payload_bytes must be 0 (each message's own size) or >= 4 (a packet carries its "
+                           f"sequence number), got {self.payload_bytes}")
+
+
+def available() -> bool:
+    """Whether the ``ns3`` wheel is installed (without importing it: that takes seconds)."""
+    return importlib.util.find_spec("ns") is not None
+
+
+def _scenario_in_this_process(params: Ns3Params, packets: int = 0, period_s: float = 0.05,
+                              start_s: float = 1.0) -> Any:
+    """Import ns-3, compile the scenario code, and fill in its settings (once per process: a
+    second simulation in one process is refused). Returns the compiled namespace and the settings."""
+    global _simulated_here
+    if _simulated_here:
+        raise Ns3Error("ns-3 runs one simulation per process; use simulate(), which starts a child process")
+    _simulated_here = True
+    try:
+        ns = importlib.import_module("ns").ns        # the wheel's cppyy namespace of all of ns-3
+    except ImportError as exc:
+        raise Ns3Error(f"model ns3 needs ns-3: {INSTALL_HINT}") from exc
+    cppyy = ns.cppyy
+    cppyy.cppdef(SCENARIO_SOURCE.read_text())
+    code = cppyy.gbl.excavator_ns3
+    scenario = code.Scenario()
+    for name, value in (("data_rate_mbps", params.data_rate_mbps), ("mobile", params.scenario == "mobile"),
+                        ("fixed_distance_m", params.fixed_distance_m), ("nodes", params.nodes),
+                        ("area_m", params.area_m), ("speed_min_mps", params.speed_min_mps),
+                        ("speed_max_mps", params.speed_max_mps), ("pause_s", params.pause_s),
+                        ("tx_power_dbm", params.tx_power_dbm), ("sensitivity_dbm", params.sensitivity_dbm),
+                        ("path_loss_exponent", params.path_loss_exponent),
+                        ("reference_loss_db", params.reference_loss_db), ("fading", params.fading != "none"),
+                        ("nakagami_m", 1.0 if params.fading == "rayleigh" else params.nakagami_m),
+                        ("payload_bytes", params.payload_bytes or 98), ("run", params.seed), ("packets", packets),
+                        ("period_s", period_s), ("start_s", start_s), ("tail_s", params.lost_after_s)):
+        setattr(scenario, name, value)
+    return code, scenario
+
+
+def _run_in_this_process(params: Ns3Params, packets: int, period_s: float, start_s: float) -> Ns3Run:
+    """Run the reference protocol once in this process (see :func:`simulate`)."""
+    started = time.perf_counter()
+    code, scenario = _scenario_in_this_process(params, packets, period_s, start_s)
+    ready = time.perf_counter()
+    flat = list(code.Run(scenario))
+    finished = time.perf_counter()
+    records = []
+    for seq in range(packets):
+        sent, received, answered, distance = flat[4 * seq:4 * seq + 4]
+        # As in the reference traces, every delivery is kept, however late (the figures count a
+        # packet later than 3 s as lost); the run lasts lost_after_s beyond the last send.
+        state = received if received >= 0.0 else None
+        ctrl = answered if state is not None and answered >= 0.0 else None
+        records.append(TraceRecord(seq, sent, state, state, ctrl, distance))
+    return Ns3Run(PacketTrace(tuple(records)), ready - started, finished - ready)
+
+
+def simulate(params: Ns3Params, *, packets: int = 2400, period_s: float = 0.05, start_s: float = 1.0,
+             timeout_s: float = 900.0) -> Ns3Run:
+    """Run the reference protocol (a state packet every ``period_s`` from ``start_s``, answered at
+    once) through ns-3 in a child process; the trace of every packet."""
+    if not available():
+        raise Ns3Error(f"model ns3 needs ns-3: {INSTALL_HINT}")
+    out = Path(os.environ.get("TMPDIR", "/tmp")) / f"excavator-ns3-{os.getpid()}-{time.monotonic_ns()}.csv"
+    spec = json.dumps({"params": dataclasses.asdict(params), "packets": packets, "period_s": period_s,
+                       "start_s": start_s})
+    try:
+        done = subprocess.run([sys.executable, "-m", "network_emulator.ns3_engine", "--spec", spec, "-o", str(out)],
+                              capture_output=True, text=True, timeout=timeout_s)
+        if done.returncode != 0:
+            tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
+            raise Ns3Error(f"the ns-3 simulation failed (exit {done.returncode}): " + " | ".join(tail))
+        timing = json.loads(done.stdout.strip().splitlines()[-1])
+        return Ns3Run(load_trace(out), float(timing["setup_s"]), float(timing["run_s"]))
+    except subprocess.TimeoutExpired as exc:
+        raise Ns3Error(f"the ns-3 simulation did not finish within {timeout_s:.0f} s") from exc
+    finally:
+        out.unlink(missing_ok=True)
+
+
+def simulate_seeds(params: Ns3Params, seeds: Sequence[int], *, packets: int = 2400,
+                   workers: int | None = None) -> list[Ns3Run]:
+    """:func:`simulate` for several seeds, ``workers`` child processes at a time (default: all cores)."""
+    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+        return list(pool.map(lambda s: simulate(dataclasses.replace(params, seed=s), packets=packets), seeds))
+
+
+class Ns3CoSimulation:
+    """ns-3 in lockstep with a discrete-event caller (the batch runner), in a child process.
+
+    The caller :meth:`send` s packets of their real size at its own simulated time and
+    :meth:`advance` s ns-3 to the time of its next event; every packet's fate comes back through
+    the callbacks given with it: ``on_arrival(t_s)`` when ns-3 delivers it, ``on_lost()`` when it
+    has not arrived ``lost_after_s`` after it was sent. Deterministic for a seed. Packets larger
+    than a UDP datagram (65 507 bytes) are lost, as they would be on the real network.
+    """
+
+    MAX_DATAGRAM = 65_507
+
+    def __init__(self, params: Ns3Params, timeout_s: float = 120.0) -> None:
+        if not available():
+            raise Ns3Error(f"model ns3 needs ns-3: {INSTALL_HINT}")
+        self.params = params
+        self._child: subprocess.Popen[str] | None = None
+        self._timeout_s = timeout_s
+        self._now_s = 0.0
+        self._next_id = 0
+        self._pending: dict[int, tuple[float, Callable[[float], None], Callable[[], None]]] = {}
+        self._sends: list[str] = []
+        self.setup_s = 0.0
+
+    def _start(self) -> subprocess.Popen[str]:
+        spec = json.dumps({"params": dataclasses.asdict(self.params)})
+        self._stderr = tempfile.TemporaryFile(mode="w+")     # never a pipe that could fill and block the child
+        child = subprocess.Popen([sys.executable, "-m", "network_emulator.ns3_engine", "--serve", spec],
+                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr, text=True,
+                                 bufsize=1)
+        assert child.stdout is not None
+        line = child.stdout.readline().split()
+        if not line or line[0] != "ready":
+            child.kill()
+            child.wait()
+            self._stderr.seek(0)
+            error = self._stderr.read().strip().splitlines()[-3:]
+            raise Ns3Error("the ns-3 co-simulation did not start: " + (" | ".join(error) or "no output"))
+        self.setup_s = float(line[1])
+        return child
+
+    @property
+    def now_s(self) -> float:
+        """The time ns-3 has reached [s]."""
+        return self._now_s
+
+    def send(self, t_s: float, up: bool, size_bytes: int, on_arrival: Callable[[float], None],
+             on_lost: Callable[[], None]) -> None:
+        """Send one packet at ``t_s``, which must be the time the co-simulation has reached (the
+        caller advances it to each event's time first), from the machine (``up``) or the remote side."""
+        if abs(t_s - self._now_s) > 1e-9:
+            raise Ns3Error(f"a packet sent at {t_s:.9f} s while the co-simulation is at {self._now_s:.9f} s")
+        if size_bytes > self.MAX_DATAGRAM:
+            on_lost()
+            return
+        packet = self._next_id
+        self._next_id += 1
+        self._pending[packet] = (t_s, on_arrival, on_lost)
+        self._sends.append(f"s {int(up)} {max(4, size_bytes)} {packet}\n")
+
+    def advance(self, t_s: float) -> None:
+        """Run ns-3 towards ``t_s``: it stops there, or at the first delivery before (reported at
+        once, so that the caller can answer at that time); see :attr:`now_s`."""
+        if t_s <= self._now_s + 1e-9 and not self._sends:
+            return
+        if self._child is None:
+            self._child = self._start()
+        child = self._child
+        assert child.stdin is not None and child.stdout is not None
+        child.stdin.write("".join(self._sends) + f"a {max(t_s, self._now_s)!r}\n")
+        self._sends.clear()
+        reply = child.stdout.readline().split()
+        if not reply or reply[0] != "d":
+            raise Ns3Error(f"the ns-3 co-simulation stopped answering at {t_s:.3f} s (exit {child.poll()})")
+        self._now_s = max(self._now_s, float(reply[1]))
+        for k in range(2, len(reply), 2):
+            packet, arrived = int(reply[k]), float(reply[k + 1])
+            entry = self._pending.pop(packet, None)
+            if entry is not None:
+                sent, on_arrival, on_lost = entry
+                if arrived - sent <= self.params.lost_after_s:
+                    on_arrival(arrived)
+                else:
+                    on_lost()
+        expired = [p for p, (sent, _, _) in self._pending.items() if self._now_s - sent > self.params.lost_after_s]
+        for packet in expired:
+            self._pending.pop(packet)[2]()
+
+    @property
+    def in_flight(self) -> int:
+        """Packets sent whose fate is not known yet."""
+        return len(self._pending)
+
+    def close(self) -> None:
+        """Stop the child process (what is in flight stays undecided)."""
+        if self._child is not None:
+            try:
+                assert self._child.stdin is not None
+                self._child.stdin.write("q\n")
+                self._child.stdin.close()
+                self._child.wait(timeout=10)
+            except (OSError, subprocess.TimeoutExpired):
+                self._child.kill()
+                self._child.wait()
+            self._child = None
+
+
+class CoSimulatedChannel:
+    """One direction of an :class:`Ns3CoSimulation`: packets go in with :meth:`submit`, their fate
+    comes back when the caller advances the co-simulation (no synchronous :meth:`transmit`)."""
+
+    needs_size = True
+
+    def __init__(self, cosim: Ns3CoSimulation, up: bool) -> None:
+        self.cosim = cosim
+        self.up = up
+
+    def submit(self, send_time_s: float, size_bytes: int, on_arrival: Callable[[float], None],
+               on_lost: Callable[[], None]) -> None:
+        """Send a packet of ``size_bytes`` (or ``payload_bytes``, when that is > 0, as the manet model)."""
+        self.cosim.send(send_time_s, self.up, self.cosim.params.payload_bytes or size_bytes, on_arrival, on_lost)
+
+    def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
+        raise Ns3Error("an ns-3 co-simulated channel delivers when the co-simulation advances; use submit()")
+
+
+def _serve(params: Ns3Params) -> int:
+    """The child of :class:`Ns3CoSimulation`: commands on stdin, arrivals on stdout."""
+    started = time.perf_counter()
+    code, scenario = _scenario_in_this_process(params)
+    code.CoStart(scenario)
+    print(f"ready {time.perf_counter() - started:.3f}", flush=True)
+    for line in sys.stdin:
+        parts = line.split()
+        if not parts or parts[0] == "q":
+            break
+        if parts[0] == "s":
+            code.CoSend(parts[1] == "1", int(parts[2]), int(parts[3]))
+        elif parts[0] == "a":
+            reached = code.CoAdvance(float(parts[1]))
+            arrivals = list(code.CoTake())
+            print(f"d {reached!r} " + " ".join(f"{int(arrivals[k])} {arrivals[k + 1]!r}"
+                                                for k in range(0, len(arrivals), 2)), flush=True)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """The child process of :func:`simulate` (one run, its trace written as a reference CSV) or
+    of :class:`Ns3CoSimulation` (``--serve``)."""
+    parser = argparse.ArgumentParser(prog="python -m network_emulator.ns3_engine", description=main.__doc__)
+    parser.add_argument("--spec", help="JSON: params, packets, period_s, start_s")
+    parser.add_argument("--serve", help="JSON: params; co-simulate over stdin/stdout")
+    parser.add_argument("-o", "--output", type=Path)
+    options = parser.parse_args(argv)
+    try:
+        if options.serve:
+            return _serve(Ns3Params(**json.loads(options.serve)["params"]))
+    except Ns3Error as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if not options.spec or options.output is None:
+        parser.error("--spec and -o, or --serve")
+    spec: dict[str, Any] = json.loads(options.spec)
+    try:
+        run = _run_in_this_process(Ns3Params(**spec["params"]), int(spec["packets"]), float(spec["period_s"]),
+                                   float(spec["start_s"]))
+    except Ns3Error as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    write_trace(run.trace, options.output)
+    print(json.dumps({"setup_s": run.setup_s, "run_s": run.run_s}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,342 @@
+// The paper's wireless scenario (Table 3) in ns-3: 802.11b DSSS ad hoc, DSR, UDP, random
+// way-point, log-distance path loss with optional Nakagami fading, ARP entries pre-filled.
+// Node 0 is the machine, node 1 the remote side, the others relay only.
+//
+// Compiled at run time through cppyy (network_emulator.ns3_engine): the simulator cannot call
+// back into Python, so the per-packet callbacks live here. The reference protocol: a state packet
+// every period from the start time, answered by the remote side the moment it arrives.
+// The ns3 wheel has already loaded every module's headers (including them again here re-runs
+// their static initialisers, which cling refuses).
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace excavator_ns3
+{
+using namespace ns3;
+
+struct Scenario
+{
+    double data_rate_mbps = 11.0;
+    bool mobile = true;
+    double fixed_distance_m = 30.0;
+    uint32_t nodes = 13;
+    double area_m = 174.0;
+    double speed_min_mps = 0.5;
+    double speed_max_mps = 2.0;
+    double pause_s = 1.0;
+    double tx_power_dbm = 15.0;
+    double sensitivity_dbm = -82.0;
+    double path_loss_exponent = 3.0;
+    double reference_loss_db = 40.05;
+    bool fading = false;
+    double nakagami_m = 1.0;
+    uint32_t payload_bytes = 98;
+    uint32_t run = 1;
+    uint32_t packets = 2400;
+    double period_s = 0.05;
+    double start_s = 1.0;
+    double tail_s = 3.0;
+};
+
+// One row per state packet: send, arrival at the remote side, arrival of the answer at the
+// machine (-1 = not delivered), machine-remote distance at the send time.
+struct Records
+{
+    std::vector<double> state_send, state_recv, ctrl_recv, dist_m;
+};
+
+static Records* g_records = nullptr;
+static Ptr<Socket> g_machine, g_remote;
+static Ptr<MobilityModel> g_machine_pos, g_remote_pos;
+static Ipv4Address g_machine_addr, g_remote_addr;
+static uint32_t g_payload = 98;
+static const uint16_t PORT = 9;
+
+static Ptr<Packet>
+Tagged(uint32_t seq)
+{
+    std::vector<uint8_t> bytes(g_payload < 4 ? 4 : g_payload, 0);
+    for (int k = 0; k < 4; ++k)
+    {
+        bytes[k] = (seq >> (8 * k)) & 0xff;
+    }
+    return Create<Packet>(bytes.data(), bytes.size());
+}
+
+static uint32_t
+SeqOf(Ptr<Packet> packet)
+{
+    uint8_t head[4] = {0, 0, 0, 0};
+    packet->CopyData(head, 4);
+    return head[0] | (head[1] << 8) | (head[2] << 16) | (uint32_t(head[3]) << 24);
+}
+
+static void
+SendState(uint32_t seq)
+{
+    g_records->state_send[seq] = Simulator::Now().GetSeconds();
+    g_records->dist_m[seq] = g_machine_pos->GetDistanceFrom(g_remote_pos);
+    g_machine->SendTo(Tagged(seq), 0, InetSocketAddress(g_remote_addr, PORT));
+}
+
+static void
+RemoteReceives(Ptr<Socket> socket)
+{
+    Ptr<Packet> packet;
+    Address from;
+    while ((packet = socket->RecvFrom(from)))
+    {
+        uint32_t seq = SeqOf(packet);
+        if (seq < g_records->state_recv.size() && g_records->state_recv[seq] < 0)
+        {
+            g_records->state_recv[seq] = Simulator::Now().GetSeconds();
+            socket->SendTo(Tagged(seq), 0, InetSocketAddress(g_machine_addr, PORT));
+        }
+    }
+}
+
+static void
+MachineReceives(Ptr<Socket> socket)
+{
+    Ptr<Packet> packet;
+    Address from;
+    while ((packet = socket->RecvFrom(from)))
+    {
+        uint32_t seq = SeqOf(packet);
+        if (seq < g_records->ctrl_recv.size() && g_records->ctrl_recv[seq] < 0)
+        {
+            g_records->ctrl_recv[seq] = Simulator::Now().GetSeconds();
+        }
+    }
+}
+
+static std::string
+DsssMode(double mbps)
+{
+    if (mbps == 5.5)
+    {
+        return "DsssRate5_5Mbps";
+    }
+    std::ostringstream name;
+    name << "DsssRate" << int(mbps) << "Mbps";
+    return name.str();
+}
+
+// Build the network (nodes, radios, mobility, DSR, addresses) and the two end sockets; the
+// order of construction fixes the order of random draws, as in the reference runs.
+static void
+Build(const Scenario& s, Callback<void, Ptr<Socket>> machineReceives, Callback<void, Ptr<Socket>> remoteReceives)
+{
+    RngSeedManager::SetSeed(12345);
+    RngSeedManager::SetRun(s.run);
+    g_payload = s.payload_bytes;
+    NodeContainer nodes;
+    nodes.Create(s.nodes);
+
+    WifiHelper wifi;
+    wifi.SetStandard(WIFI_STANDARD_80211b);
+    YansWifiPhyHelper phy;
+    YansWifiChannelHelper channel;
+    channel.SetPropagationDelay("ns3::ConstantSpeedPropagationDelayModel");
+    channel.AddPropagationLoss("ns3::LogDistancePropagationLossModel", "Exponent",
+                               DoubleValue(s.path_loss_exponent), "ReferenceLoss",
+                               DoubleValue(s.reference_loss_db));
+    if (s.fading)
+    {
+        channel.AddPropagationLoss("ns3::NakagamiPropagationLossModel", "m0", DoubleValue(s.nakagami_m),
+                                   "m1", DoubleValue(s.nakagami_m), "m2", DoubleValue(s.nakagami_m));
+    }
+    phy.SetChannel(channel.Create());
+    phy.Set("TxPowerStart", DoubleValue(s.tx_power_dbm));
+    phy.Set("TxPowerEnd", DoubleValue(s.tx_power_dbm));
+    phy.Set("RxSensitivity", DoubleValue(s.sensitivity_dbm));
+    WifiMacHelper mac;
+    mac.SetType("ns3::AdhocWifiMac");
+    wifi.SetRemoteStationManager("ns3::ConstantRateWifiManager", "DataMode",
+                                 StringValue(DsssMode(s.data_rate_mbps)), "ControlMode",
+                                 StringValue("DsssRate1Mbps"));
+    NetDeviceContainer devices = wifi.Install(phy, mac, nodes);
+
+    std::ostringstream uniform, speed, pause;
+    uniform << "ns3::UniformRandomVariable[Min=0.0|Max=" << s.area_m << "]";
+    speed << "ns3::UniformRandomVariable[Min=" << s.speed_min_mps << "|Max=" << s.speed_max_mps << "]";
+    pause << "ns3::ConstantRandomVariable[Constant=" << s.pause_s << "]";
+    ObjectFactory position;
+    position.SetTypeId("ns3::RandomRectanglePositionAllocator");
+    position.Set("X", StringValue(uniform.str()));
+    position.Set("Y", StringValue(uniform.str()));
+    Ptr<PositionAllocator> allocator = position.Create()->GetObject<PositionAllocator>();
+    MobilityHelper moving;
+    moving.SetMobilityModel("ns3::RandomWaypointMobilityModel", "Speed", StringValue(speed.str()), "Pause",
+                            StringValue(pause.str()), "PositionAllocator", PointerValue(allocator));
+    moving.SetPositionAllocator(allocator);
+    if (s.mobile)
+    {
+        moving.Install(nodes);
+    }
+    else
+    {
+        Ptr<ListPositionAllocator> ends = CreateObject<ListPositionAllocator>();
+        double centre = s.area_m / 2.0;
+        ends->Add(Vector(centre - s.fixed_distance_m / 2.0, centre, 0.0));
+        ends->Add(Vector(centre + s.fixed_distance_m / 2.0, centre, 0.0));
+        MobilityHelper still;
+        still.SetMobilityModel("ns3::ConstantPositionMobilityModel");
+        still.SetPositionAllocator(ends);
+        NodeContainer endpoints(nodes.Get(0), nodes.Get(1));
+        still.Install(endpoints);
+        NodeContainer relays;
+        for (uint32_t k = 2; k < s.nodes; ++k)
+        {
+            relays.Add(nodes.Get(k));
+        }
+        moving.Install(relays);
+    }
+
+    InternetStackHelper internet;
+    DsrMainHelper dsrMain;
+    DsrHelper dsr;
+    internet.Install(nodes);
+    dsrMain.Install(dsr, nodes);
+    Ipv4AddressHelper address;
+    address.SetBase("10.1.1.0", "255.255.255.0");
+    Ipv4InterfaceContainer interfaces = address.Assign(devices);
+    NeighborCacheHelper().PopulateNeighborCache();
+
+    g_machine_addr = interfaces.GetAddress(0);
+    g_remote_addr = interfaces.GetAddress(1);
+    g_machine_pos = nodes.Get(0)->GetObject<MobilityModel>();
+    g_remote_pos = nodes.Get(1)->GetObject<MobilityModel>();
+    TypeId udp = UdpSocketFactory::GetTypeId();
+    g_machine = Socket::CreateSocket(nodes.Get(0), udp);
+    g_machine->Bind(InetSocketAddress(Ipv4Address::GetAny(), PORT));
+    g_machine->SetRecvCallback(machineReceives);
+    g_remote = Socket::CreateSocket(nodes.Get(1), udp);
+    g_remote->Bind(InetSocketAddress(Ipv4Address::GetAny(), PORT));
+    g_remote->SetRecvCallback(remoteReceives);
+}
+
+// Run the scenario with the reference protocol and return its records as one flat vector:
+// state_send, state_recv, ctrl_recv, dist_m for each packet in turn.
+std::vector<double>
+Run(const Scenario& s)
+{
+    Records records;
+    records.state_send.assign(s.packets, -1.0);
+    records.state_recv.assign(s.packets, -1.0);
+    records.ctrl_recv.assign(s.packets, -1.0);
+    records.dist_m.assign(s.packets, -1.0);
+    g_records = &records;
+    Build(s, MakeCallback(&MachineReceives), MakeCallback(&RemoteReceives));
+    for (uint32_t seq = 0; seq < s.packets; ++seq)
+    {
+        Simulator::Schedule(Seconds(s.start_s + seq * s.period_s), &SendState, seq);
+    }
+    Simulator::Stop(Seconds(s.start_s + s.packets * s.period_s + s.tail_s));
+    Simulator::Run();
+    Simulator::Destroy();
+    g_machine = nullptr;
+    g_remote = nullptr;
+    g_machine_pos = nullptr;
+    g_remote_pos = nullptr;
+    g_records = nullptr;
+
+    std::vector<double> flat;
+    flat.reserve(4 * s.packets);
+    for (uint32_t seq = 0; seq < s.packets; ++seq)
+    {
+        flat.push_back(records.state_send[seq]);
+        flat.push_back(records.state_recv[seq]);
+        flat.push_back(records.ctrl_recv[seq]);
+        flat.push_back(records.dist_m[seq]);
+    }
+    return flat;
+}
+// -- co-simulation: packets of any size sent at any time, the simulator advanced step by step ---
+static std::vector<double> g_arrivals;      // (packet id, arrival time [s]) pairs since the last Take
+
+// A delivery ends the current advance, so that the caller can react to it (send an answer) at
+// the very time it arrived.
+static void
+Arrives(Ptr<Socket> socket)
+{
+    Ptr<Packet> packet;
+    Address from;
+    while ((packet = socket->RecvFrom(from)))
+    {
+        g_arrivals.push_back(double(SeqOf(packet)));
+        g_arrivals.push_back(Simulator::Now().GetSeconds());
+    }
+    Simulator::Stop();
+}
+
+void
+CoStart(const Scenario& s)
+{
+    g_arrivals.clear();
+    Build(s, MakeCallback(&Arrives), MakeCallback(&Arrives));
+}
+
+static void
+StopHere()
+{
+    Simulator::Stop();
+}
+
+// Run the simulator up to t [s], or up to the first delivery before that; returns the time
+// reached [s].
+double
+CoAdvance(double t)
+{
+    Time until = Seconds(t);
+    if (until > Simulator::Now())
+    {
+        EventId stop = Simulator::Schedule(until - Simulator::Now(), &StopHere);
+        Simulator::Run();
+        Simulator::Cancel(stop);
+    }
+    return Simulator::Now().GetSeconds();
+}
+
+// Send a packet of size bytes (at least 4: it carries its id) from the machine (up) or the
+// remote side, now.
+void
+CoSend(bool up, uint32_t size, uint32_t id)
+{
+    std::vector<uint8_t> bytes(size < 4 ? 4 : size, 0);
+    for (int k = 0; k < 4; ++k)
+    {
+        bytes[k] = (id >> (8 * k)) & 0xff;
+    }
+    Ptr<Packet> packet = Create<Packet>(bytes.data(), bytes.size());
+    if (up)
+    {
+        g_machine->SendTo(packet, 0, InetSocketAddress(g_remote_addr, PORT));
+    }
+    else
+    {
+        g_remote->SendTo(packet, 0, InetSocketAddress(g_machine_addr, PORT));
+    }
+}
+
+double
+CoNow()
+{
+    return Simulator::Now().GetSeconds();
+}
+
+double
+CoDistance()
+{
+    return g_machine_pos->GetDistanceFrom(g_remote_pos);
+}
+
+std::vector<double>
+CoTake()
+{
+    std::vector<double> out;
+    out.swap(g_arrivals);
+    return out;
+}
+} // namespace excavator_ns3

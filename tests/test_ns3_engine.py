@@ -1,0 +1,95 @@
+"""The real ns-3 as a network engine: it reproduces the packet-level reference, packet by packet."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from network_emulator import ns3_engine, trace_cli
+from network_emulator.channels import ChannelConfigError
+from network_emulator.factory import make_channels, parameters
+from network_emulator.traces import load_trace
+
+REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ns3-traces"
+needs_ns3 = pytest.mark.skipif(not ns3_engine.available(), reason="ns-3 not installed: pip install '.[ns3]'")
+
+
+def _overlay(tmp_path: Path, **channel: object) -> Path:
+    lines = "".join(f"        {k}: {v}\n" for k, v in channel.items())
+    path = tmp_path / "ns3.yaml"
+    path.write_text("network_emulator:\n  ros__parameters:\n" + "".join(
+        f"    {direction}:\n      channel:\n        model: ns3\n{lines}" for direction in ("uplink", "downlink")))
+    return path
+
+
+@needs_ns3
+@pytest.mark.skipif(not REFERENCE.is_dir(), reason="reference traces not found")
+def test_the_engine_reproduces_the_reference_traces_packet_by_packet(tmp_path, capsys):
+    # Mobile with fading, the hardest case (all 60 reference traces: bench/ns3_reference.py).
+    stem = "mobile_ray_n3_arpstatic_r5.5_s{seed}"
+    overlay = _overlay(tmp_path, data_rate_mbps=5.5, scenario="mobile", fading="rayleigh")
+    out = tmp_path / (stem + ".csv")
+    assert trace_cli.main(["record", "--params-file", str(overlay), "--seeds", "1-2", "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "pooled:" in printed
+    for seed in (1, 2):
+        name = stem.format(seed=seed) + ".csv"
+        ours = (tmp_path / name).read_text()
+        assert ours == (REFERENCE / name).read_text(), f"{name} differs from the reference"
+        assert len(load_trace(tmp_path / name).records) == 2400
+
+
+def test_ns3_parameters_are_checked_before_anything_runs():
+    with pytest.raises(ChannelConfigError, match="fixed_distance_m 300.0 does not fit the area"):
+        parameters({"model": "ns3", "scenario": "fixed", "fixed_distance_m": 300.0})
+    with pytest.raises(ChannelConfigError, match=r"ns-3's own MAC and DSR settings; \['retry_limit'\]"):
+        parameters({"model": "ns3", "retry_limit": 4})
+    with pytest.raises(ChannelConfigError, match="run number and must be >= 1"):
+        parameters({"model": "ns3", "seed": 0})
+    with pytest.raises(ChannelConfigError, match="unknown ns3 channel parameter"):
+        parameters({"model": "ns3", "data_rate": 11})
+    # In the emulator and the batch runner the engine is refused with what to do instead.
+    with pytest.raises(ChannelConfigError, match="excavator-trace record"):
+        make_channels({"model": "ns3"}, {"model": "ns3"})
+
+
+def test_a_missing_ns3_is_refused_with_how_to_install_it(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(ns3_engine, "available", lambda: False)
+    overlay = _overlay(tmp_path, data_rate_mbps=11.0)
+    assert trace_cli.main(["record", "--params-file", str(overlay), "-o", str(tmp_path / "t.csv")]) == 2
+    err = capsys.readouterr().err
+    assert "pip install '.[ns3]'" in err and not (tmp_path / "t.csv").exists()
+
+
+def test_several_seeds_need_a_seed_placeholder(tmp_path, capsys):
+    overlay = _overlay(tmp_path, data_rate_mbps=11.0)
+    assert trace_cli.main(["record", "--params-file", str(overlay), "--seeds", "1-3", "-o", str(tmp_path / "t.csv")]) == 2
+    assert "{seed}" in capsys.readouterr().err
+
+
+@needs_ns3
+def test_the_batch_runner_co_simulates_every_packet_through_ns3_deterministically():
+    from excavator_batch.config import load_stack_config
+    from excavator_batch.data_rates import manet_overrides
+    from excavator_batch.runner import BatchRun, mission_done
+
+    waypoints = [(1.5, 0.0), (2.5, 1.0)]
+    overrides = manet_overrides(11.0, 1, "none", engine="ns3")
+    for direction in ("uplink", "downlink"):      # one hop, 30 m, each message at its real size
+        overrides["network_emulator"].update({f"{direction}.channel.scenario": "fixed",
+                                              f"{direction}.channel.payload_bytes": 0})
+    runs = [BatchRun(load_stack_config(overrides=overrides), waypoints=waypoints).run() for _ in range(2)]
+    first, second = runs
+    assert mission_done(first), first.status
+    assert first.position_errors_m == second.position_errors_m          # deterministic for a seed
+    odom, cmd = first.flows["odom"], first.flows["cmd_vel"]
+    assert odom.sent > 200 and odom.in_flight == 0 and cmd.delivered > 200
+    # One 11 Mbps hop: an Odometry message (about 750 bytes) needs its air time (>= 0.7 ms with
+    # the preamble, DIFS and backoff), and a clean link delivers it within a few milliseconds.
+    delays = sorted(odom.delays_s())
+    median = delays[len(delays) // 2]
+    print(f"ns-3 co-simulation, one 11 Mbps hop: odom median {median * 1e3:.2f} ms, "
+          f"max {delays[-1] * 1e3:.2f} ms, mean tracking error {first.mean_error_m * 1e3:.2f} mm")
+    assert 0.7e-3 < median < 3e-3
+    assert first.mean_error_m < 0.005
