@@ -237,6 +237,10 @@ def test_export_csv_and_parquet_hold_the_messages(tmp_path):
     written, _ = export(bag, tmp_path / "pq", "parquet", {"/joints"})
     table = pq.read_table(written["/joints"])
     assert table.num_rows == 300 and table.column("position.1").to_pylist()[10] == pytest.approx(-1.0)
+    # A topic the bag does not have is refused, naming what it does have, and nothing is written.
+    with pytest.raises(BagError, match=r"no messages on /nope in .*topics with messages: /best_effort, /joints"):
+        export(bag, tmp_path / "typo", "csv", {"/joints", "/nope"})
+    assert not (tmp_path / "typo").exists()
 
 
 def test_timeline_selection_and_remaps():

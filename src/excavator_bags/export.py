@@ -93,8 +93,10 @@ def export(bag: Path, out: Path, fmt: str = "csv",
     tables, problems = collect(bag, topics)
     if topics:
         missing = sorted(topics - set(tables))
-        if missing:
-            problems.append(f"no messages on {', '.join(missing)}")
+        if missing:       # refused before anything is written: a typo must not pass as an empty export
+            present = sorted(set(collect(bag)[0]))
+            raise BagError(f"no messages on {', '.join(missing)} in {bag}; topics with messages: "
+                           f"{', '.join(present) or 'none'}")
     out.mkdir(parents=True, exist_ok=True)
     written = {}
     for topic, (columns, rows) in tables.items():
