@@ -25,6 +25,7 @@ from typing import Any
 
 import rclpy
 import yaml
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -290,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConsoleError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, ExternalShutdownException):     # Ctrl-C or SIGTERM while waiting: no traceback
         return EXIT_FAILED
     finally:
         if operator is not None:
