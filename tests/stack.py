@@ -8,10 +8,13 @@ import re
 import signal
 import subprocess
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 SIDES = ("record", "network", "remote", "machine")
+ROS_VARIABLES = ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE")
 READY = {"network_emulator": "forwarding", "position_controller": "ready", "arm_controller": "ready",
          "velocity_controller": "ready", "plant": "base plant running"}
 
@@ -101,6 +104,34 @@ class Stack:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
                 raise AssertionError(f"scripts/{side} did not stop within 10 s of SIGTERM") from None
+
+    def start_mission(self, name: str = "default", timeout_s: float = 120.0) -> subprocess.Popen[str]:
+        """The operator console sending ``config/missions/NAME.yaml`` and waiting for it."""
+        return subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "mission",
+                                 str(REPO / "config" / "missions" / f"{name}.yaml"), "--wait", "--timeout",
+                                 f"{timeout_s:g}"], env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True, start_new_session=True)
+
+    @contextmanager
+    def probe(self, name: str) -> Iterator:
+        """An rclpy node called ``name`` in this stack's domain (an intruder, a misbehaving console);
+        the test process's environment is restored afterwards."""
+        import rclpy
+        from rclpy.node import Node
+        saved = {variable: os.environ.get(variable) for variable in ROS_VARIABLES}
+        os.environ.update({variable: self.env[variable] for variable in ROS_VARIABLES})
+        rclpy.init()
+        node = Node(name)
+        try:
+            yield node
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
+            for variable, value in saved.items():
+                if value is None:
+                    os.environ.pop(variable, None)
+                else:
+                    os.environ[variable] = value
 
     def started_pids(self) -> list[int]:
         """Every node PID the scripts report having started."""

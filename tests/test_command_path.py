@@ -36,22 +36,6 @@ LIMIT_M_S = 0.3                    # the mission's speed limit (config/excavator
 SPEED_BOUND_M_S = 1.2 * LIMIT_M_S
 
 
-@contextmanager
-def probe(stack: Stack, name: str):
-    """An rclpy node called ``name`` in the stack's domain (the intruder, or a misbehaving console)."""
-    import rclpy
-    from rclpy.node import Node
-    for variable in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
-        os.environ[variable] = stack.env[variable]
-    rclpy.init()
-    node = Node(name)
-    try:
-        yield node
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-
-
 def publish_for(publisher, make, seconds: float, period_s: float) -> int:
     """Publish ``make(k)`` every ``period_s`` for ``seconds``, sleeping in between (a flooding console
     runs on the operator's station; here it shares the two cores with the stack, so it must not
@@ -88,13 +72,6 @@ def overlay(tmp_path, text: str):
     return path
 
 
-def _mission(stack: Stack, name: str = "default") -> subprocess.Popen[str]:
-    return subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "mission",
-                             str(REPO / "config" / "missions" / f"{name}.yaml"), "--wait", "--timeout", "120"],
-                            env=stack.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
-
-
 @contextmanager
 def running(tmp_path, *params, **env):
     stack = Stack(tmp_path, *params)
@@ -123,11 +100,11 @@ def test_every_intrusion_is_refused_and_nothing_disturbs_control(tmp_path):
     extra = overlay(tmp_path, "network_emulator:\n  ros__parameters:\n    downlink:\n      senders:\n"
                               "        cmd_vel: [position_controller, cmd_injector]\n")
     with running(tmp_path, extra) as stack:
-        console = _mission(stack)
+        console = stack.start_mission()
         stack.wait_for_log("position_controller", "mission 1: running", 60.0)
         time.sleep(3.0)
         marks = {}
-        with probe(stack, "intruder") as node:
+        with stack.probe("intruder") as node:
             pub = node.create_publisher(Path, topics.MISSION, qos.LATCHED_STATE)
             wait_matched(node, pub, 2)
             pub.publish(codec.encode(topics.MISSION, PathValue(time.time_ns(), ((50.0, 0.0, 0.0),))))
@@ -135,7 +112,7 @@ def test_every_intrusion_is_refused_and_nothing_disturbs_control(tmp_path):
             marks["oversized"] = time.time()
             pub.publish(serialize_message(Path(poses=[PoseStamped() for _ in range(200_000)])))
             time.sleep(2.0)
-        with probe(stack, "cmd_injector") as node:
+        with stack.probe("cmd_injector") as node:
             pub = node.create_publisher(TwistStamped, topics.remote(topics.CMD_VEL), qos.stream())
             wait_matched(node, pub, 2)
             marks["future"] = time.time()
@@ -147,7 +124,7 @@ def test_every_intrusion_is_refused_and_nothing_disturbs_control(tmp_path):
         time.sleep(1.5)
         assert stack.console("release").returncode == 0
         time.sleep(1.0)
-        with probe(stack, names.OPERATOR_CONSOLE) as node:   # a misbehaving console
+        with stack.probe(names.OPERATOR_CONSOLE) as node:   # a misbehaving console
             pub = node.create_publisher(Bool, topics.remote(topics.ESTOP), qos.stream())
             wait_matched(node, pub, 2)
             marks["flood"] = time.time()
@@ -207,7 +184,7 @@ def test_a_frozen_emulator_under_automatic_resume_never_makes_the_base_sprint(tm
     manet_policy = overlay(tmp_path, "velocity_controller:\n  ros__parameters:\n    loop: {resume_policy: automatic}\n"
                                      "position_controller:\n  ros__parameters:\n    mission: {comm_loss_abort_s: 0.0}\n")
     with running(tmp_path, manet_policy) as stack:
-        console = _mission(stack)
+        console = stack.start_mission()
         stack.wait_for_log("position_controller", "mission 1: running", 60.0)
         time.sleep(8.0)
         freeze(stack, 2.0)

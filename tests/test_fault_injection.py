@@ -52,10 +52,7 @@ def running(tmp_path):
     stack.env["EXCAVATOR_RESTART_DELAY_S"] = "1"
     try:
         stack.start()
-        console = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "mission",
-                                    str(REPO / "config" / "missions" / "default.yaml"), "--wait", "--timeout", "120"],
-                                   env=stack.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                   start_new_session=True)
+        console = stack.start_mission()
         stack.wait_for_log("position_controller", "mission 1: running", 60.0)
         time.sleep(4.0)
         yield stack, console
@@ -178,27 +175,21 @@ def test_velocity_loop_killed_the_wheels_brake_and_it_comes_back(running):
     assert {s for _, s in restarted} == {"awaiting_enable"}
 
 
-def test_an_unexpected_command_publisher_stops_the_machine_until_released(running, monkeypatch):
+def test_an_unexpected_command_publisher_stops_the_machine_until_released(running):
     import rclpy
     from geometry_msgs.msg import TwistStamped
-    from rclpy.node import Node
 
     from excavator_common import codec
     from excavator_common.values import VelocityCommand
     from excavator_ros import qos
     stack, _ = running
-    for name in ("ROS_DOMAIN_ID", "FASTRTPS_DEFAULT_PROFILES_FILE", "ROS_AUTOMATIC_DISCOVERY_RANGE"):
-        monkeypatch.setenv(name, stack.env[name])
-    rclpy.init()
-    rogue = Node("rogue_teleop")
-    pub = rogue.create_publisher(TwistStamped, topics.machine(topics.CMD_VEL), qos.stream())
-    appeared = time.time()
-    end = time.monotonic() + 4.0
-    while time.monotonic() < end:                         # tries to drive the machine at full speed
-        pub.publish(codec.encode(topics.machine(topics.CMD_VEL), VelocityCommand(time.time_ns(), 1.5, 0.0)))
-        rclpy.spin_once(rogue, timeout_sec=0.05)
-    rogue.destroy_node()
-    rclpy.shutdown()
+    with stack.probe("rogue_teleop") as rogue:
+        pub = rogue.create_publisher(TwistStamped, topics.machine(topics.CMD_VEL), qos.stream())
+        appeared = time.time()
+        end = time.monotonic() + 4.0
+        while time.monotonic() < end:                     # tries to drive the machine at full speed
+            pub.publish(codec.encode(topics.machine(topics.CMD_VEL), VelocityCommand(time.time_ns(), 1.5, 0.0)))
+            rclpy.spin_once(rogue, timeout_sec=0.05)
     left = time.time()
     stack.wait_for_log("velocity_controller", "the unauthorised senders are gone", 10.0)
     time.sleep(1.0)

@@ -111,16 +111,10 @@ class Bus:
             link, flow, destination = crossing
             if link.admit(t_ns, flow, self._source(sender), is_urgent(flow, value)) is None:
                 size = len(data if data is not None else codec.encode(topic, value)) if link.channel.needs_size else 0
-                if isinstance(link.channel, CoSimulatedChannel):
-                    def arrive(arrival_s: float, link: Link = link, flow: str = flow, destination: str = destination,
-                               value: Any = value) -> None:
-                        self.queue.at(max(t_ns, round(arrival_s * NS)), self._arrive, link, flow, destination, t_ns,
-                                      value)
-                    link.send_later(t_ns / NS, flow, size, arrive)
-                    return
-                for arrival_s in link.send(t_ns / NS, flow, size):
-                    self.queue.at(max(t_ns, round(arrival_s * NS)), self._arrive, link, flow, destination, t_ns,
-                                  value)
+
+                def arrive(arrival_s: float) -> None:
+                    self.queue.at(max(t_ns, round(arrival_s * NS)), self._arrive, link, flow, destination, t_ns, value)
+                link.forward(t_ns / NS, flow, size, arrive)
 
     def _arrive(self, t_ns: int, link: Link, flow: str, destination: str, sent_ns: int, value: Any) -> None:
         link.delivered(flow, (t_ns - sent_ns) / NS)
@@ -240,8 +234,8 @@ class BatchRun:
             self.steppers.append(self.arm)
         self.uplink, self.downlink = make_links(config.uplink, config.downlink, simulated_time=True)
         # An ns-3 co-simulation is advanced to each event's time before the event runs.
-        self.cosims: list[Ns3CoSimulation] = list({id(c.cosim): c.cosim for c in (self.uplink.channel,
-                                                   self.downlink.channel) if isinstance(c, CoSimulatedChannel)}.values())
+        self.cosims: list[Ns3CoSimulation] = list(dict.fromkeys(
+            c.cosim for c in (self.uplink.channel, self.downlink.channel) if isinstance(c, CoSimulatedChannel)))
         self.queue = EventQueue()
         self._end_ns: int | None = None
         self._done: set[str] = set()
@@ -346,13 +340,12 @@ class BatchRun:
     def _pop(self) -> tuple[int, Callable[..., None], tuple[Any, ...]]:
         """The next event, once every co-simulated network has reached its time (a network that
         delivers a packet before then stops there, and the delivery becomes the next event)."""
-        while True:
-            target = self.queue.peek_ns() / NS
-            behind = [cosim for cosim in self.cosims if cosim.now_s < target - 1e-9]
-            if not behind:
-                return self.queue.pop()
-            for cosim in behind:
+        target = self.queue.peek_ns() / NS
+        while any(cosim.now_s < target - 1e-9 for cosim in self.cosims):
+            for cosim in self.cosims:
                 cosim.advance(target)
+            target = self.queue.peek_ns() / NS
+        return self.queue.pop()
 
     def _run(self, bag: BagWriter | None) -> BatchResult:
         bus = Bus(self.queue, self.uplink, self.downlink, bag)

@@ -8,6 +8,8 @@
 
 from __future__ import annotations
 
+from typing import TypeVar
+
 from excavator_common import names, topics
 from excavator_common.values import NS
 from excavator_plant.arm_model import warm_up
@@ -16,6 +18,8 @@ from excavator_ros.stepper_node import StepperNode
 from excavator_sides.arm import ArmController, ArmControllerConfig
 from excavator_sides.machine import PlantConfig, PlantSide, VelocityLoop, VelocityLoopConfig
 from excavator_sides.remote import PositionControllerConfig, PositionControllerSide
+
+C = TypeVar("C")
 
 
 class PlantNode(StepperNode[PlantConfig]):
@@ -54,23 +58,23 @@ def velocity_node() -> StepperNode[VelocityLoopConfig]:
     return node
 
 
-def position_node() -> StepperNode[PositionControllerConfig]:
-    node = StepperNode(names.POSITION_CONTROLLER, PositionControllerConfig,
-                       lambda config, log, started: PositionControllerSide(config, log, started))
+def _started(node: StepperNode[C]) -> StepperNode[C]:
+    """Start a controller's stepper now, publish its first status and report it ready."""
     node.stepper.start(now_ns(node))  # type: ignore[attr-defined]
     node.publish_outputs()
     node.ready(node.stepper.describe())
     return node
+
+
+def position_node() -> StepperNode[PositionControllerConfig]:
+    return _started(StepperNode(names.POSITION_CONTROLLER, PositionControllerConfig,
+                                lambda config, log, started: PositionControllerSide(config, log, started)))
 
 
 def arm_node() -> StepperNode[ArmControllerConfig]:
     warm_up()  # compile the arm core before the first joint state arrives
-    node = StepperNode(names.ARM_CONTROLLER, ArmControllerConfig,
-                       lambda config, log, started: ArmController(config, log, started))
-    node.stepper.start(now_ns(node))  # type: ignore[attr-defined]
-    node.publish_outputs()
-    node.ready(node.stepper.describe())
-    return node
+    return _started(StepperNode(names.ARM_CONTROLLER, ArmControllerConfig,
+                                lambda config, log, started: ArmController(config, log, started)))
 
 
 def plant_main(args: list[str] | None = None) -> int:

@@ -135,7 +135,7 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int
         print(f"error: cannot start: {exc}", file=sys.stderr)
         return 2
     node: Node | None = None
-    # rclpy's C++ event-queue executor: about 70 us of CPU per received message against about 290 us
+    # rclpy's C++ event-queue executor: about 100 us of CPU per received message against about 420 us
     # for the SingleThreadedExecutor (bench/executor_cost.py), which decides whether a flood on one
     # topic starves the other processes on a 2-core machine. No callback of the stack takes a
     # MessageInfo (which this executor does not support in this rclpy).

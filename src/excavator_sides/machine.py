@@ -276,7 +276,6 @@ class VelocityLoop(Stepper):
         super().__init__(log)
         self.config = config
         loop = config.loop
-        self.restarted = restarted
         self.pi = VelocityPI(config.gains, loop.torque_limit_nm)
         self.supervisor = CommandSupervisor(loop.watchdog_timeout_s, loop.resume_policy, loop.release_hold_s,
                                             needs_enable=restarted and loop.resume_policy == "operator")

@@ -80,27 +80,38 @@ def _channel(params: Any, direction: str, network: ManetNetwork | None) -> Chann
     return IdealChannel()
 
 
+def radio_network(up: Any, down: Any) -> ManetParams | None:
+    """The parameters of the one radio network (``manet`` or ``ns3``) that both directions'
+    parameters describe, None if neither does; refused when the two differ."""
+    if not (isinstance(up, ManetParams) or isinstance(down, ManetParams)):
+        return None
+    if up != down:
+        differ = ("the models" if type(up) is not type(down) else ", ".join(
+            f"{k} ({getattr(up, k)!r} vs {getattr(down, k)!r})" for k in ManetParams.__dataclass_fields__
+            if getattr(up, k) != getattr(down, k)))
+        raise ChannelConfigError(f"a {'ns3' if isinstance(up, Ns3Params) else 'manet'} channel is one radio network "
+                                 "for both directions: give the uplink and the downlink the same model and parameters "
+                                 f"(they differ in {differ})")
+    assert isinstance(up, ManetParams)
+    return up
+
+
+def _network(params: Any) -> ManetNetwork | None:
+    """The fast model's network for ``manet`` parameters (ns-3 builds its own)."""
+    return ManetNetwork(params) if isinstance(params, ManetParams) and not isinstance(params, Ns3Params) else None
+
+
 def make_channels(uplink: Mapping[str, Any], downlink: Mapping[str, Any], *,
                   simulated_time: bool = False) -> tuple[ChannelModel, ChannelModel]:
     """The uplink and downlink channels of two specs (one shared network for a MANET). With
     ``simulated_time`` (the batch runner), ``ns3`` gives the two directions of one
     :class:`~network_emulator.ns3_engine.Ns3CoSimulation`."""
     up, down = parameters(uplink), parameters(downlink)
-    if simulated_time and isinstance(up, Ns3Params):
-        if up != down:
-            raise ChannelConfigError("model ns3 is one radio network for both directions: give the uplink and the "
-                                     "downlink the same model and parameters")
-        cosim = Ns3CoSimulation(up)
+    shared = radio_network(up, down)
+    if simulated_time and isinstance(shared, Ns3Params):
+        cosim = Ns3CoSimulation(shared)
         return CoSimulatedChannel(cosim, True), CoSimulatedChannel(cosim, False)
-    network = None
-    if isinstance(up, ManetParams) or isinstance(down, ManetParams):
-        if up != down:
-            differ = ("the models" if type(up) is not type(down) else ", ".join(
-                f"{k} ({getattr(up, k)!r} vs {getattr(down, k)!r})" for k in ManetParams.__dataclass_fields__
-                if getattr(up, k) != getattr(down, k)))
-            raise ChannelConfigError("a manet channel is one radio network for both directions: give the uplink "
-                                     f"and the downlink the same model and parameters (they differ in {differ})")
-        network = ManetNetwork(up)
+    network = _network(shared)
     return _channel(up, "uplink", network), _channel(down, "downlink", network)
 
 
@@ -109,4 +120,4 @@ def make_channel(spec: Mapping[str, Any], direction: str = "uplink") -> ChannelM
     if direction not in DIRECTIONS:
         raise ChannelConfigError(f"direction must be one of {list(DIRECTIONS)}, got {direction!r}")
     params = parameters(spec)
-    return _channel(params, direction, ManetNetwork(params) if isinstance(params, ManetParams) else None)
+    return _channel(params, direction, _network(params))

@@ -4,8 +4,8 @@ As a netem qdisc shapes a whole interface, every topic (flow) of a direction goe
 channel model: they share its loss process, its rate limit and, for a MANET, the radio medium.
 Per flow the link keeps statistics, polices the rate (a flood is cut at the link, before it
 reaches the other side) and admits only the senders allowed on the flow. The emulator node and
-the batch runner both drive links through :meth:`Link.admit`, :meth:`Link.send` and
-:meth:`Link.delivered`.
+the batch runner both drive links through :meth:`Link.admit`, :meth:`Link.send` (the batch runner
+through :meth:`Link.forward`, which also carries co-simulated channels) and :meth:`Link.delivered`.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from excavator_common import names, topics
 from excavator_common.guards import Authority, Source, TokenBucket
 from excavator_common.values import Entry
 from network_emulator.channels import ChannelModel, deliveries
+from network_emulator.ns3_engine import CoSimulatedChannel
 from network_emulator.statistics import FlowStatistics, flow_status_entry
 
 CONSOLES = (names.OPERATOR_CONSOLE, names.WEB_CONSOLE)
@@ -98,12 +99,17 @@ class Link:
             stats.on_duplicated()
         return copies
 
-    def send_later(self, now_s: float, flow: str, size_bytes: int, deliver: Callable[[float], None]) -> None:
-        """:meth:`send` through a co-simulated channel (ns-3): ``deliver(arrival_s)`` is called
-        when the channel delivers the packet, the loss is counted when it gives up."""
-        stats = self.flows[flow]
-        stats.on_sent()
-        self.channel.submit(now_s, size_bytes, deliver, stats.on_dropped)  # type: ignore[attr-defined]
+    def forward(self, now_s: float, flow: str, size_bytes: int, deliver: Callable[[float], None]) -> None:
+        """Carry one packet: ``deliver(arrival_s)`` for every copy the channel delivers; at once for
+        a channel that decides when the packet enters (:meth:`send`), later for one co-simulated
+        in ns-3, which counts the loss when it gives up."""
+        if isinstance(self.channel, CoSimulatedChannel):
+            stats = self.flows[flow]
+            stats.on_sent()
+            self.channel.submit(now_s, size_bytes, deliver, stats.on_dropped)
+            return
+        for arrival_s in self.send(now_s, flow, size_bytes):
+            deliver(arrival_s)
 
     def delivered(self, flow: str, delay_s: float, late_s: float | None = None) -> None:
         """A copy of a packet left the link ``delay_s`` after it entered (``late_s`` after it was due)."""

@@ -84,6 +84,11 @@ def available() -> bool:
     return importlib.util.find_spec("ns") is not None
 
 
+def _require_ns3() -> None:
+    if not available():
+        raise Ns3Error(f"model ns3 needs ns-3: {INSTALL_HINT}")
+
+
 def _scenario_in_this_process(params: Ns3Params, packets: int = 0, period_s: float = 0.05,
                               start_s: float = 1.0) -> Any:
     """Import ns-3, compile the scenario code, and fill in its settings (once per process: a
@@ -136,23 +141,21 @@ def simulate(params: Ns3Params, *, packets: int = 2400, period_s: float = 0.05, 
              timeout_s: float = 900.0) -> Ns3Run:
     """Run the reference protocol (a state packet every ``period_s`` from ``start_s``, answered at
     once) through ns-3 in a child process; the trace of every packet."""
-    if not available():
-        raise Ns3Error(f"model ns3 needs ns-3: {INSTALL_HINT}")
-    out = Path(os.environ.get("TMPDIR", "/tmp")) / f"excavator-ns3-{os.getpid()}-{time.monotonic_ns()}.csv"
+    _require_ns3()
     spec = json.dumps({"params": dataclasses.asdict(params), "packets": packets, "period_s": period_s,
                        "start_s": start_s})
-    try:
-        done = subprocess.run([sys.executable, "-m", "network_emulator.ns3_engine", "--spec", spec, "-o", str(out)],
-                              capture_output=True, text=True, timeout=timeout_s)
+    with tempfile.TemporaryDirectory(prefix="excavator-ns3-") as tmp:
+        out = Path(tmp) / "trace.csv"
+        try:
+            done = subprocess.run([sys.executable, "-m", "network_emulator.ns3_engine", "--spec", spec, "-o",
+                                   str(out)], capture_output=True, text=True, timeout=timeout_s)
+        except subprocess.TimeoutExpired as exc:
+            raise Ns3Error(f"the ns-3 simulation did not finish within {timeout_s:.0f} s") from exc
         if done.returncode != 0:
             tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
             raise Ns3Error(f"the ns-3 simulation failed (exit {done.returncode}): " + " | ".join(tail))
         timing = json.loads(done.stdout.strip().splitlines()[-1])
         return Ns3Run(load_trace(out), float(timing["setup_s"]), float(timing["run_s"]))
-    except subprocess.TimeoutExpired as exc:
-        raise Ns3Error(f"the ns-3 simulation did not finish within {timeout_s:.0f} s") from exc
-    finally:
-        out.unlink(missing_ok=True)
 
 
 def simulate_seeds(params: Ns3Params, seeds: Sequence[int], *, packets: int = 2400,
@@ -174,12 +177,11 @@ class Ns3CoSimulation:
 
     MAX_DATAGRAM = 65_507
 
-    def __init__(self, params: Ns3Params, timeout_s: float = 120.0) -> None:
-        if not available():
-            raise Ns3Error(f"model ns3 needs ns-3: {INSTALL_HINT}")
+    def __init__(self, params: Ns3Params) -> None:
+        _require_ns3()
         self.params = params
         self._child: subprocess.Popen[str] | None = None
-        self._timeout_s = timeout_s
+        self._stderr = tempfile.TemporaryFile(mode="w+")    # a file, never a pipe that could fill and block the child
         self._now_s = 0.0
         self._next_id = 0
         self._pending: dict[int, tuple[float, Callable[[float], None], Callable[[], None]]] = {}
@@ -188,7 +190,6 @@ class Ns3CoSimulation:
 
     def _start(self) -> subprocess.Popen[str]:
         spec = json.dumps({"params": dataclasses.asdict(self.params)})
-        self._stderr = tempfile.TemporaryFile(mode="w+")     # never a pipe that could fill and block the child
         child = subprocess.Popen([sys.executable, "-m", "network_emulator.ns3_engine", "--serve", spec],
                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr, text=True,
                                  bufsize=1)
@@ -197,11 +198,14 @@ class Ns3CoSimulation:
         if not line or line[0] != "ready":
             child.kill()
             child.wait()
-            self._stderr.seek(0)
-            error = self._stderr.read().strip().splitlines()[-3:]
-            raise Ns3Error("the ns-3 co-simulation did not start: " + (" | ".join(error) or "no output"))
+            raise Ns3Error(f"the ns-3 co-simulation did not start: {self._child_said()}")
         self.setup_s = float(line[1])
         return child
+
+    def _child_said(self) -> str:
+        """The last lines the child wrote to its stderr."""
+        self._stderr.seek(0)
+        return " | ".join(self._stderr.read().strip().splitlines()[-3:]) or "no output"
 
     @property
     def now_s(self) -> float:
@@ -235,7 +239,8 @@ class Ns3CoSimulation:
         self._sends.clear()
         reply = child.stdout.readline().split()
         if not reply or reply[0] != "d":
-            raise Ns3Error(f"the ns-3 co-simulation stopped answering at {t_s:.3f} s (exit {child.poll()})")
+            raise Ns3Error(f"the ns-3 co-simulation stopped answering at {t_s:.3f} s (exit {child.poll()}): "
+                           f"{self._child_said()}")
         self._now_s = max(self._now_s, float(reply[1]))
         for k in range(2, len(reply), 2):
             packet, arrived = int(reply[k]), float(reply[k + 1])
@@ -267,6 +272,7 @@ class Ns3CoSimulation:
                 self._child.kill()
                 self._child.wait()
             self._child = None
+        self._stderr.close()
 
 
 class CoSimulatedChannel:
@@ -316,16 +322,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--serve", help="JSON: params; co-simulate over stdin/stdout")
     parser.add_argument("-o", "--output", type=Path)
     options = parser.parse_args(argv)
+    if not options.serve and (not options.spec or options.output is None):
+        parser.error("--spec and -o, or --serve")
     try:
         if options.serve:
             return _serve(Ns3Params(**json.loads(options.serve)["params"]))
-    except Ns3Error as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    if not options.spec or options.output is None:
-        parser.error("--spec and -o, or --serve")
-    spec: dict[str, Any] = json.loads(options.spec)
-    try:
+        spec: dict[str, Any] = json.loads(options.spec)
         run = _run_in_this_process(Ns3Params(**spec["params"]), int(spec["packets"]), float(spec["period_s"]),
                                    float(spec["start_s"]))
     except Ns3Error as exc:

@@ -22,7 +22,7 @@ from excavator_common.params import ParameterFileError, load_parameter_files, no
 from excavator_common.stats import percentiles
 from network_emulator.channels import ChannelConfigError
 from network_emulator.config import link_specs
-from network_emulator.factory import make_channels, parameters
+from network_emulator.factory import make_channels, parameters, radio_network
 from network_emulator.ns3_engine import Ns3Params, simulate_seeds
 from network_emulator.traces import Flow, PacketTrace, load_trace, record_trace, trace_figures, write_trace
 
@@ -74,11 +74,8 @@ def main(argv: list[str] | None = None) -> int:
         if options.command == "record":
             files = load_parameter_files(options.params_file or [DEFAULT_PARAMS])
             uplink, downlink = link_specs(node_parameters(files, names.NETWORK_EMULATOR))
-            engine = parameters(uplink.channel)
+            engine = radio_network(parameters(uplink.channel), parameters(downlink.channel))
             if isinstance(engine, Ns3Params):
-                if parameters(downlink.channel) != engine:
-                    raise ChannelConfigError("model ns3 is one radio network: give the uplink and the downlink "
-                                             "the same parameters")
                 seeds = options.seeds or [engine.seed]
                 if len(seeds) > 1 and "{seed}" not in str(options.output):
                     raise ChannelConfigError("several seeds need {seed} in the output name, e.g. -o trace_s{seed}.csv")
