@@ -41,8 +41,11 @@ def timing_bag(path):
     return path
 
 
-def play(node, env, bag, *args, topic="/play/joints", seconds=30.0, stop_after=None):
-    """Run the player while the probe records (receive time, message) on ``topic``."""
+def play(node, env, bag, *args, topic="/play/joints", seconds=30.0, stop_when=None):
+    """Run the player while the probe records (receive time, message) on ``topic``.
+
+    ``stop_when(got)`` returning true interrupts the player (SIGINT), as an operator would.
+    """
     got: list[tuple[float, JointState]] = []
     sub = node.create_subscription(JointState, topic, lambda msg: got.append((time.monotonic(), msg)), 100)
     proc = subprocess.Popen([str(BIN / "excavator-bag"), "play", str(bag), "--wait-for-subscribers", "1", *args],
@@ -50,9 +53,9 @@ def play(node, env, bag, *args, topic="/play/joints", seconds=30.0, stop_after=N
     started = time.monotonic()
     while proc.poll() is None and time.monotonic() - started < seconds:
         spin(node, 0.05)
-        if stop_after is not None and time.monotonic() - started > stop_after:
+        if stop_when is not None and stop_when(got):
             proc.send_signal(signal.SIGINT)
-            stop_after = None
+            stop_when = None
     spin(node, 0.3)
     _, err = proc.communicate(timeout=10)
     node.destroy_subscription(sub)
@@ -94,11 +97,12 @@ def test_offset_duration_remap_and_clock(ros, tmp_path):
 
 def test_loop_repeats_until_interrupted(ros, tmp_path):
     node, env = ros
-    got, err = play(node, env, timing_bag(tmp_path / "bag"), "--duration", "0.5", "--loop", "--exclude", "other",
-                    stop_after=3.0)
     first_loop = sum(1 for t in np.cumsum(GAPS_MS) if t - GAPS_MS[0] <= 500)
+    # Interrupted once the fifth loop has begun, however long discovery took.
+    got, err = play(node, env, timing_bag(tmp_path / "bag"), "--duration", "0.5", "--loop", "--exclude", "other",
+                    stop_when=lambda got: sum(int(msg.position[0]) == 0 for _, msg in got) >= 5)
     values = [int(msg.position[0]) for _, msg in got]
-    assert values.count(0) >= 4 and len(values) >= 4 * first_loop, err
+    assert values[:4 * first_loop] == list(range(first_loop)) * 4, err
     assert set(values) == set(range(first_loop)) and "stopped" in err
 
 
