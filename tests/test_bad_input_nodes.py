@@ -219,6 +219,9 @@ def test_live_link_reconfiguration_rejects_bad_values_and_applies_good_ones(ros,
         assert traffic(1.0) > 20, "one hop over the MANET model at 30 m should deliver"
         assert link("uplink.channel.model=ideal", "downlink.channel.model=ideal").returncode == 0
         assert traffic(1.0) > 20
+        live_ns3 = link("uplink.channel.model=ns3", "downlink.channel.model=ns3")
+        assert live_ns3.returncode == 2 and "chosen, with its parameters, when the emulator starts" in live_ns3.stderr
+        assert traffic(1.0) > 20
     finally:
         emulator.send_signal(signal.SIGTERM)
         emulator.wait(timeout=10)

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import threading
+import time
 from pathlib import Path
 
 import pytest
 
-from network_emulator import ns3_engine, trace_cli
+from network_emulator import ns3_engine, ns3_live, trace_cli
 from network_emulator.channels import ChannelConfigError
 from network_emulator.factory import make_channels, parameters
 from network_emulator.traces import load_trace
@@ -49,9 +51,8 @@ def test_ns3_parameters_are_checked_before_anything_runs():
         parameters({"model": "ns3", "seed": 0})
     with pytest.raises(ChannelConfigError, match="unknown ns3 channel parameter"):
         parameters({"model": "ns3", "data_rate": 11})
-    # In the emulator and the batch runner the engine is refused with what to do instead.
-    with pytest.raises(ChannelConfigError, match="excavator-trace record"):
-        make_channels({"model": "ns3"}, {"model": "ns3"})
+    with pytest.raises(ChannelConfigError, match="one radio network for both directions"):
+        make_channels({"model": "ns3"}, {"model": "ns3", "data_rate_mbps": 2.0})
 
 
 def test_a_missing_ns3_is_refused_with_how_to_install_it(tmp_path, monkeypatch, capsys):
@@ -93,3 +94,43 @@ def test_the_batch_runner_co_simulates_every_packet_through_ns3_deterministicall
           f"max {delays[-1] * 1e3:.2f} ms, mean tracking error {first.mean_error_m * 1e3:.2f} mm")
     assert 0.7e-3 < median < 3e-3
     assert first.mean_error_m < 0.005
+
+
+@needs_ns3
+def test_ns3_in_real_time_delivers_on_the_wall_clock_and_reports_its_lag():
+    engine = ns3_live.Ns3RealTime(ns3_engine.Ns3Params(scenario="fixed", fading="none", data_rate_mbps=11.0))
+    lock = threading.Lock()
+    delays: list[float] = []
+    lost: list[int] = []
+    pump = threading.Thread(target=lambda: [None for _ in iter(lambda: engine.pump(lock), False)], daemon=True)
+    pump.start()
+    try:
+        t0 = time.monotonic()
+        for k in range(100):                       # both directions, 50 packets/s
+            now = time.monotonic() - t0
+            with lock:
+                engine.send(now, k % 2 == 0, 700, lambda t, now=now: delays.append(t - now), lambda: lost.append(k))
+            time.sleep(0.02)
+        time.sleep(0.5)
+        with lock:
+            lag = engine.take_lag()
+            assert engine.in_flight == 0
+        # A big datagram is lost, as on a real network, without reaching ns-3.
+        engine.send(0.0, True, 70_000, lambda t: delays.append(t), lambda: lost.append(-1))
+    finally:
+        engine.close()
+    pump.join(timeout=5)
+    median = sorted(delays)[len(delays) // 2]
+    print(f"ns-3 in real time, one 11 Mbps hop, 700 bytes: wall delay median {median * 1e3:.2f} ms, "
+          f"max {max(delays) * 1e3:.2f} ms; lag {lag}")
+    assert len(delays) == 100 and lost == [-1]
+    assert 0.6e-3 < median < 10e-3                   # the air time, plus the hand-over to ns-3 and back
+    assert set(lag) == {"p50", "p99", "max"} and 0.0 <= lag["p50"] < 50.0
+    assert not pump.is_alive() and engine.stopped is not None and not engine.pump()
+
+
+def test_an_ns3_engine_that_cannot_start_is_refused_with_its_reason(monkeypatch):
+    monkeypatch.setattr(ns3_live, "require_ns3", lambda: None)
+    monkeypatch.setattr(ns3_live.sys, "executable", "/bin/false")
+    with pytest.raises(ns3_engine.Ns3Error, match=r"did not start \(exit 1\)"):
+        ns3_live.Ns3RealTime(ns3_engine.Ns3Params())

@@ -11,6 +11,7 @@ import pytest
 
 from excavator_bags.analysis import read_messages, summarize_bag
 from excavator_common import topics
+from network_emulator import ns3_engine
 from stack import REPO, Stack, alive
 
 pytestmark = pytest.mark.integration
@@ -80,6 +81,38 @@ def test_mission_through_the_launch_scripts(stack):
     for name in ("odom", "cmd_vel"):
         reported = summary["emulator"][name]
         assert f"`{name}`: bag {reported['sent']} sent, {reported['dropped']} lost" in report
+
+
+@pytest.mark.skipif(not ns3_engine.available(), reason="ns-3 not installed: pip install '.[ns3]'")
+def test_mission_over_ns3_in_real_time(tmp_path):
+    overlay = tmp_path / "ns3.yaml"          # one 11 Mbps hop of 30 m, no fading: ns-3 delivers all
+    overlay.write_text("network_emulator:\n  ros__parameters:\n" + "".join(
+        f"    {d}:\n      channel:\n        model: ns3\n        scenario: fixed\n        fading: none\n"
+        f"        payload_bytes: 0\n        seed: 1\n" for d in ("uplink", "downlink")))
+    stack = Stack(tmp_path, overlay)
+    try:
+        stack.start()
+        result = stack.console("mission", str(REPO / "config" / "missions" / "short.yaml"), "--wait", "--timeout", "90")
+        assert result.returncode == 0 and "done" in result.stdout, result.stdout + result.stderr
+        stack.stop()
+    finally:
+        stack.kill_everything()
+    assert "ns-3 runs in real time" in (stack.logs / "network_emulator.log").read_text()
+    engine = [dict((kv.key, kv.value) for kv in line.values) | {"level": line.level}
+              for _, _, msg in read_messages(stack.bag, {topics.NETWORK_STATISTICS}) for line in msg.status
+              if line.name == "ns3 engine"]
+    assert len(engine) > 10 and all("lag_max_since_start_ms" in e for e in engine)
+    assert {float(e["distance_m"]) for e in engine} == {30.0}            # the fixed scenario's two ends
+    lags = [float(e["lag_p99_ms"]) for e in engine if "lag_p99_ms" in e]
+    print(f"ns-3 lag behind the wall clock, p99 per second: median {np.median(lags):.2f} ms, worst {max(lags):.2f} ms")
+    summary = summarize_bag(stack.bag)
+    odom = summary["links"]["odom"]
+    print(f"odom over ns-3: sent {odom['sent']} lost {odom['lost']}, delay {summary['emulator']['odom']}")
+    assert summary["mission"]["state"] == "done"
+    assert odom["sent"] > 200 and odom["lost"] == int(summary["emulator"]["odom"]["dropped"]) <= 2
+    # An Odometry message (about 750 bytes) needs its air time at 11 Mbps (>= 0.7 ms with preamble,
+    # DIFS and backoff): what the emulator delivers went through ns-3's radio.
+    assert float(summary["emulator"]["odom"]["delay_p50_ms"]) > 0.7
 
 
 def _mission_in_background(stack: Stack) -> subprocess.Popen[str]:

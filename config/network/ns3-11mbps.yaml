@@ -1,6 +1,7 @@
-# Overlay: the paper's wireless network (Table 3) at 11 Mbps in the real ns-3 (pip install '.[ns3]'),
-# in simulated time: for the batch runner (co-simulation) and `excavator-trace record`. Same
-# parameters as the manet model; seed is ns-3's run number.
+# Overlay: the paper's wireless network (Table 3) at 11 Mbps in the real ns-3 (pip install '.[ns3]'):
+# live in the network emulator (ns-3 in real time; it takes 10-20 s to start), and in simulated
+# time for the batch runner (co-simulation) and `excavator-trace record`. Same parameters as the
+# manet model; seed is ns-3's run number.
 network_emulator:
   ros__parameters:
     uplink:

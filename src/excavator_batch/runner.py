@@ -36,7 +36,7 @@ from excavator_sides.remote import PositionControllerSide
 from excavator_sides.stepper import Port, Stepper
 from network_emulator.config import make_links
 from network_emulator.link import Link, is_urgent
-from network_emulator.ns3_engine import CoSimulatedChannel, Ns3CoSimulation
+from network_emulator.ns3_engine import EngineChannel, Ns3CoSimulation
 from network_emulator.statistics import FlowStatistics
 
 
@@ -235,7 +235,8 @@ class BatchRun:
         self.uplink, self.downlink = make_links(config.uplink, config.downlink, simulated_time=True)
         # An ns-3 co-simulation is advanced to each event's time before the event runs.
         self.cosims: list[Ns3CoSimulation] = list(dict.fromkeys(
-            c.cosim for c in (self.uplink.channel, self.downlink.channel) if isinstance(c, CoSimulatedChannel)))
+            c.engine for c in (self.uplink.channel, self.downlink.channel)
+            if isinstance(c, EngineChannel) and isinstance(c.engine, Ns3CoSimulation)))
         self.queue = EventQueue()
         self._end_ns: int | None = None
         self._done: set[str] = set()

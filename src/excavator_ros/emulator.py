@@ -8,6 +8,11 @@ their delivery times; per-flow statistics go to ``/network/statistics`` periodic
 at shutdown. A direction's channel can be changed while running (``<direction>.channel.*``
 parameters): the new channel is built first, and a bad value is refused with the reason while
 the previous channel keeps running.
+
+With ``model: ns3`` the packets go through the real ns-3 in real time
+(:mod:`network_emulator.ns3_live`): each enters ns-3 as a UDP packet of its serialized size and
+is released when ns-3 delivers it; a thread hands out ns-3's reports, and how far ns-3 lags the
+wall clock is a line of ``/network/statistics`` (WARN, and a log line, when it cannot keep up).
 """
 
 from __future__ import annotations
@@ -29,13 +34,15 @@ from rclpy.qos import DurabilityPolicy
 from excavator_common import codec, names, topics
 from excavator_common.guards import SETTLE_TIMEOUT_S, Refusals, Source
 from excavator_common.params import ParameterFileError
-from excavator_common.values import Status
+from excavator_common.values import ERROR, OK, WARN, Entry, Status, entry
 from excavator_ros import qos
 from excavator_ros.runtime import StartupError, log_sink, message_class, now_ns, spin_node
 from network_emulator.channels import ChannelConfigError
 from network_emulator.config import LinkSpec, link_specs, make_links
 from network_emulator.factory import DIRECTIONS, make_channels
 from network_emulator.link import URGENT, Link, is_urgent
+from network_emulator.ns3_engine import EngineChannel
+from network_emulator.ns3_live import LAG_WARN_S, Ns3RealTime
 
 RELEASE_SWITCH_INTERVAL_S = 0.0002
 
@@ -113,6 +120,15 @@ class NetworkEmulatorNode(Node):
         self._t0 = time.monotonic()
         self._scheduler = ReleaseScheduler(self._lock)
         self._scheduler.start()
+        self._closing = False
+        self._lag_warned = 0.0
+        self.engine = next((link.channel.engine for link in self.links.values() if isinstance(
+            link.channel, EngineChannel) and isinstance(link.channel.engine, Ns3RealTime)), None)
+        if self.engine is not None:
+            self.get_logger().info(f"ns-3 runs in real time (set up in {self.engine.setup_s:.1f} s)")
+            self._reports = threading.Thread(target=self._pump_engine, args=(self.engine,), name="ns3-reports",
+                                             daemon=True)
+            self._reports.start()
         codec.warm_up([topics.NETWORK_STATISTICS])
         self._stats_pub = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.NETWORK_STATISTICS,
                                                 qos.stream())
@@ -133,6 +149,10 @@ class NetworkEmulatorNode(Node):
                                                                     "only uplink.channel.* and downlink.channel.* can")
             channels[direction][rest] = param.value
         changed = [d for d in DIRECTIONS if channels[d] != self.specs[d].channel]
+        if changed and (self.engine is not None or any(channels[d].get("model") == "ns3" for d in changed)):
+            return SetParametersResult(successful=False, reason=(
+                "the live ns3 engine is chosen, with its parameters, when the emulator starts (ns-3 takes 10-20 s "
+                "to start and runs one simulation per process); restart the emulator with the new parameters"))
         try:
             built = dict(zip(DIRECTIONS, make_channels(channels["uplink"], channels["downlink"])))
         except ChannelConfigError as exc:
@@ -197,15 +217,43 @@ class NetworkEmulatorNode(Node):
 
     def _forward(self, flow: Flow, data: bytes, source: Source, urgent: bool = False) -> None:
         received = time.monotonic()
+
+        def release(arrival_s: float) -> None:
+            self._scheduler.push(self._t0 + arrival_s, flow, data, received)
+
         with self._lock:
             refused = flow.link.authorize(flow.name, source, urgent)
             if refused is None:
-                copies = flow.link.send(received - self._t0, flow.name, len(data))
+                flow.link.forward(received - self._t0, flow.name, len(data), release)
         if refused is not None:
             self.refusals(now_ns(self), refused[0], f"{flow.source}: {refused[1]}")
-            return
-        for delivery in copies:
-            self._scheduler.push(self._t0 + delivery, flow, data, received)
+
+    def _pump_engine(self, engine: Ns3RealTime) -> None:
+        """Hand out ns-3's reports (arrivals are released at once)."""
+        while engine.pump(self._lock):
+            pass
+        if not self._closing:
+            self.get_logger().error(f"{engine.stopped}; every packet is lost from now on")
+
+    def _engine_entry(self, engine: Ns3RealTime) -> Entry:
+        """The status line of the live ns-3 engine: its lag behind the wall clock [ms] since the
+        last statistics (WARN above ``LAG_WARN_S``, and a log line at most every 10 s) and the
+        distance between the machine's and the remote side's radios [m]."""
+        lag = engine.take_lag()
+        values: dict[str, object] = {f"lag_{k}_ms": f"{v:.3f}" for k, v in lag.items()}
+        values |= {"lag_max_since_start_ms": f"{engine.lag_max_s * 1e3:.3f}", "lag_warn_ms": LAG_WARN_S * 1e3,
+                   "in_flight": engine.in_flight, "distance_m": f"{engine.distance_m:.1f}"}
+        if self._closing:
+            return entry("ns3 engine", OK, "stopped with the emulator", values)
+        if engine.stopped is not None:
+            return entry("ns3 engine", ERROR, engine.stopped, values)
+        if not lag or lag["p99"] <= LAG_WARN_S * 1e3:
+            return entry("ns3 engine", OK, "real time", values)
+        if time.monotonic() - self._lag_warned > 10.0:
+            self._lag_warned = time.monotonic()
+            self.get_logger().warning(f"ns-3 lags the wall clock: p99 {lag['p99']:.2f} ms, max {lag['max']:.2f} ms "
+                                      "in the last statistics period; its deliveries are late by that much")
+        return entry("ns3 engine", WARN, "behind the wall clock", values)
 
     def _release_held(self) -> None:
         """Forward held packets once the graph names their senders (or refuse them after
@@ -219,11 +267,17 @@ class NetworkEmulatorNode(Node):
     def _publish_statistics(self) -> None:
         with self._lock:
             entries = tuple(self.links["uplink"].entries() + self.links["downlink"].entries())
+            if self.engine is not None:
+                entries += (self._engine_entry(self.engine),)
         self._stats_pub.publish(codec.encode(topics.NETWORK_STATISTICS, Status(now_ns(self), entries)))
 
     def close(self) -> None:
         """Stop releasing packets and publish the final statistics."""
         queued = self._scheduler.stop()
+        self._closing = True
+        if self.engine is not None:
+            self.engine.close()
+            self._reports.join(timeout=2.0)       # what ns-3 had not delivered is counted as lost
         self._publish_statistics()
         self.get_logger().info(f"stopped; {queued} packet(s) still in flight were discarded")
 

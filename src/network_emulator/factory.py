@@ -2,8 +2,9 @@
 
 Models: ``ideal``; ``netem`` (:class:`NetemParams`); ``trace`` (replay a reference-format trace);
 ``manet`` (the paper's 802.11b/DSR network, :class:`ManetParams`); ``ns3`` (the same network in
-the real ns-3, :mod:`network_emulator.ns3_engine`, in simulated time only: the batch runner
-co-simulates with it and ``excavator-trace record`` records traces from it). A parameter of another known
+the real ns-3: in simulated time, :mod:`network_emulator.ns3_engine`, the batch runner
+co-simulates with it and ``excavator-trace record`` records traces from it; live, in the
+emulator node, :mod:`network_emulator.ns3_live` runs it in real time). A parameter of another known
 model is ignored (a parameter file overlay that switches the model cannot remove the previous
 model's values); a name no model knows is refused, so a typo never silently falls back to a
 default. A MANET is one radio network carrying both directions: :func:`make_channels` builds the
@@ -20,7 +21,8 @@ from typing import Any
 from excavator_common.params import ParameterFileError, from_parameters
 from network_emulator.channels import ChannelConfigError, ChannelModel, IdealChannel, NetemChannel, NetemParams
 from network_emulator.manet import CONTROLLER, MACHINE, ManetChannel, ManetNetwork, ManetParams
-from network_emulator.ns3_engine import CoSimulatedChannel, Ns3CoSimulation, Ns3Params
+from network_emulator.ns3_engine import EngineChannel, Ns3CoSimulation, Ns3Params
+from network_emulator.ns3_live import Ns3RealTime
 from network_emulator.traces import trace_channel
 
 DIRECTIONS = ("uplink", "downlink")
@@ -64,9 +66,7 @@ def parameters(spec: Mapping[str, Any]) -> Any:
 
 def _channel(params: Any, direction: str, network: ManetNetwork | None) -> ChannelModel:
     if isinstance(params, Ns3Params):
-        raise ChannelConfigError("model ns3 runs in simulated time: in the batch runner (excavator-batch, "
-                                 "excavator-data-rates --engine ns3) and in `excavator-trace record`; for the live "
-                                 "emulator record a trace with it and replay that with model: trace")
+        raise ChannelConfigError("model ns3 is one radio network for both directions; build it with make_channels")
     if isinstance(params, NetemParams):
         return NetemChannel(params)
     if isinstance(params, TraceParams):
@@ -103,14 +103,16 @@ def _network(params: Any) -> ManetNetwork | None:
 
 def make_channels(uplink: Mapping[str, Any], downlink: Mapping[str, Any], *,
                   simulated_time: bool = False) -> tuple[ChannelModel, ChannelModel]:
-    """The uplink and downlink channels of two specs (one shared network for a MANET). With
-    ``simulated_time`` (the batch runner), ``ns3`` gives the two directions of one
-    :class:`~network_emulator.ns3_engine.Ns3CoSimulation`."""
+    """The uplink and downlink channels of two specs (one shared network for a MANET). ``ns3``
+    gives the two directions of one :class:`~network_emulator.ns3_engine.Ns3CoSimulation` with
+    ``simulated_time`` (the batch runner), else of one
+    :class:`~network_emulator.ns3_live.Ns3RealTime` (the live emulator; it starts ns-3 and waits
+    until it runs, 10-20 s)."""
     up, down = parameters(uplink), parameters(downlink)
     shared = radio_network(up, down)
-    if simulated_time and isinstance(shared, Ns3Params):
-        cosim = Ns3CoSimulation(shared)
-        return CoSimulatedChannel(cosim, True), CoSimulatedChannel(cosim, False)
+    if isinstance(shared, Ns3Params):
+        engine = Ns3CoSimulation(shared) if simulated_time else Ns3RealTime(shared)
+        return EngineChannel(engine, True), EngineChannel(engine, False)
     network = _network(shared)
     return _channel(up, "uplink", network), _channel(down, "downlink", network)
 

@@ -17,7 +17,7 @@ from excavator_common import names, topics
 from excavator_common.guards import Authority, Source, TokenBucket
 from excavator_common.values import Entry
 from network_emulator.channels import ChannelModel, deliveries
-from network_emulator.ns3_engine import CoSimulatedChannel
+from network_emulator.ns3_engine import EngineChannel
 from network_emulator.statistics import FlowStatistics, flow_status_entry
 
 CONSOLES = (names.OPERATOR_CONSOLE, names.WEB_CONSOLE)
@@ -103,7 +103,7 @@ class Link:
         """Carry one packet: ``deliver(arrival_s)`` for every copy the channel delivers; at once for
         a channel that decides when the packet enters (:meth:`send`), later for one co-simulated
         in ns-3, which counts the loss when it gives up."""
-        if isinstance(self.channel, CoSimulatedChannel):
+        if isinstance(self.channel, EngineChannel):
             stats = self.flows[flow]
             stats.on_sent()
             self.channel.submit(now_s, size_bytes, deliver, stats.on_dropped)

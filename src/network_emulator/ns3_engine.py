@@ -30,7 +30,7 @@ import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from network_emulator.channels import ChannelConfigError
 from network_emulator.manet import ManetParams
@@ -84,18 +84,19 @@ def available() -> bool:
     return importlib.util.find_spec("ns") is not None
 
 
-def _require_ns3() -> None:
+def require_ns3() -> None:
     if not available():
         raise Ns3Error(f"model ns3 needs ns-3: {INSTALL_HINT}")
 
 
-def _scenario_in_this_process(params: Ns3Params, packets: int = 0, period_s: float = 0.05,
+def scenario_in_this_process(params: Ns3Params, packets: int = 0, period_s: float = 0.05,
                               start_s: float = 1.0) -> Any:
     """Import ns-3, compile the scenario code, and fill in its settings (once per process: a
     second simulation in one process is refused). Returns the compiled namespace and the settings."""
     global _simulated_here
     if _simulated_here:
-        raise Ns3Error("ns-3 runs one simulation per process; use simulate(), which starts a child process")
+        raise Ns3Error("ns-3 runs one simulation per process; use simulate(), Ns3CoSimulation or Ns3RealTime, "
+                       "which start a child process")
     _simulated_here = True
     try:
         ns = importlib.import_module("ns").ns        # the wheel's cppyy namespace of all of ns-3
@@ -119,10 +120,12 @@ def _scenario_in_this_process(params: Ns3Params, packets: int = 0, period_s: flo
     return code, scenario
 
 
-def _run_in_this_process(params: Ns3Params, packets: int, period_s: float, start_s: float) -> Ns3Run:
+def _run_in_this_process(params: Ns3Params, packets: int, period_s: float, start_s: float,
+                         config_defaults: str = "") -> Ns3Run:
     """Run the reference protocol once in this process (see :func:`simulate`)."""
     started = time.perf_counter()
-    code, scenario = _scenario_in_this_process(params, packets, period_s, start_s)
+    code, scenario = scenario_in_this_process(params, packets, period_s, start_s)
+    scenario.config_defaults = config_defaults
     ready = time.perf_counter()
     flat = list(code.Run(scenario))
     finished = time.perf_counter()
@@ -138,12 +141,13 @@ def _run_in_this_process(params: Ns3Params, packets: int, period_s: float, start
 
 
 def simulate(params: Ns3Params, *, packets: int = 2400, period_s: float = 0.05, start_s: float = 1.0,
-             timeout_s: float = 900.0) -> Ns3Run:
+             timeout_s: float = 900.0, config_defaults: str = "") -> Ns3Run:
     """Run the reference protocol (a state packet every ``period_s`` from ``start_s``, answered at
-    once) through ns-3 in a child process; the trace of every packet."""
-    _require_ns3()
+    once) through ns-3 in a child process; the trace of every packet. ``config_defaults``
+    ("Name=Value;..."): ns-3 attribute defaults beyond the scenario's, for experiments."""
+    require_ns3()
     spec = json.dumps({"params": dataclasses.asdict(params), "packets": packets, "period_s": period_s,
-                       "start_s": start_s})
+                       "start_s": start_s, "config_defaults": config_defaults})
     with tempfile.TemporaryDirectory(prefix="excavator-ns3-") as tmp:
         out = Path(tmp) / "trace.csv"
         try:
@@ -178,7 +182,7 @@ class Ns3CoSimulation:
     MAX_DATAGRAM = 65_507
 
     def __init__(self, params: Ns3Params) -> None:
-        _require_ns3()
+        require_ns3()
         self.params = params
         self._child: subprocess.Popen[str] | None = None
         self._stderr = tempfile.TemporaryFile(mode="w+")    # a file, never a pipe that could fill and block the child
@@ -275,29 +279,39 @@ class Ns3CoSimulation:
         self._stderr.close()
 
 
-class CoSimulatedChannel:
-    """One direction of an :class:`Ns3CoSimulation`: packets go in with :meth:`submit`, their fate
-    comes back when the caller advances the co-simulation (no synchronous :meth:`transmit`)."""
+class PacketEngine(Protocol):
+    """What carries an :class:`EngineChannel`'s packets: ns-3 in simulated time
+    (:class:`Ns3CoSimulation`) or paced by the wall clock (:class:`~network_emulator.ns3_live.Ns3RealTime`)."""
+
+    params: Ns3Params
+
+    def send(self, t_s: float, up: bool, size_bytes: int, on_arrival: Callable[[float], None],
+             on_lost: Callable[[], None]) -> None: ...
+
+
+class EngineChannel:
+    """One direction of a :class:`PacketEngine`: packets go in with :meth:`submit`, their fate
+    comes back later through the callbacks (no synchronous :meth:`transmit`)."""
 
     needs_size = True
 
-    def __init__(self, cosim: Ns3CoSimulation, up: bool) -> None:
-        self.cosim = cosim
+    def __init__(self, engine: PacketEngine, up: bool) -> None:
+        self.engine = engine
         self.up = up
 
     def submit(self, send_time_s: float, size_bytes: int, on_arrival: Callable[[float], None],
                on_lost: Callable[[], None]) -> None:
         """Send a packet of ``size_bytes`` (or ``payload_bytes``, when that is > 0, as the manet model)."""
-        self.cosim.send(send_time_s, self.up, self.cosim.params.payload_bytes or size_bytes, on_arrival, on_lost)
+        self.engine.send(send_time_s, self.up, self.engine.params.payload_bytes or size_bytes, on_arrival, on_lost)
 
     def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
-        raise Ns3Error("an ns-3 co-simulated channel delivers when the co-simulation advances; use submit()")
+        raise Ns3Error("an ns-3 channel decides a packet's fate when ns-3 delivers it; use submit()")
 
 
 def _serve(params: Ns3Params) -> int:
     """The child of :class:`Ns3CoSimulation`: commands on stdin, arrivals on stdout."""
     started = time.perf_counter()
-    code, scenario = _scenario_in_this_process(params)
+    code, scenario = scenario_in_this_process(params)
     code.CoStart(scenario)
     print(f"ready {time.perf_counter() - started:.3f}", flush=True)
     for line in sys.stdin:
@@ -329,7 +343,7 @@ def main(argv: list[str] | None = None) -> int:
             return _serve(Ns3Params(**json.loads(options.serve)["params"]))
         spec: dict[str, Any] = json.loads(options.spec)
         run = _run_in_this_process(Ns3Params(**spec["params"]), int(spec["packets"]), float(spec["period_s"]),
-                                   float(spec["start_s"]))
+                                   float(spec["start_s"]), str(spec.get("config_defaults", "")))
     except Ns3Error as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

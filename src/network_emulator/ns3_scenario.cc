@@ -7,8 +7,11 @@
 // every period from the start time, answered by the remote side the moment it arrives.
 // The ns3 wheel has already loaded every module's headers (including them again here re-runs
 // their static initialisers, which cling refuses).
+#include <cstdio>
 #include <sstream>
 #include <string>
+#include <thread>
+#include <unistd.h>
 #include <vector>
 
 namespace excavator_ns3
@@ -37,6 +40,9 @@ struct Scenario
     double period_s = 0.05;
     double start_s = 1.0;
     double tail_s = 3.0;
+    // ns-3 attribute defaults set before the network is built, "Name=Value;Name=Value" (e.g.
+    // "ns3::dsr::DsrRouting::LinkAcknowledgment=true"): for experiments on the mechanisms.
+    std::string config_defaults;
 };
 
 // One row per state packet: send, arrival at the remote side, arrival of the answer at the
@@ -130,6 +136,16 @@ Build(const Scenario& s, Callback<void, Ptr<Socket>> machineReceives, Callback<v
 {
     RngSeedManager::SetSeed(12345);
     RngSeedManager::SetRun(s.run);
+    std::istringstream defaults(s.config_defaults);
+    std::string setting;
+    while (std::getline(defaults, setting, ';'))
+    {
+        std::string::size_type equals = setting.find('=');
+        if (equals != std::string::npos)
+        {
+            Config::SetDefault(setting.substr(0, equals), StringValue(setting.substr(equals + 1)));
+        }
+    }
     g_payload = s.payload_bytes;
     NodeContainer nodes;
     nodes.Create(s.nodes);
@@ -338,5 +354,98 @@ CoTake()
     std::vector<double> out;
     out.swap(g_arrivals);
     return out;
+}
+
+// -- real time: ns-3's real-time scheduler in a thread of its own, packets injected from outside --
+// Every report is one line written to the output descriptor by the simulator thread:
+//   "a ID SIM_S LAG_S" a packet delivered;  "l SIM_S DIST_M LAG_S" a periodic probe,
+// where LAG_S is how far the simulator runs behind the wall clock [s] when it reports and DIST_M
+// the distance between the machine and the remote side [m].
+static int g_live_fd = 1;
+static double g_probe_period_s = 0.1;
+static std::thread* g_live_thread = nullptr;
+
+static double
+LagNow()
+{
+    Ptr<RealtimeSimulatorImpl> impl = DynamicCast<RealtimeSimulatorImpl>(Simulator::GetImplementation());
+    return (impl->RealtimeNow() - Simulator::Now()).GetSeconds();
+}
+
+static void
+Report(const char* line, int length)
+{
+    if (length > 0 && write(g_live_fd, line, length) < 0)
+    {
+        Simulator::Stop();       // the reader is gone: nothing more to simulate for
+    }
+}
+
+static void
+LiveArrives(Ptr<Socket> socket)
+{
+    Ptr<Packet> packet;
+    Address from;
+    while ((packet = socket->RecvFrom(from)))
+    {
+        char line[96];
+        int n = std::snprintf(line, sizeof line, "a %u %.9f %.9f\n", SeqOf(packet),
+                              Simulator::Now().GetSeconds(), LagNow());
+        Report(line, n);
+    }
+}
+
+static void
+LiveProbe()
+{
+    char line[96];
+    int n = std::snprintf(line, sizeof line, "l %.9f %.3f %.9f\n", Simulator::Now().GetSeconds(),
+                          g_machine_pos->GetDistanceFrom(g_remote_pos), LagNow());
+    Report(line, n);
+    Simulator::Schedule(Seconds(g_probe_period_s), &LiveProbe);
+}
+
+// Build the scenario for real-time use (before LiveRun): reports go to descriptor fd.
+void
+LiveBuild(const Scenario& s, int fd, double probe_period_s)
+{
+    GlobalValue::Bind("SimulatorImplementationType", StringValue("ns3::RealtimeSimulatorImpl"));
+    g_live_fd = fd;
+    g_probe_period_s = probe_period_s;
+    Build(s, MakeCallback(&LiveArrives), MakeCallback(&LiveArrives));
+    Simulator::Schedule(Seconds(0.0), &LiveProbe);
+}
+
+// Start the simulator, paced by the wall clock, in its own thread.
+void
+LiveRun()
+{
+    g_live_thread = new std::thread([] { Simulator::Run(); });
+}
+
+static void
+LiveSendNow(bool up, uint32_t size, uint32_t id)
+{
+    CoSend(up, size, id);
+}
+
+// Send a packet now (wall clock) from another thread: ns-3 schedules it at its real time.
+void
+LiveSend(bool up, uint32_t size, uint32_t id)
+{
+    Simulator::ScheduleWithContext(up ? 0 : 1, Seconds(0.0), &LiveSendNow, up, size, id);
+}
+
+// Stop the simulator and wait for its thread.
+void
+LiveStop()
+{
+    if (g_live_thread != nullptr)
+    {
+        Simulator::ScheduleWithContext(0xffffffff, Seconds(0.0), &StopHere);
+        g_live_thread->join();
+        delete g_live_thread;
+        g_live_thread = nullptr;
+    }
 }
 } // namespace excavator_ns3
