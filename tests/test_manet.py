@@ -120,7 +120,9 @@ def test_out_of_range_without_relays_loses_everything_and_relays_carry_it():
     assert far.range_m == pytest.approx(79.3, abs=0.2)
     alone = ManetNetwork(far)
     assert all(alone.send(0, 1, 1.0 + 0.05 * k, 98) is None for k in range(20))
-    relayed = ManetNetwork(dataclasses.replace(far, nodes=13, seed=2))
+    # A discovery gives up after request_retries requests; a new one starts with the next packet.
+    quick = dataclasses.replace(far, nodes=13, seed=2, request_retries=3, max_request_period_s=2.0)
+    relayed = ManetNetwork(quick)
 
     def connected(t):                                     # a multi-hop path exists in the range graph
         reached, frontier = {0}, [0]
@@ -135,7 +137,17 @@ def test_out_of_range_without_relays_loses_everything_and_relays_carry_it():
     delivered = {t: relayed.send(0, 1, t, 98) for t in times}
     reachable = [t for t in times if connected(t)]
     assert 100 < len(reachable) < len(times)              # this seed starts partitioned, then connects
-    assert sum(delivered[t] is not None for t in reachable) > 0.9 * len(reachable)
+    # The retries of the discovery under way when the network connects are dropped as duplicates
+    # by the nodes that forwarded its first request; the next discovery (at most its three
+    # requests, 0.5 + 1 + 2 s, later) finds the route, and from then on the relays carry the packets.
+    first_delivered = min(t for t in times if delivered[t] is not None)
+    assert reachable[0] < first_delivered <= reachable[0] + 3.5 + 0.1
+    after = [t for t in reachable if t >= first_delivered]
+    assert len(after) > 100 and sum(delivered[t] is not None for t in after) > 0.9 * len(after)
+    # With DSR's 16 requests per discovery (about two minutes of them), it never recovers in
+    # these 30 s, as ns-3 at 110 m delivers nothing in three seeds of five.
+    stuck = ManetNetwork(dataclasses.replace(far, nodes=13, seed=2))
+    assert all(stuck.send(0, 1, t, 98) is None for t in times)
     assert min(delivered[t] - t for t in reachable if delivered[t] is not None) > 2 * 0.37e-3   # >= two hops
 
 

@@ -22,28 +22,35 @@ model of that network:
 * **DSR.** Source routes from route discovery: a route request flooded at the broadcast rate
   (each node rebroadcasts once after a random jitter), answered by the destination for every
   copy that reaches it with a route reply unicast back along the reversed path; a
-  non-propagating request to the neighbours first. The source caches the replied routes, the
-  destination their reverses. A packet without a route waits in the send buffer while discovery
-  retries (request period doubling up to a maximum). Route maintenance: when the MAC gives up on
-  a hop (no ACK after the retry limit), the hop is retried after the maintenance timeout up to
-  the maintenance retry count; then the link is declared broken, a route error removes every
-  cached route over it from the source's cache, and a packet that never got across is dropped
-  (as the reference simulator's losses in bursts of about five packets per break show; relays
-  do not salvage). A frame that waits longer than ``mac_queue_max_delay_s`` for the medium is
-  dropped from the MAC queue.
-* **Mobility.** Random way-point (uniform destination in the area, uniform speed, pause), seeded
-  per node so positions do not depend on the traffic; the ``fixed`` scenario keeps the machine
+  non-propagating request to the neighbours first. As ns-3's default link cache, every node
+  keeps the links of the routes it learned (the source from the replies, the destination from
+  the requests) and routes over the fewest-hop path of the links it knows. A packet without a
+  route waits in the send buffer while discovery retries (request period doubling up to a
+  maximum). Discovery is one schedule per destination, which every packet without a route
+  joins; its retries carry the first request's id, so the nodes that forwarded that one drop
+  them as duplicates, and after ``request_retries`` requests it ends and the next packet starts
+  a new one. Route maintenance: when the MAC gives up on a hop (no ACK after the retry limit),
+  the hop is retried after the maintenance timeout up to the maintenance retry count; then the
+  link is declared broken, a route error removes it from the source's link cache, and a packet
+  that never got across is dropped (as the reference simulator's losses in bursts of about
+  five packets per break show; relays do not salvage). A frame that waits longer than
+  ``mac_queue_max_delay_s`` for the medium is dropped from the MAC queue.
+* **Mobility.** Random way-point (uniform start and destinations in the area, uniform speed,
+  a pause at the start and after every leg, as ns-3's model), seeded per node so positions do
+  not depend on the traffic; the ``fixed`` scenario keeps the machine
   (node 0) and the controller (node 1) standing ``fixed_distance_m`` apart while relays move.
 
 Packets delivered later than ``lost_after_s`` count as lost, as in the reference figures.
 
 Where the model departs from the packet-level reference: route request floods do not occupy the
 medium or collide with each other; there are no collisions between data frames (a transmission
-defers to every exchange already scheduled); relays never salvage; a route is always repaired
-once the network is connected again (the reference has runs where DSR never recovers); the
+defers to every exchange already scheduled); relays never salvage; a route is repaired at
+the first request after the network is connected again (the reference has runs where DSR does
+not recover for a minute and more, even at one hop's distance); the
 machine's position is its own random way-point, not the simulated base's. Against the reference
 (tests/test_manet.py) the per-hop floors, the one-hop figures and the no-fading medians, p95 and
-loss agree; with fading the model loses far less (0.2-0.8 % against 10-29 % round trip).
+loss agree; with fading the model loses far less (0.4-1.3 % against 23-29 % round trip, mobile,
+5 seeds; bench/manet_calibration.py and the README say why as far as measured).
 """
 
 from __future__ import annotations
@@ -52,7 +59,7 @@ import bisect
 import heapq
 import math
 import random
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from network_emulator.channels import ChannelConfigError
 
@@ -72,7 +79,6 @@ DATA_RATES_MBPS = (1.0, 2.0, 5.5, 11.0)
 _FADING = ("none", "rayleigh", "nakagami")
 _SCENARIOS = ("mobile", "fixed")
 MACHINE, CONTROLLER = 0, 1
-ROUTE_CACHE_SIZE = 16           # routes kept per (source, destination)
 
 
 @dataclass(frozen=True)
@@ -109,6 +115,7 @@ class ManetParams:
     nonprop_request_timeout_s: float = 0.03
     request_period_s: float = 0.5
     max_request_period_s: float = 10.0
+    request_retries: int = 16
     maintenance_timeout_s: float = 0.1
     maintenance_retries: int = 2
     mac_queue_max_delay_s: float = 0.5
@@ -141,8 +148,9 @@ class ManetParams:
         if self.fixed_distance_m > self.area_m:
             raise ChannelConfigError(f"manet fixed_distance_m {self.fixed_distance_m} does not fit the area "
                                      f"{self.area_m} m")
-        if self.retry_limit < 1 or self.maintenance_retries < 0 or self.payload_bytes < 0:
-            raise ChannelConfigError("manet retry_limit must be >= 1, maintenance_retries and payload_bytes >= 0")
+        if self.retry_limit < 1 or self.request_retries < 1 or self.maintenance_retries < 0 or self.payload_bytes < 0:
+            raise ChannelConfigError("manet retry_limit and request_retries must be >= 1, maintenance_retries and "
+                                     "payload_bytes >= 0")
         if not (1 <= self.cw_min <= self.cw_max):
             raise ChannelConfigError(f"manet needs 1 <= cw_min <= cw_max, got {self.cw_min}, {self.cw_max}")
 
@@ -167,7 +175,8 @@ class RandomWaypoint:
         self._p = params
         self._rng = rng
         x0 = start if start is not None else (rng.uniform(0, params.area_m), rng.uniform(0, params.area_m))
-        self._ends = [0.0]                 # leg end times; leg i runs from _ends[i-1] (or 0)
+        # As ns-3's RandomWaypointMobilityModel, a node pauses at its initial position first.
+        self._ends = [params.pause_s]      # leg end times; leg i runs from _ends[i-1] (or 0)
         self._legs: list[tuple[float, float, float, float, float]] = [(0.0, *x0, *x0)]  # (t0, x0, y0, x1, y1)
         self._static = start is not None
 
@@ -194,6 +203,21 @@ class RandomWaypoint:
         span = self._ends[i] - t0
         f = 0.0 if span <= 0.0 else min(max((t - t0) / span, 0.0), 1.0)
         return x0 + f * (x1 - x0), y0 + f * (y1 - y0)
+
+
+@dataclass
+class _Search:
+    """A route discovery under way: when its next request goes (once ``abandoned``, when it
+    ends), the period after it [s], whether it propagates (the first, non-propagating one, asks
+    the neighbours only), the nodes that have heard a propagating request of this discovery and
+    how many went."""
+
+    next_at: float
+    period: float
+    propagate: bool
+    heard: set[int] = field(default_factory=set)
+    requests: int = 0
+    abandoned: bool = False
 
 
 class _Medium:
@@ -227,7 +251,6 @@ class _Medium:
 class _Route:
     path: tuple[int, ...]
     valid_from: float
-    valid_until: float = math.inf
 
 
 class ManetNetwork:
@@ -248,7 +271,8 @@ class ManetNetwork:
         self._mobility = [RandomWaypoint(p, random.Random(f"mobility-{p.seed}-{n}"), fixed.get(n))
                           for n in range(p.nodes)]
         self._medium = _Medium()
-        self._routes: dict[tuple[int, int], list[_Route]] = {}
+        self._links: dict[int, dict[tuple[int, int], tuple[float, float]]] = {}   # link -> (learned, broken)
+        self._searches: dict[tuple[int, int], _Search] = {}
         self._data_bps = p.data_rate_mbps * 1e6
         self._ack_s = PLCP_S + ACK_BYTES * 8 / ((p.ack_rate_mbps or p.data_rate_mbps) * 1e6)
         self._ack_timeout_s = SIFS_S + SLOT_S + self._ack_s
@@ -301,13 +325,14 @@ class ManetNetwork:
         return received, False, ready
 
     # -- DSR ----------------------------------------------------------------------------------
-    def _flood(self, src: int, dst: int, t: float, propagate: bool) -> list[tuple[tuple[int, ...], float]]:
+    def _flood(self, src: int, dst: int, t: float, propagate: bool,
+               heard: set[int]) -> list[tuple[tuple[int, ...], float]]:
         """A route request from ``src`` at ``t``: (path, arrival at ``dst``) of every copy that
         reaches it, earliest first. Every other node rebroadcasts the first copy it hears once,
         after a random jitter; the destination answers each copy (DSR's target replies to all)."""
         p = self.params
         rate_bps = p.broadcast_rate_mbps * 1e6
-        heard: set[int] = {src}
+        heard.add(src)
         copies: list[tuple[tuple[int, ...], float]] = []
         queue: list[tuple[float, int, tuple[int, ...]]] = [(t, src, (src,))]
         while queue:
@@ -339,47 +364,94 @@ class ManetNetwork:
             at = received
         return at
 
-    def _discover(self, src: int, dst: int, t: float) -> list[_Route]:
-        """Route discovery starting at ``t``: the replied routes, cached at the source (and their
-        reverses at the destination), or [] if none came within the send buffer timeout."""
+    def _discover(self, src: int, dst: int, t: float) -> bool:
+        """Route discovery for a packet at ``t``: whether a route reply came within the send
+        buffer timeout (its links, and the requests' at the destination, are then cached).
+
+        As in DSR, discovery is one schedule of requests per destination, not one per packet: a
+        packet that finds no route joins the discovery under way (its requests spaced by the
+        doubling request period), and only a route found ends it. So after a few failed requests
+        the next one is seconds away, and an outage outlasts the break that caused it.
+        """
         p = self.params
-        attempt_at, period, propagate = t, p.request_period_s, False
-        while attempt_at - t <= p.send_buffer_timeout_s:
-            routes: list[_Route] = []
-            for path, at_dst in self._flood(src, dst, attempt_at, propagate):
-                learned = self._routes.setdefault((dst, src), [])
-                learned.append(_Route(path[::-1], at_dst))
-                del learned[:-ROUTE_CACHE_SIZE]      # the newest routes only (DSR's cache is bounded too)
+        search = self._searches.get((src, dst))
+        if search is None or t >= search.next_at:        # none under way, or the last one has ended
+            search = self._searches[(src, dst)] = _Search(t, p.request_period_s, False)
+        while not search.abandoned and search.next_at - t <= p.send_buffer_timeout_s:
+            found = False
+            heard = search.heard if search.propagate else set()
+            for path, at_dst in self._flood(src, dst, search.next_at, search.propagate, heard):
+                self._learn(dst, path[::-1], at_dst)
                 replied = self._reply(path, at_dst)
                 if replied is not None:
-                    routes.append(_Route(path, replied))
-            if routes:
-                self._routes[(src, dst)] = sorted(routes, key=lambda r: r.valid_from)
-                return self._routes[(src, dst)]
-            if not propagate:
-                attempt_at += p.nonprop_request_timeout_s
-                propagate = True
+                    self._learn(src, path, replied)
+                    found = True
+            if found:
+                del self._searches[(src, dst)]
+                return True
+            if not search.propagate:
+                search.next_at += p.nonprop_request_timeout_s
+                search.propagate = True
             else:
-                attempt_at += period
-                period = min(2.0 * period, p.max_request_period_s)
-        return []
+                search.next_at += search.period
+                search.period = min(2.0 * search.period, p.max_request_period_s)
+                search.requests += 1
+                search.abandoned = search.requests >= p.request_retries
+        return False
+
+    def _learn(self, node: int, path: tuple[int, ...], t: float) -> None:
+        """``node`` adds the links of ``path`` to its link cache at ``t``."""
+        cache = self._links.setdefault(node, {})
+        for link in zip(path, path[1:]):
+            known = cache.get(link)
+            if known is None or known[1] <= t or known[0] > t:
+                cache[link] = (t, math.inf)
+
+    def _shortest(self, src: int, dst: int, t: float) -> tuple[int, ...] | None:
+        """The fewest-hop path from ``src`` to ``dst`` over the links ``src`` knows at ``t``."""
+        usable: dict[int, list[int]] = {}
+        for (a, b), (since, until) in sorted(self._links.get(src, {}).items()):
+            if since <= t < until:
+                usable.setdefault(a, []).append(b)
+        previous = {src: src}
+        frontier = [src]
+        while frontier and dst not in previous:
+            following = []
+            for a in frontier:
+                for b in usable.get(a, []):
+                    if b not in previous:
+                        previous[b] = a
+                        following.append(b)
+            frontier = following
+        if dst not in previous:
+            return None
+        path = [dst]
+        while path[-1] != src:
+            path.append(previous[path[-1]])
+        return tuple(reversed(path))
 
     def _route(self, src: int, dst: int, t: float) -> _Route | None:
-        """The cached route to use at ``t`` (valid now, or the first to become valid), discovering
-        one when the cache holds none."""
-        cache = [r for r in self._routes.get((src, dst), []) if t < r.valid_until]
-        if not cache:
-            cache = [r for r in self._discover(src, dst, t) if t < r.valid_until]
-        self._routes[(src, dst)] = cache
-        return min(cache, key=lambda r: max(r.valid_from, t)) if cache else None
+        """The route to use at ``t`` from ``src``'s link cache (now, or as soon as a link it
+        has learned makes one), discovering one when the cache holds none."""
+        for attempt in range(2):
+            cache = self._links.get(src, {})
+            for at in [t, *sorted({since for since, until in cache.values() if since > t and until > since})]:
+                path = self._shortest(src, dst, at)
+                if path is not None:
+                    return _Route(path, at)
+            if attempt == 0 and not self._discover(src, dst, t):
+                return None
+        return None
 
     def _break(self, src: int, dst: int, a: int, b: int, hop: int, t: float) -> None:
         """Link ``a -> b`` failed at ``t``: the route error reaches the source after crossing
-        ``hop`` hops back and removes every cached route that uses the link."""
+        ``hop`` hops back and removes the link from its cache."""
         learned = t + hop * (DIFS_S + PLCP_S + 60 * 8 / self._data_bps)
-        for route in self._routes.get((src, dst), []):
-            if any(link == (a, b) for link in zip(route.path, route.path[1:])):
-                route.valid_until = min(route.valid_until, max(learned, route.valid_from))
+        cache = self._links.get(src, {})
+        for link in ((a, b), (b, a)):
+            if link in cache:
+                since, until = cache[link]
+                cache[link] = (since, min(until, max(learned, since)))
 
     def send(self, src: int, dst: int, t: float, size_bytes: int) -> float | None:
         """Delivery time [s] at ``dst`` of a packet ``src`` sends at ``t`` [s], or None (lost)."""

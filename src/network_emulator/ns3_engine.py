@@ -40,7 +40,7 @@ SCENARIO_SOURCE = Path(__file__).with_name("ns3_scenario.cc")
 INSTALL_HINT = "install the ns-3 engine with `.venv/bin/pip install '.[ns3]'` (the `ns3` wheel from PyPI)"
 # The fast model's MAC and DSR settings; the engine uses ns-3's own values for them.
 NS3_OWN_SETTINGS = ("ack_rate_mbps", "broadcast_rate_mbps", "retry_limit", "cw_min", "cw_max", "broadcast_jitter_s",
-                    "nonprop_request_timeout_s", "request_period_s", "max_request_period_s",
+                    "nonprop_request_timeout_s", "request_period_s", "max_request_period_s", "request_retries",
                     "maintenance_timeout_s", "maintenance_retries", "mac_queue_max_delay_s", "send_buffer_timeout_s")
 _simulated_here = False
 

@@ -1,0 +1,199 @@
+"""The fast MANET model against ns-3, scenario by scenario: the calibration criteria.
+
+    .venv/bin/python bench/manet_calibration.py [--seeds 1-5] [--rates 1,11] [--fast-seeds 1-5]
+
+For each scenario (mobile with fading, mobile without fading, fixed 30 m with fading, fixed
+110 m with fading, where relays carry every packet) and rate, runs the reference protocol (2400
+state packets, each answered) through the fast model and compares it with ns-3 over the same
+seeds pooled: state one-way median (goal within 15 %) and p95 (within 30 %), round-trip loss
+(within a factor 2), the loss bursts (share of lost packets in bursts of 1, 2-4, 5-19, 20-99 and
+100+ packets) and the machine-controller distance (two-sample KS statistic, goal <= 0.1). The
+ns-3 side is the packet-level reference traces where they exist (the engine reproduces them byte
+for byte: bench/ns3_reference.py), and the engine itself for fixed 110 m (``pip install '.[ns3]'``).
+
+The reference's distances come from ten node pairs (five seeds, two mobility draws), too few to
+tell two random way-point implementations apart; ``--mobility`` compares the fast model's random
+way-point with ns-3's ``RandomWaypointMobilityModel`` over 500 node pairs each instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import random
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from network_emulator.manet import CONTROLLER, MACHINE, ManetChannel, ManetNetwork, ManetParams, RandomWaypoint
+from network_emulator.ns3_engine import Ns3Params, simulate_seeds
+from network_emulator.traces import PacketTrace, load_trace, record_trace, trace_figures
+
+REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ns3-traces"
+SCENARIOS = {"mobile-fading": ("mobile_ray", {"scenario": "mobile", "fading": "rayleigh"}),
+             "mobile": ("mobile_ld", {"scenario": "mobile", "fading": "none"}),
+             "fixed30-fading": ("fixed30_ray", {"scenario": "fixed", "fixed_distance_m": 30.0, "fading": "rayleigh"}),
+             "fixed110-fading": ("", {"scenario": "fixed", "fixed_distance_m": 110.0, "fading": "rayleigh"})}
+BURST_BINS = ((1, 1), (2, 4), (5, 19), (20, 99), (100, 10**9))
+
+
+def seeds_of(text: str) -> list[int]:
+    first, _, last = text.partition("-")
+    return list(range(int(first), int(last or first) + 1)) if "," not in text else [int(s) for s in text.split(",")]
+
+
+def fast_traces(settings: dict[str, object], rate: float, seeds: list[int]) -> list[PacketTrace]:
+    traces = []
+    for seed in seeds:
+        network = ManetNetwork(ManetParams(data_rate_mbps=rate, seed=seed, **settings))  # type: ignore[arg-type]
+        traces.append(record_trace(ManetChannel(network, MACHINE, CONTROLLER), ManetChannel(network, CONTROLLER, MACHINE),
+                                   packets=2400))
+    return traces
+
+
+def ns3_traces(stem: str, settings: dict[str, object], rate: float, seeds: list[int]) -> list[PacketTrace]:
+    files = [REFERENCE / f"{stem}_n3_arpstatic_r{rate:g}_s{seed}.csv" for seed in seeds] if stem else []
+    if files and all(f.exists() for f in files):
+        return [load_trace(f) for f in files]
+    params = Ns3Params(data_rate_mbps=rate, **settings)  # type: ignore[arg-type]
+    return [run.trace for run in simulate_seeds(params, seeds)]
+
+
+def burst_shares(traces: list[PacketTrace]) -> list[float]:
+    """Share of round-trip losses [%] in bursts of each length bin (:data:`BURST_BINS`)."""
+    lengths: list[int] = []
+    for trace in traces:
+        run = 0
+        for r in trace.records:
+            if r.ctrl_recv is None or r.ctrl_recv - r.state_send > 3.0:
+                run += 1
+            elif run:
+                lengths.append(run)
+                run = 0
+        if run:
+            lengths.append(run)
+    total = sum(lengths)
+    return [100.0 * sum(n for n in lengths if lo <= n <= hi) / total if total else 0.0 for lo, hi in BURST_BINS]
+
+
+def mark(ok: bool) -> str:
+    return "ok" if ok else "MISS"
+
+
+def distances(traces: list[PacketTrace]) -> np.ndarray:
+    return np.asarray([r.dist_m for t in traces for r in t.records if not math.isnan(r.dist_m)])
+
+
+NS3_MOBILITY = r"""
+namespace mobility_check {
+using namespace ns3;
+static NodeContainer* g_nodes;
+static std::vector<double>* g_out;
+static void Sample(uint32_t pairs) {
+    for (uint32_t k = 0; k < pairs; ++k) {
+        g_out->push_back(g_nodes->Get(2 * k)->GetObject<MobilityModel>()->GetDistanceFrom(
+            g_nodes->Get(2 * k + 1)->GetObject<MobilityModel>()));
+    }
+}
+std::vector<double> Run(uint32_t pairs, double area, double period, double until) {
+    RngSeedManager::SetSeed(12345);
+    RngSeedManager::SetRun(1);
+    std::vector<double> out;
+    g_out = &out;
+    NodeContainer nodes;
+    nodes.Create(2 * pairs);
+    g_nodes = &nodes;
+    std::ostringstream uniform;
+    uniform << "ns3::UniformRandomVariable[Min=0.0|Max=" << area << "]";
+    ObjectFactory position;
+    position.SetTypeId("ns3::RandomRectanglePositionAllocator");
+    position.Set("X", StringValue(uniform.str()));
+    position.Set("Y", StringValue(uniform.str()));
+    Ptr<PositionAllocator> allocator = position.Create()->GetObject<PositionAllocator>();
+    MobilityHelper moving;
+    moving.SetMobilityModel("ns3::RandomWaypointMobilityModel",
+                            "Speed", StringValue("ns3::UniformRandomVariable[Min=0.5|Max=2.0]"),
+                            "Pause", StringValue("ns3::ConstantRandomVariable[Constant=1.0]"),
+                            "PositionAllocator", PointerValue(allocator));
+    moving.SetPositionAllocator(allocator);
+    moving.Install(nodes);
+    for (double t = 1.0; t < until; t += period) Simulator::Schedule(Seconds(t), &Sample, pairs);
+    Simulator::Stop(Seconds(until));
+    Simulator::Run();
+    Simulator::Destroy();
+    return out;
+}
+}
+"""
+PAIRS, SAMPLE_PERIOD_S, UNTIL_S = 500, 0.5, 121.0
+
+
+def ns3_mobility_child() -> None:
+    """In a child process: ns-3's random way-point, PAIRS node pairs, their distances as JSON."""
+    from ns import ns  # here only: ns-3 takes seconds to import and runs once per process
+    ns.cppyy.cppdef(NS3_MOBILITY)
+    print(json.dumps(list(ns.cppyy.gbl.mobility_check.Run(PAIRS, 174.0, SAMPLE_PERIOD_S, UNTIL_S))))
+
+
+def mobility_check() -> None:
+    done = subprocess.run([sys.executable, __file__, "--mobility-child"], capture_output=True, text=True, check=True)
+    ns3 = np.asarray(json.loads(done.stdout.strip().splitlines()[-1]))
+    params = ManetParams()
+    fast = []
+    for pair in range(PAIRS):
+        a = RandomWaypoint(params, random.Random(f"mobility-{pair}-0"))
+        b = RandomWaypoint(params, random.Random(f"mobility-{pair}-1"))
+        for t in np.arange(1.0, UNTIL_S, SAMPLE_PERIOD_S):
+            (xa, ya), (xb, yb) = a.position(t), b.position(t)
+            fast.append(math.hypot(xb - xa, yb - ya))
+    ks = stats.ks_2samp(fast, ns3).statistic
+    print(f"random way-point, {PAIRS} node pairs each, 1-121 s: distance median fast {np.median(fast):.1f} m, "
+          f"ns-3 {np.median(ns3):.1f} m; KS {ks:.3f} {mark(ks <= 0.1)}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", default="1-5", help="ns-3 seeds (default 1-5, the reference's)")
+    parser.add_argument("--fast-seeds", default=None, help="fast model seeds (default: the same)")
+    parser.add_argument("--rates", default="1,11", help="data rates [Mbps] (default 1,11)")
+    parser.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma-separated scenario names")
+    parser.add_argument("--mobility", action="store_true", help="only the random way-point check against ns-3")
+    parser.add_argument("--mobility-child", action="store_true", help=argparse.SUPPRESS)
+    options = parser.parse_args()
+    if options.mobility_child:
+        ns3_mobility_child()
+        return
+    if options.mobility:
+        mobility_check()
+        return
+    seeds = seeds_of(options.seeds)
+    fast_seeds = seeds_of(options.fast_seeds) if options.fast_seeds else seeds
+    bins = " ".join(f"{lo}-{hi}" if hi < 10**9 else f"{lo}+" for lo, hi in BURST_BINS)
+    print(f"state one-way median / p95 [ms], round-trip loss [%], lost packets per burst length {bins} [%], "
+          "distance KS; fast model vs ns-3")
+    for label in options.scenarios.split(","):
+        stem, settings = SCENARIOS[label]
+        for rate in (float(r) for r in options.rates.split(",")):
+            fast, ns3 = fast_traces(settings, rate, fast_seeds), ns3_traces(stem, settings, rate, seeds)
+            f, n = trace_figures(fast), trace_figures(ns3)
+            ok_median = abs(f.state_ms[1] / n.state_ms[1] - 1) <= 0.15
+            ok_p95 = abs(f.state_ms[2] / n.state_ms[2] - 1) <= 0.30
+            loss_ratio = (max(f.round_trip_loss_pct, 0.01) / max(n.round_trip_loss_pct, 0.01))
+            ok_loss = 0.5 <= loss_ratio <= 2.0
+            d_fast, d_ns3 = distances(fast), distances(ns3)
+            ks = stats.ks_2samp(d_fast, d_ns3).statistic if d_fast.size and d_ns3.size else float("nan")
+            print(f"{label:16s} {rate:4g} Mbps  median {f.state_ms[1]:7.2f} / {n.state_ms[1]:7.2f} {mark(ok_median):4s}  "
+                  f"p95 {f.state_ms[2]:7.2f} / {n.state_ms[2]:7.2f} {mark(ok_p95):4s}  loss {f.round_trip_loss_pct:5.1f} / "
+                  f"{n.round_trip_loss_pct:5.1f} {mark(ok_loss):4s}  bursts "
+                  + "/".join(f"{v:.0f}" for v in burst_shares(fast)) + " vs "
+                  + "/".join(f"{v:.0f}" for v in burst_shares(ns3))
+                  + f"  distance median {np.median(d_fast):5.1f} / {np.median(d_ns3):5.1f} m, KS {ks:.3f} "
+                  f"{mark(ks <= 0.1)}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
