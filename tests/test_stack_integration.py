@@ -45,7 +45,8 @@ def test_mission_through_the_launch_scripts(stack):
     counts = summary["message_counts"]
     for topic in (*(topics.machine(t) for t in ("odom", "cmd_vel")), *(topics.remote(t) for t in ("odom", "cmd_vel")),
                   topics.WHEEL_STATES, topics.WHEEL_TORQUE_CMD, topics.BASE_STATUS, topics.MISSION,
-                  topics.MISSION_STATUS, topics.BASE_REFERENCE, topics.PLANNED_PATH, topics.NETWORK_STATISTICS):
+                  topics.MISSION_STATUS, topics.BASE_REFERENCE, topics.PLANNED_PATH, topics.NETWORK_STATISTICS,
+                  topics.TF, topics.TF_STATIC, topics.ROBOT_DESCRIPTION, topics.SCENE_MARKERS):
         assert counts.get(topic, 0) > 0, f"{topic} missing from the bag"
 
     # Clock-driven sampling: stamps exactly 0.05 s apart, sent (recorded) on time.

@@ -23,6 +23,8 @@ from mcap.writer import CompressionType, Writer
 from rosbags.interfaces import Qos
 
 from excavator_bags.format import COMPRESSIONS, BagError, dump_qos_text, metadata, qos, typestore, write_metadata
+from excavator_bags.scene import Scene
+from excavator_common import topics
 
 CHUNK_BYTES = 1 << 20
 
@@ -57,12 +59,13 @@ class BagWriter:
     ``compression``: ``none`` or ``zstd`` (MCAP chunk compression, which every MCAP reader
     decodes). ``max_file_bytes`` / ``max_file_duration_s`` > 0 start a new file once the current
     one reaches that size [bytes] or span [s] (as ``ros2 bag record --max-bag-size/-duration``).
+    ``scene``: also write the 3D scene derived from the messages (:mod:`excavator_bags.scene`).
     """
 
     flush_period_s = 0.5
 
     def __init__(self, path: Path, *, compression: str = "none", max_file_bytes: int = 0,
-                 max_file_duration_s: float = 0.0, name: str | None = None) -> None:
+                 max_file_duration_s: float = 0.0, name: str | None = None, scene: Scene | None = None) -> None:
         self.path = Path(path)
         self.name = name or self.path.name          # files are <name>_<i>.mcap
         if self.path.exists():
@@ -80,6 +83,7 @@ class BagWriter:
         self._mcap: Writer | None = None
         self._channels: dict[str, int] = {}
         self._bytes = 0
+        self.scene = scene
 
     @property
     def counts(self) -> dict[str, int]:
@@ -151,7 +155,16 @@ class BagWriter:
         self._connect(entry)
 
     def write(self, topic: str, msgtype: str, t_ns: int, data: bytes) -> None:
-        """Write one serialized message received (or produced) at ``t_ns``."""
+        """Write one serialized message received (or produced) at ``t_ns`` (and what the scene
+        derives from it)."""
+        self._write(topic, msgtype, t_ns, data)
+        if self.scene is not None:
+            for derived, derived_type, derived_t_ns, derived_data in self.scene.derive(topic, t_ns, data):
+                if derived not in self._topics:
+                    self.add_topic(derived, derived_type, [qos(transient_local=derived in topics.LATCHED_TOPICS)])
+                self._write(derived, derived_type, derived_t_ns, derived_data)
+
+    def _write(self, topic: str, msgtype: str, t_ns: int, data: bytes) -> None:
         if topic not in self._topics:
             self.add_topic(topic, msgtype)
         current = self._files[-1]

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from excavator_bags.scene import Scene
 from excavator_common import names
 from excavator_common.params import ParameterFileError, coerce, from_parameters, load_parameter_files, node_parameters
 from excavator_sides.arm import ArmControllerConfig
@@ -58,3 +59,9 @@ def load_stack_config(param_files: Sequence[Path | str] = (DEFAULT_PARAMS,),
                        position=node(PositionControllerConfig, names.POSITION_CONTROLLER),
                        arm=node(ArmControllerConfig, names.ARM_CONTROLLER), uplink=uplink, downlink=downlink,
                        statistics_period_s=period)
+
+
+def scene_of(config: StackConfig) -> Scene:
+    """The 3D scene of a run of this stack (its dimensions, joint limits and workspace) for bags."""
+    return Scene(config.plant.arm, config.plant.base, config.plant.soil, config.arm.joint_limits,
+                 config.position.workspace)

@@ -25,7 +25,7 @@ import numpy as np
 from excavator_arm_control.trajectory import dig_cycle_key_poses
 from excavator_bags.writer import BagWriter
 from excavator_base_control.position_controller import FINISHED, MissionState, MissionStatus
-from excavator_batch.config import StackConfig
+from excavator_batch.config import StackConfig, scene_of
 from excavator_common import codec, names, topics
 from excavator_common.guards import Source
 from excavator_common.values import NS, ArmGoal, JointSample, PathValue, PoseSample, Status
@@ -332,7 +332,7 @@ class BatchRun:
         try:
             if self.bag_path is None:
                 return self._run(None)
-            with BagWriter(self.bag_path) as bag:
+            with BagWriter(self.bag_path, scene=scene_of(self.config)) as bag:
                 return self._run(bag)
         finally:
             for cosim in self.cosims:

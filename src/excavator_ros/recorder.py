@@ -27,8 +27,11 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from excavator_bags.format import BagError, qos
+from excavator_bags.scene import Scene
 from excavator_bags.writer import BagWriter
+from excavator_batch.config import load_stack_config, scene_of
 from excavator_common import names, topics
+from excavator_common.params import ParameterFileError
 from excavator_ros.qos import LATCHED_STATE
 from excavator_ros.runtime import StartupError, message_class, spin_node
 
@@ -150,6 +153,19 @@ class RecorderNode(Node):
         self.get_logger().info(f"recording stopped: {self.bag.path}; {self.statistics()}")
 
 
+def _scene(ros_args: list[str]) -> Scene:
+    """The run's 3D scene, with the dimensions and limits of the stack's parameter files (the
+    ``--params-file`` arguments); the paper's if there are none or they do not load."""
+    files = [ros_args[k + 1] for k, arg in enumerate(ros_args[:-1]) if arg == "--params-file"]
+    if not files:
+        return Scene()
+    try:
+        return scene_of(load_stack_config(files))
+    except ParameterFileError as exc:
+        print(f"warning: the scene uses the paper's dimensions: {exc}", file=sys.stderr)
+        return Scene()
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
     ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
@@ -174,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
                       if not (candidate := output.with_name(f"{output.name}.{n}")).exists())
     try:
         bag = BagWriter(output, compression=options.compression, max_file_bytes=options.max_file_size,
-                        max_file_duration_s=options.max_file_duration)
+                        max_file_duration_s=options.max_file_duration, scene=_scene(ros_args))
     except BagError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
