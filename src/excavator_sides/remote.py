@@ -5,6 +5,11 @@ operator's consoles only, at most ``mission.max_waypoints`` finite waypoints ins
 (a path with more poses than the codec accepts is refused before it is decoded); state samples
 finite and plausibly stamped. A refused mission is reported on the mission status topic with the
 reason. Commands are stamped with the sample they answer, so the machine can refuse stale ones.
+
+Live driving (:mod:`excavator_base_control.teleop`): a console's held drive requests replace the
+mission's command in the answer to each state packet, through the same path to the machine. A
+drive request that moves ends a running mission (it is aborted, "operator took over: driving");
+a mission, or an e-stop engage, ends driving.
 """
 
 from __future__ import annotations
@@ -23,10 +28,11 @@ from excavator_base_control.position_controller import (
     MissionStatus,
     PositionController,
 )
+from excavator_base_control.teleop import DriveSettings, Teleop
 from excavator_base_control.trajectory import MotionLimits, TrajectoryError, WaypointTrajectory
 from excavator_common import names, topics
 from excavator_common.guards import Authority, Log, SampleAcceptance, Source, age_refusal, bounded, no_log
-from excavator_common.values import NS, OK, WARN, Entry, PathValue, PoseSample, Status, VelocityCommand, entry
+from excavator_common.values import NS, OK, WARN, Drive, Entry, PathValue, PoseSample, Status, VelocityCommand, entry
 from excavator_sides.stepper import Port, Stepper
 
 STATUS_PERIOD_NS = NS // 4      # mission status while a mission runs (and on every change)
@@ -49,16 +55,18 @@ class PositionControllerConfig:
     workspace: Workspace = field(default_factory=Workspace)
     samples: SampleAcceptance = field(default_factory=SampleAcceptance)
     authority: OperatorAuthority = field(default_factory=OperatorAuthority)
+    drive: DriveSettings = field(default_factory=DriveSettings)
 
 
 def mission_status_entry(status: MissionStatus, mission_stamp_ns: int, counts: dict[str, int],
-                         last_refusal: str = "") -> Entry:
+                         last_refusal: str = "", driving: bool = False) -> Entry:
     """The mission's status line; ``mission_stamp_ns`` (the mission message's stamp) lets the sender
     recognise the status of its own mission; ``last_refusal`` says why the last refused input was."""
     level = WARN if status.state in (MissionState.ABORTED, MissionState.REFUSED, MissionState.PAUSED) else OK
     return entry("mission", level, status.message or status.state.value, {
         "mission_id": status.mission_id, "mission_stamp_ns": mission_stamp_ns, "state": status.state.value,
-        "progress": f"{status.progress:.3f}", "position_error_m": f"{status.position_error_m:.4f}", **counts,
+        "progress": f"{status.progress:.3f}", "position_error_m": f"{status.position_error_m:.4f}",
+        "driving": int(driving), **counts,
         **({"last_refusal": last_refusal} if last_refusal else {})})
 
 
@@ -80,8 +88,11 @@ class PositionControllerSide(Stepper):
         self._published: MissionStatus | None = None
         self._next_status_ns = 0
         self._replans = 0
+        self.teleop = Teleop(config.drive)
+        self._driving = False
         self.inputs = (Port(topics.remote(topics.ODOM), self.on_state, authority=True, max_rate_hz=400.0),
                        Port(topics.MISSION, self.on_mission, authority=True, max_rate_hz=10.0),
+                       Port(topics.DRIVE, self.on_drive, authority=True, max_rate_hz=100.0),
                        Port(topics.remote(topics.ESTOP), self.on_estop, max_rate_hz=50.0),   # the machine latches it
                        Port(topics.remote(topics.BASE_STATUS_NAME), self.on_machine_status, authority=True,
                             max_rate_hz=100.0))
@@ -92,7 +103,7 @@ class PositionControllerSide(Stepper):
     def publish_status(self, now_ns: int) -> None:
         status = self.controller.status
         self.emit(topics.MISSION_STATUS, Status(now_ns, (mission_status_entry(
-            status, self.mission_stamp_ns, self.refusals.summary(), self.last_refusal),)))
+            status, self.mission_stamp_ns, self.refusals.summary(), self.last_refusal, self._driving),)))
         previous = self._published
         if previous is None or (status.state, status.message) != (previous.state, previous.message):
             self.info(f"mission {status.mission_id}: {status.state.value} {status.message}")
@@ -146,6 +157,9 @@ class PositionControllerSide(Stepper):
 
     def _start_mission(self, now_ns: int, mission: PathValue) -> None:
         self.mission_stamp_ns = mission.stamp_ns
+        if self.teleop.active:
+            self.info("a mission ends live driving")
+            self.teleop.release()
         try:
             waypoints = validate_waypoints([p[:2] for p in mission.points], self.config.workspace, source="mission",
                                            max_waypoints=self.config.mission.max_waypoints)
@@ -161,9 +175,32 @@ class PositionControllerSide(Stepper):
 
     def on_estop(self, now_ns: int, engage: bool, source: Source) -> None:
         """An operator e-stop engage (from anyone: stopping is always allowed) aborts the mission."""
+        if engage:
+            self.teleop.release()
         if engage and self.controller.status.state in (MissionState.RUNNING, MissionState.PAUSED):
             self.controller.abort("operator e-stop")
             self.publish_status(now_ns)
+
+    def on_drive(self, now_ns: int, drive: Drive, source: Source) -> None:
+        """A console's live driving request; one that moves ends a running mission."""
+        reason = self.console_authority.refusal(source)
+        if reason is not None:
+            self.refusals(now_ns, "unauthorized", f"drive request: {reason}")
+            return
+        if not (math.isfinite(drive.v) and math.isfinite(drive.omega)):
+            self.refusals(now_ns, "malformed", f"drive request ({drive.v!r}, {drive.omega!r}) is not finite")
+            return
+        # A request older than the deadman would be ignored anyway; the consoles share this clock.
+        stale = age_refusal(now_ns, drive.stamp_ns, self.config.drive.deadman_s, self.config.samples.max_lead_s)
+        if stale is not None:
+            self.refusals(now_ns, stale[0], f"drive request {stale[1]}")
+            return
+        moving = drive.v != 0.0 or drive.omega != 0.0
+        if moving and self.controller.status.state in (MissionState.RUNNING, MissionState.PAUSED):
+            self.controller.abort("operator took over: driving")
+            self.publish_status(now_ns)
+        if moving or self.teleop.active:
+            self.teleop.request(now_ns / NS, drive.v, drive.omega)
 
     def on_machine_status(self, now_ns: int, status: Status, source: Source) -> None:
         reason = self.state_authority.refusal(source)
@@ -198,7 +235,16 @@ class PositionControllerSide(Stepper):
             pending, self._pending = self._pending, None
             self._start_mission(now_ns, pending)
         cmd = self.controller.on_state(sample.stamp_ns / NS, pose, now_ns / NS)
-        self.emit(topics.remote(topics.CMD_VEL), VelocityCommand(sample.stamp_ns, cmd.v, cmd.omega))
+        driving = self.teleop.active
+        if driving:
+            v, omega = self.teleop.command(now_ns / NS)
+            self.emit(topics.remote(topics.CMD_VEL), VelocityCommand(sample.stamp_ns, v, omega))
+        else:
+            self.emit(topics.remote(topics.CMD_VEL), VelocityCommand(sample.stamp_ns, cmd.v, cmd.omega))
+        if driving != self._driving:
+            self._driving = driving
+            self.info("live driving" if driving else "live driving ended: the base is stopped")
+            self.publish_status(now_ns)
         ref = cmd.reference
         if ref is not None:
             self.emit(topics.BASE_REFERENCE, PoseSample(sample.stamp_ns, ref.x, ref.y, ref.theta, ref.v, ref.omega))
