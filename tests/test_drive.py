@@ -54,7 +54,7 @@ def test_held_drive_ramps_to_the_limit_and_stops_within_half_a_second_of_release
     after = [(k * PERIOD, _answer(side, t + k * PERIOD).v) for k in range(1, 20)]
     stopped_at = next(dt for dt, v in after if abs(v) < 0.02)
     print(f"deadman stop: below 0.02 m/s {stopped_at / 1e6:.0f} ms after the last request")
-    assert stopped_at <= 0.5 * NS and all(v == 0.0 for dt, v in after if dt >= 0.55 * NS)
+    assert stopped_at <= 0.35 * NS and all(v == 0.0 for dt, v in after if dt >= 0.35 * NS)
 
 
 def test_an_explicit_release_stops_faster_than_the_deadman():
@@ -63,7 +63,7 @@ def test_an_explicit_release_stops_faster_than_the_deadman():
     t = T0 + NS
     side.on_drive(t, Drive(t, 0.0, 0.0), WEB)
     after = [(k * PERIOD, _answer(side, t + k * PERIOD).v) for k in range(1, 12)]
-    assert next(dt for dt, v in after if abs(v) < 0.02) <= 0.3 * NS
+    assert next(dt for dt, v in after if abs(v) < 0.02) <= 0.15 * NS
 
 
 def test_driving_ends_a_mission_and_a_mission_ends_driving():
@@ -111,7 +111,9 @@ def test_the_output_never_leaves_the_limits_nor_jumps(requests):
         t += gap
         out = teleop.command(t)
         assert abs(out[0]) <= s.max_speed_m_s and abs(out[1]) <= s.max_turn_rate_rad_s
-        assert abs(out[0] - previous[0]) <= s.accel_m_s2 * 0.1 + 1e-12
+        assert abs(out[0] - previous[0]) <= max(s.accel_m_s2, s.brake_m_s2) * 0.1 + 1e-12
+        if abs(out[0]) > abs(previous[0]) and out[0] * previous[0] >= 0:          # speeding up: the gentle ramp
+            assert abs(out[0]) - abs(previous[0]) <= s.accel_m_s2 * 0.1 + 1e-12
         previous = out
 
 

@@ -2,9 +2,11 @@
 
 Hold-to-drive with a deadman: a request holds for ``deadman_s`` after it arrived (a console sends
 one every 50 ms while a key is held, and an explicit zero on release); after that the target is
-zero. The output moves toward the target at most ``accel_m_s2`` / ``turn_accel_rad_s2``, within
-``max_speed_m_s`` / ``max_turn_rate_rad_s``. With the defaults a base at full speed stops within
-0.2 s + 0.3 s of the last request, whatever happened to the console.
+zero. The output speeds up at most at ``accel_m_s2`` / ``turn_accel_rad_s2`` and slows down at
+``brake_m_s2`` / ``brake_turn_rad_s2`` (the machine's own slew limit, 1 m/s^2 by default, then
+sets how fast the base really stops), within ``max_speed_m_s`` / ``max_turn_rate_rad_s``. So a
+base at full speed is commanded to stop within 0.2 s + 0.1 s of the last request, whatever
+happened to the console.
 """
 
 from __future__ import annotations
@@ -26,15 +28,20 @@ class DriveSettings:
     max_turn_rate_rad_s: float = 0.8
     accel_m_s2: float = 1.0
     turn_accel_rad_s2: float = 3.0
+    brake_m_s2: float = 3.0
+    brake_turn_rad_s2: float = 8.0
 
     def __post_init__(self) -> None:
-        for name in ("deadman_s", "max_speed_m_s", "max_turn_rate_rad_s", "accel_m_s2", "turn_accel_rad_s2"):
+        for name in ("deadman_s", "max_speed_m_s", "max_turn_rate_rad_s", "accel_m_s2", "turn_accel_rad_s2",
+                     "brake_m_s2", "brake_turn_rad_s2"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise DriveError(f"drive.{name} must be finite and > 0, got {value!r}")
 
 
-def _toward(current: float, target: float, step: float) -> float:
+def _toward(current: float, target: float, speed_up: float, slow_down: float) -> float:
+    """One ramp step from ``current`` toward ``target``: ``slow_down`` while the magnitude falls."""
+    step = slow_down if abs(target) < abs(current) or target * current < 0 else speed_up
     return min(current + step, target) if target > current else max(current - step, target)
 
 
@@ -77,7 +84,7 @@ class Teleop:
         if self._request is not None and now_s - self._request[0] > self.settings.deadman_s:
             self._request = None
         s = self.settings
-        v = _toward(self._output[0], v_target, s.accel_m_s2 * dt)
-        w = _toward(self._output[1], w_target, s.turn_accel_rad_s2 * dt)
+        v = _toward(self._output[0], v_target, s.accel_m_s2 * dt, s.brake_m_s2 * dt)
+        w = _toward(self._output[1], w_target, s.turn_accel_rad_s2 * dt, s.brake_turn_rad_s2 * dt)
         self._output = (v, w)
         return v, w

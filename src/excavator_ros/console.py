@@ -4,8 +4,10 @@
     excavator-console mission --waypoints 2,0 3,1 --wait
     excavator-console dig --wait     # the default dig cycle for the arm
     excavator-console arm-goal config/arm/goal.yaml --wait
+    excavator-console cancel         # cancel the running mission
     excavator-console estop          # latched at the machine until:
     excavator-console release
+    excavator-console web            # the operator station in a browser: http://127.0.0.1:8080/
     excavator-console link uplink.channel.loss_probability=0.1   # reconfigure the network live
 
 ROS arguments follow ``--ros-args`` (e.g. ``--params-file config/excavator.yaml`` for the
@@ -36,7 +38,8 @@ from excavator_common import codec, names, topics
 from excavator_common.values import ArmGoal, PathValue, Status
 from excavator_plant.arm_model import ArmParams
 from excavator_ros import qos
-from excavator_ros.runtime import StartupError, declare_config, message_class, now_ns
+from excavator_ros.runtime import StartupError, declare_config, message_class, now_ns, spin_node
+from excavator_ros.web_console import WebConsoleNode
 from operator_console.mission import ConsoleConfig, Mission, load_arm_goal, load_mission, parse_waypoint_args
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -241,6 +244,10 @@ def _parser() -> argparse.ArgumentParser:
     for name, text in (("estop", "engage the e-stop (latched)"), ("release", "release the e-stop")):
         p = sub.add_parser(name, help=text)
         p.add_argument("--repeat", type=float, default=1.0, help="seconds to keep sending (default 1)")
+    sub.add_parser("cancel", help="cancel the running mission (the base stops where it is)")
+    web = sub.add_parser("web", help="serve the operator station to a browser (see SECURITY.md before exposing it)")
+    web.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
+    web.add_argument("--port", type=int, default=8080, help="port (default 8080)")
     return parser
 
 
@@ -251,6 +258,11 @@ def main(argv: list[str] | None = None) -> int:
     if options.command == "mission" and (options.file is None) == (options.waypoints is None):
         print("error: give a mission file or --waypoints, not both or neither", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if options.command == "web":
+        if not 0 < options.port < 65536:
+            print(f"error: --port must be in 1..65535, got {options.port}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        return spin_node(lambda: WebConsoleNode(options.host, options.port), [argv[0], *ros_args])
     rclpy.init(args=[argv[0], *ros_args])
     operator: Operator | None = None
     try:
@@ -264,6 +276,10 @@ def main(argv: list[str] | None = None) -> int:
                 status = operator.wait_for_mission(stamp, options.timeout)
                 print(f"mission {status['mission_id']} {status['state']}: {status['message']}")
                 return EXIT_OK if status["state"] == "done" else EXIT_FAILED
+            operator.linger()
+        elif options.command == "cancel":
+            operator.send_mission(Mission((), "cancel"))
+            print("mission cancelled")
             operator.linger()
         elif options.command == "link":
             operator.reconfigure_link(parse_settings(options.settings))

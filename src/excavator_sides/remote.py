@@ -6,10 +6,11 @@ operator's consoles only, at most ``mission.max_waypoints`` finite waypoints ins
 finite and plausibly stamped. A refused mission is reported on the mission status topic with the
 reason. Commands are stamped with the sample they answer, so the machine can refuse stale ones.
 
-Live driving (:mod:`excavator_base_control.teleop`): a console's held drive requests replace the
-mission's command in the answer to each state packet, through the same path to the machine. A
-drive request that moves ends a running mission (it is aborted, "operator took over: driving");
-a mission, or an e-stop engage, ends driving.
+A mission without waypoints cancels the running one. Live driving
+(:mod:`excavator_base_control.teleop`): a console's held drive requests replace the mission's
+command in the answer to each state packet, through the same path to the machine. A drive
+request that moves ends a running mission (it is aborted, "operator took over: driving"); a
+mission, or an e-stop engage, ends driving.
 """
 
 from __future__ import annotations
@@ -148,6 +149,12 @@ class PositionControllerSide(Stepper):
             return
         if mission.stamp_ns < self.started_ns:
             self.warning("ignoring a mission sent before this controller started; send it again to run it")
+            return
+        if not mission.points:                  # an empty mission cancels the one under way
+            self._pending = None
+            if self.controller.status.state in (MissionState.RUNNING, MissionState.PAUSED):
+                self.controller.abort("cancelled by the operator")
+                self.publish_status(now_ns)
             return
         if self.controller.pose is None:
             self.info("mission received before the first state packet: it starts when the machine reports its pose")

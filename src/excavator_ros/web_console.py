@@ -1,0 +1,226 @@
+"""The web console node: the operator station in a browser (``excavator-console web``).
+
+Serves one page (``operator_console/static``: every asset in the package, nothing from a CDN)
+and a WebSocket at ``/ws`` from an asyncio thread (the ``websockets`` library: one small,
+well-kept dependency for both the page and the socket). The node subscribes to what the remote
+side sees, sends each browser a frame of it (:class:`~operator_console.web.LiveState`) at
+15 Hz, and turns the checked requests of the browser that has control into the same messages the
+CLI console sends: a mission (an empty one cancels), an e-stop engage or release, the dig cycle,
+and live driving requests. When the browser that drives goes away, a zero drive request goes out
+at once (and the remote side's deadman would stop the base anyway).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import json
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from rclpy.node import Node
+from websockets.asyncio.server import Server, ServerConnection, serve
+from websockets.datastructures import Headers
+from websockets.exceptions import ConnectionClosed
+from websockets.http11 import Request as HttpRequest
+from websockets.http11 import Response
+
+import operator_console
+from excavator_arm_control.trajectory import dig_cycle_key_poses, validate_key_poses
+from excavator_base_control.mission import MAX_WAYPOINTS
+from excavator_base_control.teleop import DriveSettings
+from excavator_common import codec, names, topics
+from excavator_common.guards import TokenBucket
+from excavator_common.values import ArmGoal, Drive, PathValue
+from excavator_plant.arm_model import ArmParams
+from excavator_ros import qos
+from excavator_ros.runtime import StartupError, declare_config, message_class, now_ns
+from operator_console.mission import ConsoleConfig
+from operator_console.web import FRAME_RATE_HZ, MESSAGES_PER_S, BadRequest, Control, LiveState, Request, parse
+
+STATIC = Path(operator_console.__file__).resolve().parent / "static"
+PAGES = {"/": ("index.html", "text/html; charset=utf-8"), "/app.js": ("app.js", "text/javascript; charset=utf-8"),
+         "/style.css": ("style.css", "text/css; charset=utf-8")}
+REPEATS, REPEAT_PERIOD_S = 5, 0.1     # e-stop engage/release sent five times, against packet loss
+
+
+class WebConsoleNode(Node):
+    def __init__(self, host: str = "127.0.0.1", port: int = 8080) -> None:
+        super().__init__(names.WEB_CONSOLE)
+        self.config = declare_config(self, ConsoleConfig)
+        self.drive_settings = DriveSettings()
+        self.lock = threading.Lock()
+        self.state = LiveState(workspace=self.config.workspace)
+        self.control = Control()
+        self._driving: int | None = None           # the client whose drive request was not zero
+        self._pubs = {topic: self.create_publisher(message_class(topics.KNOWN_TYPES[topic]), topic,
+                                                   qos.for_topic(topic))
+                      for topic in (topics.MISSION, topics.remote(topics.ESTOP), topics.DRIVE,
+                                    topics.remote(topics.ARM_GOAL))}
+        s = self.state
+        for topic, handler in ((topics.remote(topics.ODOM), s.on_pose), (topics.BASE_REFERENCE, s.on_reference),
+                               (topics.PLANNED_PATH, lambda p: s.on_path(p, mission=False)),
+                               (topics.MISSION, lambda p: s.on_path(p, mission=True)),
+                               (topics.MISSION_STATUS, s.on_mission_status),
+                               (topics.remote(topics.BASE_STATUS_NAME), s.on_machine_status),
+                               (topics.remote(topics.ARM_STATUS), s.on_arm_status),
+                               (topics.NETWORK_STATISTICS, s.on_network),
+                               (topics.remote(topics.JOINT_STATES), lambda j: s.on_joints(j.position))):
+            self._subscribe(topic, handler)
+        self._pages = {path: ((STATIC / name).read_bytes(), kind) for path, (name, kind) in PAGES.items()}
+        self._browsers: dict[int, ServerConnection] = {}
+        self._ids = itertools.count(1)
+        self._loop = asyncio.new_event_loop()
+        self._server: Server | None = None
+        started = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._serve, args=(host, port, started), name="web-console",
+                                        daemon=True)
+        self._thread.start()
+        started.wait(10.0)
+        if self._error is not None or self._server is None:
+            raise StartupError(f"the web console cannot listen on {host}:{port}: {self._error}; "
+                               "choose another address with --host/--port")
+        self.get_logger().info(f"web console at http://{host}:{port}/ (control: the first browser to connect)")
+
+    # -- ROS side -----------------------------------------------------------------------------------
+    def _subscribe(self, topic: str, handler: Callable[[Any], None]) -> None:
+        def receive(data: bytes) -> None:
+            try:
+                value = codec.decode(topic, data)
+            except codec.MessageError:
+                return                        # shown as nothing new; the receivers report it
+            with self.lock:
+                handler(value)
+        self.create_subscription(message_class(topics.KNOWN_TYPES[topic]), topic, receive, qos.for_topic(topic),
+                                 raw=True)
+
+    def _publish(self, topic: str, value: Any) -> None:
+        self._pubs[topic].publish(codec.encode(topic, value))
+
+    def _execute(self, client: int, request: Request) -> str | None:
+        """Do what a checked request asks; an answer for the browser if it was not done."""
+        if not self.control.allows(client, request.op):
+            return "watching: take control first"
+        stamp = now_ns(self)
+        if request.op == "mission":
+            self._publish(topics.MISSION, PathValue(stamp, tuple((x, y, 0.0) for x, y in request.waypoints)))
+        elif request.op == "cancel":
+            self._publish(topics.MISSION, PathValue(stamp, ()))
+        elif request.op in ("estop", "release"):
+            engage = request.op == "estop"
+            for k in range(REPEATS):
+                self._loop.call_later(k * REPEAT_PERIOD_S, self._publish, topics.remote(topics.ESTOP), engage)
+        elif request.op == "drive":
+            self._driving = client if (request.v, request.omega) != (0.0, 0.0) else None
+            self._publish(topics.DRIVE, Drive(stamp, request.v, request.omega))
+        elif request.op == "dig":
+            key_poses = dig_cycle_key_poses(ArmParams())
+            validate_key_poses(key_poses, self.config.joint_limits)
+            self._publish(topics.remote(topics.ARM_GOAL), ArmGoal(stamp, tuple(
+                (float(t), tuple(float(v) for v in q)) for t, q in key_poses)))
+        elif request.op == "take_control":
+            previous = self.control.take(client)
+            if previous is not None and self._driving == previous:
+                self._stop_driving()
+            self.get_logger().info(f"browser {client} took control" + (f" from browser {previous}" if previous else ""))
+        return None
+
+    def _stop_driving(self) -> None:
+        self._driving = None
+        self._publish(topics.DRIVE, Drive(now_ns(self), 0.0, 0.0))
+
+    # -- browser side -------------------------------------------------------------------------------
+    def _serve(self, host: str, port: int, started: threading.Event) -> None:
+        asyncio.set_event_loop(self._loop)
+
+        async def main() -> None:
+            try:
+                self._server = await serve(self._connection, host, port, process_request=self._http,
+                                           max_size=2 * 8192, max_queue=8)
+            except OSError as exc:
+                self._error = exc
+                started.set()
+                return
+            started.set()
+            frames = asyncio.ensure_future(self._frames())
+            await self._server.wait_closed()
+            frames.cancel()
+
+        self._loop.run_until_complete(main())
+
+    def _http(self, connection: ServerConnection, request: HttpRequest) -> Response | None:
+        path = request.path.split("?")[0]
+        if path == "/ws":
+            return None                               # the WebSocket handshake goes on
+        page = self._pages.get(path)
+        if page is None:
+            return connection.respond(404, "not found\n")
+        body, kind = page
+        return Response(200, "OK", Headers([("Content-Type", kind), ("Content-Length", str(len(body))),
+                                            ("Cache-Control", "no-store")]), body)
+
+    async def _connection(self, connection: ServerConnection) -> None:
+        client = next(self._ids)
+        with self.lock:
+            self.control.connected(client)
+        self._browsers[client] = connection
+        self.get_logger().info(f"browser {client} connected from {connection.remote_address[0]}")
+        bucket = TokenBucket(MESSAGES_PER_S, MESSAGES_PER_S)
+        try:
+            async for text in connection:
+                if not bucket.take(time.monotonic_ns()):
+                    self.get_logger().warning(f"browser {client}: more than {MESSAGES_PER_S:g} messages/s; disconnected")
+                    await connection.close(1008, "too many messages")
+                    break
+                try:
+                    request = parse(text, self.config.workspace, self.drive_settings, MAX_WAYPOINTS)
+                except BadRequest as exc:
+                    self.get_logger().warning(f"browser {client} sent a bad message and is disconnected: {exc}")
+                    await connection.close(1008, str(exc)[:120])
+                    break
+                with self.lock:
+                    answer = self._execute(client, request)
+                if answer is not None:
+                    await connection.send(json.dumps({"notice": answer}))
+        except ConnectionClosed:
+            pass
+        finally:
+            self._browsers.pop(client, None)
+            with self.lock:
+                had_control = self.control.disconnected(client)
+                if self._driving == client:
+                    self._stop_driving()
+            self.get_logger().info(f"browser {client} left" + (" (it had control)" if had_control else ""))
+
+    async def _frames(self) -> None:
+        """Every browser's frame at FRAME_RATE_HZ; a browser that cannot keep up misses frames."""
+        period = 1.0 / FRAME_RATE_HZ
+        sending: dict[int, asyncio.Future[None]] = {}
+        while True:
+            await asyncio.sleep(period)
+            for client, connection in list(self._browsers.items()):
+                if client in sending and not sending[client].done():
+                    continue
+                with self.lock:
+                    frame = self.state.frame(now_ns(self), {"you": client, "holder": self.control.holder})
+                sending[client] = asyncio.ensure_future(self._send(connection, frame))
+
+    @staticmethod
+    async def _send(connection: ServerConnection, frame: str) -> None:
+        try:
+            await connection.send(frame)
+        except ConnectionClosed:
+            pass
+
+    def close(self) -> None:
+        """Stop driving, close the browsers' connections and the server."""
+        with self.lock:
+            if self._driving is not None:
+                self._stop_driving()
+        if self._server is not None:
+            self._loop.call_soon_threadsafe(self._server.close)
+        self._thread.join(timeout=3.0)

@@ -1,0 +1,175 @@
+"""The operator station in a real browser: headless Chromium (Debian's) driven by Playwright,
+against the stack started through its launch scripts; what happened is asserted from the bag."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import socket
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from excavator_bags.analysis import read_messages
+from excavator_base_control.mission import Workspace
+from excavator_base_control.teleop import DriveSettings
+from excavator_common import topics
+from operator_console.web import BadRequest, Control, parse
+from stack import REPO, Stack
+
+NS = 1_000_000_000
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+# -- the protocol, without a browser ---------------------------------------------------------------
+
+@pytest.mark.parametrize("text, reason", [
+    ("not json", "not JSON"), ("[]", "object with op"), ('{"op": "fly"}', "object with op"),
+    ('{"op": "drive", "v": 0.1}', "must be a finite number"), ('{"op": "drive", "v": 1e309, "omega": 0}', "finite"),
+    ('{"op": "drive", "v": 5, "omega": 0}', "beyond"), ('{"op": "drive", "v": true, "omega": 0}', "finite number"),
+    ('{"op": "estop", "extra": 1}', "takes no fields"), ('{"op": "release"}', "confirm"),
+    ('{"op": "mission", "waypoints": [[50, 0]]}', "outside the workspace"),
+    ('{"op": "mission", "waypoints": [[1, 0], [1, 0]]}', "repeats waypoint"),
+    ('{"op": "mission", "waypoints": "here"}', r"list of \[x, y\] pairs"), ("x" * 9000, "at most 8192 bytes"),
+])
+def test_every_browser_message_is_checked(text, reason):
+    with pytest.raises(BadRequest, match=reason):
+        parse(text, Workspace(), DriveSettings(), 50)
+
+
+def test_a_good_message_parses_and_one_browser_has_control():
+    request = parse(json.dumps({"op": "mission", "waypoints": [[1, 0], [2, 1]]}), Workspace(), DriveSettings(), 50)
+    assert request.waypoints == ((1.0, 0.0), (2.0, 1.0))
+    control = Control()
+    control.connected(1)
+    control.connected(2)
+    assert control.allows(1, "drive") and not control.allows(2, "drive") and control.allows(2, "estop")
+    assert control.take(2) == 1 and control.allows(2, "mission") and not control.allows(1, "mission")
+    assert control.disconnected(2) and control.holder is None
+
+
+# -- in Chromium, against the stack ------------------------------------------------------------------
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _speeds(bag) -> list[tuple[float, float]]:
+    """(sample stamp [s], forward speed [m/s]) of the machine's pose samples."""
+    return [(m.header.stamp.sec + m.header.stamp.nanosec / NS, m.twist.twist.linear.x)
+            for _, _, m in read_messages(bag, {topics.machine(topics.ODOM)})]
+
+
+def _stop_times(speeds, t_s: float) -> tuple[float, float]:
+    """Seconds from ``t_s`` to the first sample below 0.02 m/s, and to the sample after which the
+    base stays below it (the machine's velocity loop undershoots a little as it stops)."""
+    after = [(t, v) for t, v in speeds if t >= t_s]
+    first = next(t for t, v in after if abs(v) < 0.02) - t_s
+    settled = next(t for k, (t, _) in enumerate(after) if all(abs(v) < 0.02 for _, v in after[k:k + 20])) - t_s
+    return first, settled
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get install chromium; scripts/test does "
+                                              "it when run as root)")
+def test_the_operator_station_in_a_browser(tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    stack = Stack(tmp_path)
+    port = _free_port()
+    web = None
+    figures: dict[str, float] = {}
+    try:
+        stack.start()
+        with open(stack.logs / "web_console.log", "wb") as log:
+            web = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "web", "--port", str(port),
+                                    "--ros-args", "--params-file", str(REPO / "config" / "excavator.yaml")],
+                                   env=stack.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        deadline = time.monotonic() + 30
+        while "web console at" not in (stack.logs / "web_console.log").read_text():
+            assert time.monotonic() < deadline and web.poll() is None, (stack.logs / "web_console.log").read_text()
+            time.sleep(0.1)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+            page = browser.new_page(viewport={"width": 1240, "height": 1000})
+            page.goto(f"http://127.0.0.1:{port}/")
+            page.wait_for_function("window.excavator.metrics.frames > 30 && window.excavator.state.frame.pose")
+            metrics = page.evaluate("window.excavator.metrics")
+            figures["first_frame_ms"] = metrics["firstFrameAt"] - metrics["loadedAt"]
+            times = np.asarray(metrics["frameTimes"])
+            figures["frames_per_s"] = (len(times) - 1) * 1000 / (times[-1] - times[0])
+            assert page.text_content("#control") == "you have control"
+
+            # Three waypoints placed by clicking (40 px per metre around the origin), then sent.
+            box = page.locator("#map").bounding_box()
+            assert box is not None
+            for x, y in ((1.0, 0.0), (1.5, 0.5), (2.0, 0.5)):
+                page.mouse.click(box["x"] + 380 + 40 * x, box["y"] + 280 - 40 * y)
+            assert page.text_content("#pending") == "3 waypoint(s) placed"
+            page.click("#send")
+            page.wait_for_function("window.excavator.state.frame.mission.state === 'running'", timeout=10_000)
+            start = page.evaluate("window.excavator.state.frame.pose")
+            page.screenshot(path=str(tmp_path / "mission.png"))
+            page.wait_for_function("window.excavator.state.frame.mission.state === 'done'", timeout=60_000)
+            end = page.evaluate("window.excavator.state.frame.pose")
+            assert np.hypot(end[0] - start[0], end[1] - start[1]) > 1.0, "the machine's marker did not move"
+
+            # Hold W for 2 s: the base drives forward; release: it stops.
+            page.keyboard.down("KeyW")
+            time.sleep(2.0)
+            page.screenshot(path=str(tmp_path / "driving.png"))
+            page.keyboard.up("KeyW")
+            released = time.time()
+            time.sleep(1.5)
+            # Drive again, and close the page while driving.
+            page.keyboard.down("KeyW")
+            time.sleep(1.5)
+            closed = time.time()
+            page.close()
+            time.sleep(1.5)
+            # A second browser: the e-stop on the Space key.
+            page = browser.new_page(viewport={"width": 1240, "height": 1000})
+            page.goto(f"http://127.0.0.1:{port}/")
+            page.wait_for_function("window.excavator.metrics.frames > 5")
+            page.keyboard.press("Space")
+            page.wait_for_function("window.excavator.state.frame.machine.state === 'estop'", timeout=10_000)
+            page.screenshot(path=str(tmp_path / "estop.png"))
+            browser.close()
+    finally:
+        if web is not None and web.poll() is None:
+            web.terminate()
+            web.wait(timeout=10)
+        stack.stop()
+        stack.kill_everything()
+
+    speeds = _speeds(stack.bag)
+    drives = [(m.header.stamp.sec + m.header.stamp.nanosec / NS, m.twist.linear.x)
+              for _, _, m in read_messages(stack.bag, {topics.DRIVE})]
+    moving = [t for t, v in drives if v > 0]
+    assert moving, "no drive request reached the bag"
+    held = [v for t, v in speeds if moving[0] + 1.0 < t < released - 0.2]
+    assert held and min(held) > 0.25, f"the base did not drive forward while W was held: {held[:5]}"
+    # The key release is the page's zero request; closing the page, the server's (at the disconnect).
+    stops = [t for t, v in drives if v == 0.0]
+    release_stop = next(t for t in stops if t > max(t for t in moving if t < released + 0.2))
+    close_stop = next(t for t in stops if t > max(t for t in moving if t < closed + 0.2))
+    figures["release_to_stop_s"], figures["release_to_settled_s"] = _stop_times(speeds, release_stop)
+    figures["close_to_stop_s"], figures["close_to_settled_s"] = _stop_times(speeds, close_stop)
+    first_command = next(m.header.stamp.sec + m.header.stamp.nanosec / NS
+                         for _, _, m in read_messages(stack.bag, {topics.machine(topics.CMD_VEL)})
+                         if m.twist.linear.x > 0 and m.header.stamp.sec + m.header.stamp.nanosec / NS >= moving[0] - 0.1)
+    print("web console figures: " + ", ".join(f"{k} {v:.3f}" for k, v in figures.items())
+          + f"; first drive request to the first moving command's sample {first_command - moving[0]:+.3f} s")
+    # Below 0.02 m/s within 0.5 s and one sample (50 ms) of the key release or the page closing;
+    # it stays there within 0.75 s (the undershoot of the machine's velocity loop).
+    for event in ("release", "close"):
+        assert figures[f"{event}_to_stop_s"] <= 0.55 and figures[f"{event}_to_settled_s"] <= 0.75, figures
+    assert figures["frames_per_s"] > 10.0
+    status = [{kv.key: kv.value for kv in m.status[0].values} for _, _, m in read_messages(stack.bag, {topics.BASE_STATUS})]
+    assert any(v["state"] == "estop" for v in status), "the machine never latched the e-stop"
+    missions = list(read_messages(stack.bag, {topics.MISSION}))
+    assert [len(m.poses) for _, _, m in missions][:1] == [3]
