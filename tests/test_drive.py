@@ -120,3 +120,55 @@ def test_the_output_never_leaves_the_limits_nor_jumps(requests):
 def test_drive_settings_are_checked():
     with pytest.raises(DriveError, match="drive.deadman_s must be finite and > 0"):
         DriveSettings(deadman_s=0.0)
+
+
+# -- arm jogging --------------------------------------------------------------------------------------
+
+def _arm():
+    from excavator_sides.arm import ArmController, ArmControllerConfig
+    arm = ArmController(ArmControllerConfig(placement="remote"))
+    arm.start(0)
+    return arm
+
+
+def _arm_reference(arm, t_ns: int, q=(0.3, -1.2, -0.8)):
+    from excavator_common.values import JointSample
+    arm.on_joint_sample(t_ns, JointSample(t_ns, q, (0.0, 0.0, 0.0), ()), EMULATOR)
+    return [v for topic, v in arm.take_outputs() if topic == topics.remote(topics.ARM_REFERENCE)][-1]
+
+
+def test_a_held_jog_moves_the_arm_reference_and_a_release_holds_it():
+    from excavator_common.values import ArmJog
+    arm = _arm()
+    ms = NS // 1000
+    start = _arm_reference(arm, T0).position
+    refs = []
+    for k in range(1, 101):                                   # boom up, held 1 s (requests every 50 ms)
+        t = T0 + 10 * k * ms
+        if k % 5 == 1:
+            arm.on_jog(t, ArmJog(t, (1.0, 0.0, 0.0)), WEB)  # asks beyond the limit
+        refs.append(_arm_reference(arm, t))
+    assert arm.tracking.jogging
+    rates = [r.velocity[0] for r in refs]
+    assert max(rates) == pytest.approx(0.2) and refs[-1].position[0] - start[0] > 0.15
+    assert refs[-1].position[1:] == start[1:]                 # only the boom moves
+    t = T0 + 1010 * ms
+    arm.on_jog(t, ArmJog(t, (0.0, 0.0, 0.0)), WEB)
+    released = refs[-1].position[0]
+    after = [_arm_reference(arm, t + k * 10 * ms).position[0] for k in range(1, 100)]
+    print(f"arm jog: boom reference +{released - start[0]:.3f} rad in 1 s, {after[-1] - released:.4f} rad after the release")
+    assert abs(after[-1] - released) < 0.01 and after[-1] == after[-20]     # holds still
+    assert not arm.tracking.jogging
+
+
+def test_a_jog_ends_a_goal_and_checks_its_sender():
+    from excavator_common.values import ArmGoal, ArmJog
+    arm = _arm()
+    _arm_reference(arm, T0)
+    arm.on_goal(T0, ArmGoal(T0, ((5.0, (0.5, -1.0, -0.5)),)), WEB)
+    assert arm.tracking.status.state.value == "running"
+    arm.on_jog(T0 + 1, ArmJog(T0 + 1, (0.0, 0.1, 0.0)), Source.fixed("rogue"))
+    arm.on_jog(T0 + 1, ArmJog(T0 + 1, (0.0, math.inf, 0.0)), WEB)
+    assert arm.refusals.counts == {"unauthorized": 1, "malformed": 1} and arm.tracking.status.state.value == "running"
+    arm.on_jog(T0 + 2, ArmJog(T0 + 2, (0.0, 0.1, 0.0)), WEB)
+    assert arm.tracking.jogging and "jogging" in arm.tracking.status.message

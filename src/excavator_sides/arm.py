@@ -4,7 +4,9 @@ CTC (23) or the robust law (24)-(35) tracks operator goals (quintic segments bet
 from the measured pose); between goals it holds the last reference, which keeps the machine's
 arm watchdog fed while the controller is alive. Goals are checked here, where they are applied:
 sender, shape, finiteness, joint limits and duration; a refused goal is reported on the arm
-status topic with the reason.
+status topic with the reason. Jog requests from the consoles (held joint rates) move the
+reference directly (:meth:`~excavator_arm_control.tracking.ArmTracking.jog`), checked the same
+way: sender, three finite rates, age.
 """
 
 from __future__ import annotations
@@ -15,12 +17,12 @@ from dataclasses import dataclass, field
 from excavator_arm_control.computed_torque import CtcGains
 from excavator_arm_control.laws import LAWS, make_law
 from excavator_arm_control.robust import RobustGains
-from excavator_arm_control.tracking import ArmTracking, GoalState
+from excavator_arm_control.tracking import ArmTracking, GoalState, JogSettings
 from excavator_arm_control.trajectory import ArmTrajectoryError, JointLimits
 from excavator_common import names, topics
 from excavator_common.guards import Authority, Log, SampleAcceptance, Source, age_refusal, no_log
 from excavator_common.params import require_choice, require_positive
-from excavator_common.values import NS, OK, WARN, ArmGoal, JointSample, Status, TorqueCommand, entry
+from excavator_common.values import NS, OK, WARN, ArmGoal, ArmJog, JointSample, Status, TorqueCommand, entry
 from excavator_plant.arm_model import ArmParams
 from excavator_sides.stepper import Port, Stepper
 
@@ -48,6 +50,7 @@ class ArmControllerConfig:
     joint_limits: JointLimits = field(default_factory=JointLimits)
     samples: SampleAcceptance = field(default_factory=SampleAcceptance)
     goals: GoalAcceptance = field(default_factory=GoalAcceptance)
+    jog: JogSettings = field(default_factory=JogSettings)
 
     def __post_init__(self) -> None:
         require_choice(self, "controller", LAWS)
@@ -64,7 +67,8 @@ class ArmController(Stepper):
         super().__init__(log)
         self.config = config
         law = make_law(config.controller, config.arm, config.ctc, config.rc)
-        self.tracking = ArmTracking(law, config.joint_limits, config.reference_time)  # type: ignore[arg-type]
+        self.tracking = ArmTracking(law, config.joint_limits, config.reference_time,  # type: ignore[arg-type]
+                                    jog=config.jog)
         self.goal_authority = Authority.of(config.goals.goal_publishers)
         self.sample_authority = Authority.of(config.goals.sample_publishers)
         self.started_ns = started_ns
@@ -77,7 +81,8 @@ class ArmController(Stepper):
         self.status_topic = topics.side(topics.ARM_STATUS, side)
         self.inputs = (Port(topics.side(topics.JOINT_STATES, side), self.on_joint_sample, authority=True,
                             max_rate_hz=1000.0),
-                       Port(topics.side(topics.ARM_GOAL, side), self.on_goal, authority=True, max_rate_hz=20.0))
+                       Port(topics.side(topics.ARM_GOAL, side), self.on_goal, authority=True, max_rate_hz=20.0),
+                       Port(topics.side(topics.ARM_JOG, side), self.on_jog, authority=True, max_rate_hz=100.0))
         self.outputs = (self.cmd_topic, self.ref_topic, self.status_topic)
 
     def status(self, now_ns: int) -> Status:
@@ -86,6 +91,7 @@ class ArmController(Stepper):
                                      {"goal_id": st.goal_id, "goal_stamp_ns": self.goal_stamp_ns,
                                       "state": st.state.value, "progress": f"{st.progress:.3f}",
                                       "max_joint_error_rad": f"{st.max_joint_error_rad:.5f}",
+                                      "jogging": int(self.tracking.jogging),
                                       **self.refusals.summary()}),))
 
     def start(self, now_ns: int) -> None:
@@ -105,6 +111,25 @@ class ArmController(Stepper):
             self._pending = goal
             return
         self._start_goal(now_ns, goal)
+
+    def on_jog(self, now_ns: int, jog: ArmJog, source: Source) -> None:
+        """A console's held joint rates; a moving jog ends a running goal."""
+        reason = self.goal_authority.refusal(source)
+        if reason is not None:
+            self.refusals(now_ns, "unauthorized", f"arm jog: {reason}")
+            return
+        if len(jog.rates) != 3 or not all(math.isfinite(r) for r in jog.rates):
+            self.refusals(now_ns, "malformed", f"arm jog needs 3 finite joint rates, got {jog.rates!r}")
+            return
+        stale = age_refusal(now_ns, jog.stamp_ns, self.config.jog.max_age_s, self.config.samples.max_lead_s)
+        if stale is not None:
+            self.refusals(now_ns, stale[0], f"arm jog {stale[1]}")
+            return
+        was = (self.tracking.jogging, self.tracking.status.state)
+        self.tracking.jog(now_ns / NS, jog.rates)
+        if (self.tracking.jogging, self.tracking.status.state) != was:
+            self.info("jogging" if self.tracking.jogging else "jog ended")
+            self.emit(self.status_topic, self.status(now_ns))
 
     def _start_goal(self, now_ns: int, goal: ArmGoal) -> None:
         self.goal_stamp_ns = goal.stamp_ns
@@ -143,12 +168,12 @@ class ArmController(Stepper):
             self.tracking.q = q
             self._start_goal(now_ns, self._pending)
             self._pending = None
-        before = self.tracking.status.state
+        before = self.tracking.status.state, self.tracking.jogging
         tau, ref = self.tracking.on_state(sample.stamp_ns / NS, q, dq, now_ns / NS)
         self.emit(self.cmd_topic, TorqueCommand(sample.stamp_ns, tuple(float(x) for x in tau)))
         self.emit(self.ref_topic, JointSample(sample.stamp_ns, ref.q, ref.dq, ()))
         state = self.tracking.status.state
-        if state is not before or (state is GoalState.RUNNING and now_ns >= self._next_status_ns):
+        if (state, self.tracking.jogging) != before or (state is GoalState.RUNNING and now_ns >= self._next_status_ns):
             self._next_status_ns = now_ns + NS // 2
             self.emit(self.status_topic, self.status(now_ns))
             if state is GoalState.DONE:
