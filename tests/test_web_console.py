@@ -4,7 +4,10 @@ against the stack started through its launch scripts; what happened is asserted 
 from __future__ import annotations
 
 import json
+import os
+import pty
 import shutil
+import signal
 import socket
 import subprocess
 import time
@@ -16,6 +19,7 @@ from excavator_bags.analysis import read_messages
 from excavator_base_control.mission import Workspace
 from excavator_base_control.teleop import DriveSettings
 from excavator_common import topics
+from operator_console.keyboard import HOLD_S
 from operator_console.web import BadRequest, Control, parse
 from stack import REPO, Stack
 
@@ -71,6 +75,39 @@ def _stop_times(speeds, t_s: float) -> tuple[float, float]:
     first = next(t for t, v in after if abs(v) < 0.02) - t_s
     settled = next(t for k, (t, _) in enumerate(after) if all(abs(v) < 0.02 for _, v in after[k:k + 20])) - t_s
     return first, settled
+
+
+def _drive_from_a_terminal(stack: Stack) -> tuple[float, float]:
+    """``excavator-console drive`` in a pseudo-terminal: ``i`` repeated for 2 s, as a held key
+    repeats, then nothing, then Ctrl-C (SIGINT); the wall times of the first and the last key."""
+    master, slave = pty.openpty()
+    log = stack.logs / "terminal_console.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "drive", "--ros-args",
+                                 "--params-file", str(REPO / "config" / "excavator.yaml")],
+                                env=stack.env, stdin=slave, stdout=out, stderr=subprocess.STDOUT)
+    os.close(slave)
+    try:
+        deadline = time.monotonic() + 30
+        while "u  i  o" not in log.read_text():
+            assert time.monotonic() < deadline and proc.poll() is None, log.read_text()
+            time.sleep(0.1)
+        first = time.time()
+        while time.time() < first + 2.0:
+            os.write(master, b"i")
+            time.sleep(0.033)
+        last = time.time()
+        time.sleep(2.0)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=10) == 0, log.read_text()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        os.close(master)
+    text = log.read_text()
+    assert "driving +0.20 m/s" in text and text.rstrip().endswith("stopped"), text
+    return first, last
 
 
 @pytest.mark.integration
@@ -135,6 +172,12 @@ def test_the_operator_station_in_a_browser(tmp_path):
             page = browser.new_page(viewport={"width": 1240, "height": 1000})
             page.goto(f"http://127.0.0.1:{port}/")
             page.wait_for_function("window.excavator.metrics.frames > 5")
+            # Hold the boom key for 1 s: the boom rises; release: it holds.
+            page.keyboard.down("KeyR")
+            time.sleep(1.0)
+            page.keyboard.up("KeyR")
+            time.sleep(1.5)
+            terminal = _drive_from_a_terminal(stack)
             page.keyboard.press("Space")
             page.wait_for_function("window.excavator.state.frame.machine.state === 'estop'", timeout=10_000)
             page.screenshot(path=str(tmp_path / "estop.png"))
@@ -159,11 +202,12 @@ def test_the_operator_station_in_a_browser(tmp_path):
     close_stop = next(t for t in stops if t > max(t for t in moving if t < closed + 0.2))
     figures["release_to_stop_s"], figures["release_to_settled_s"] = _stop_times(speeds, release_stop)
     figures["close_to_stop_s"], figures["close_to_settled_s"] = _stop_times(speeds, close_stop)
-    first_command = next(m.header.stamp.sec + m.header.stamp.nanosec / NS
-                         for _, _, m in read_messages(stack.bag, {topics.machine(topics.CMD_VEL)})
-                         if m.twist.linear.x > 0 and m.header.stamp.sec + m.header.stamp.nanosec / NS >= moving[0] - 0.1)
-    print("web console figures: " + ", ".join(f"{k} {v:.3f}" for k, v in figures.items())
-          + f"; first drive request to the first moving command's sample {first_command - moving[0]:+.3f} s")
+    # Key press to the first moving command at the machine (the bag's receive time there; the page
+    # sends its first request on the key-down event).
+    figures["key_to_machine_command_s"] = next(
+        t / NS for _, t, m in read_messages(stack.bag, {topics.machine(topics.CMD_VEL)})
+        if m.twist.linear.x > 0 and t / NS >= moving[0]) - moving[0]
+    print("web console figures: " + ", ".join(f"{k} {v:.3f}" for k, v in figures.items()))
     # Below 0.02 m/s within 0.5 s and one sample (50 ms) of the key release or the page closing;
     # it stays there within 0.75 s (the undershoot of the machine's velocity loop).
     for event in ("release", "close"):
@@ -171,5 +215,26 @@ def test_the_operator_station_in_a_browser(tmp_path):
     assert figures["frames_per_s"] > 10.0
     status = [{kv.key: kv.value for kv in m.status[0].values} for _, _, m in read_messages(stack.bag, {topics.BASE_STATUS})]
     assert any(v["state"] == "estop" for v in status), "the machine never latched the e-stop"
+    # The arm: the boom angle at the machine rose while R was held, and holds after the release.
+    boom = [(m.header.stamp.sec + m.header.stamp.nanosec / NS, m.position[0])
+            for _, _, m in read_messages(stack.bag, {topics.machine(topics.JOINT_STATES)})]
+    jogs = [(m.header.stamp.sec + m.header.stamp.nanosec / NS, m.velocity[0])
+            for _, _, m in read_messages(stack.bag, {topics.remote(topics.ARM_JOG)})]
+    jog_start = next(t for t, r in jogs if r > 0)
+    at = lambda t: min(boom, key=lambda b: abs(b[0] - t))[1]
+    jog_stop = next(t for t, r in jogs if t > jog_start and r == 0.0)
+    figures["boom_rise_rad"] = at(jog_stop) - at(jog_start)
+    figures["boom_drift_after_release_rad"] = max(abs(at(jog_stop + dt) - at(jog_stop)) for dt in (0.2, 0.5, 1.0, 1.4))
+    # The terminal: i held (as a terminal repeats it) drove forward; its stop came HOLD_S after the last key.
+    t_first, t_last = terminal
+    driven = [v for t, v in speeds if t_first + 1.0 < t < t_last]
+    stop_request = next(t for t, v in drives if v == 0.0 and t > t_last)
+    figures["terminal_last_key_to_stop_request_s"] = stop_request - t_last
+    figures["terminal_stop_request_to_stop_s"] = _stop_times(speeds, stop_request)[0]
+    print("operator station figures: " + ", ".join(f"{k} {v:.3f}" for k, v in figures.items()))
+    assert figures["boom_rise_rad"] > 0.1 and figures["boom_drift_after_release_rad"] < 0.01
+    assert driven and min(driven) > 0.15, f"the terminal did not drive the base: {driven[:5]}"
+    assert figures["terminal_last_key_to_stop_request_s"] <= HOLD_S + 0.1
+    assert figures["terminal_stop_request_to_stop_s"] <= 0.55
     missions = list(read_messages(stack.bag, {topics.MISSION}))
     assert [len(m.poses) for _, _, m in missions][:1] == [3]

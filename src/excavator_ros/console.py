@@ -8,6 +8,7 @@
     excavator-console estop          # latched at the machine until:
     excavator-console release
     excavator-console web            # the operator station in a browser: http://127.0.0.1:8080/
+    excavator-console drive          # drive (and jog the arm) from this terminal, teleop_twist_keyboard keys
     excavator-console link uplink.channel.loss_probability=0.1   # reconfigure the network live
 
 ROS arguments follow ``--ros-args`` (e.g. ``--params-file config/excavator.yaml`` for the
@@ -19,8 +20,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import select
 import sys
+import termios
 import time
+import tty
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -35,11 +39,13 @@ from rclpy.parameter_client import AsyncParameterClient
 from excavator_arm_control.trajectory import ArmTrajectoryError, dig_cycle_key_poses, validate_key_poses
 from excavator_base_control.mission import MissionError
 from excavator_common import codec, names, topics
-from excavator_common.values import ArmGoal, PathValue, Status
+from excavator_common.values import ArmGoal, ArmJog, Drive, PathValue, Status
 from excavator_plant.arm_model import ArmParams
 from excavator_ros import qos
 from excavator_ros.runtime import StartupError, declare_config, message_class, now_ns, spin_node
 from excavator_ros.web_console import WebConsoleNode
+from operator_console.keyboard import HELP as KEYBOARD_HELP
+from operator_console.keyboard import KeyboardTeleop
 from operator_console.mission import ConsoleConfig, Mission, load_arm_goal, load_mission, parse_waypoint_args
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -83,6 +89,8 @@ class Operator:
         self._mission_pub = self._publisher(topics.MISSION)
         self._estop_pub = self._publisher(topics.remote(topics.ESTOP))
         self._goal_pub = self._publisher(topics.remote(topics.ARM_GOAL))
+        self._drive_pub = self._publisher(topics.DRIVE)
+        self._jog_pub = self._publisher(topics.remote(topics.ARM_JOG))
         self.status: dict[str, str] = {}
         self.arm_status: dict[str, str] = {}
         self._goal_stamp = -1                 # stamp of the arm goal this console sent, if any
@@ -217,6 +225,59 @@ class Operator:
             self._spin_until(lambda: False, 0.1)
 
 
+    def drive(self, connect_timeout_s: float = 10.0) -> None:
+        """Drive from this terminal until Ctrl-C or the end of input (:mod:`operator_console.keyboard`)."""
+        self._wait_for_listener(self._drive_pub, names.POSITION_CONTROLLER, "scripts/remote", connect_timeout_s)
+        keys = KeyboardTeleop()
+        print(KEYBOARD_HELP, flush=True)
+        fd = sys.stdin.fileno()
+        saved = termios.tcgetattr(fd) if os.isatty(fd) else None
+        if saved is not None:
+            tty.setcbreak(fd)                   # keys at once, unechoed; Ctrl-C still interrupts
+        try:
+            self._drive_loop(fd, keys)
+        except KeyboardInterrupt:
+            pass                                # Ctrl-C: the normal way out
+        finally:
+            stamp = now_ns(self.node)
+            self._drive_pub.publish(codec.encode(topics.DRIVE, Drive(stamp, 0.0, 0.0)))
+            self._jog_pub.publish(codec.encode(topics.remote(topics.ARM_JOG), ArmJog(stamp, (0.0, 0.0, 0.0))))
+            if saved is not None:
+                termios.tcsetattr(fd, termios.TCSADRAIN, saved)
+
+    def _drive_loop(self, fd: int, keys: KeyboardTeleop) -> None:
+        """Read keys and send their requests every 50 ms (and one stop after motion) until end of input."""
+        moving = jogging = False
+        shown = ""
+        next_s = time.monotonic()
+        while True:
+            ready = select.select([fd], [], [], max(0.0, next_s - time.monotonic()))[0]
+            now = time.monotonic()
+            if ready:
+                data = os.read(fd, 64)
+                if not data:
+                    break                   # end of input
+                for key in data.decode(errors="ignore"):
+                    keys.press(key, now)
+            if now < next_s:
+                continue
+            next_s = now + 0.05
+            v, omega, rates = keys.request(now)
+            stamp = now_ns(self.node)
+            if (v, omega) != (0.0, 0.0) or moving:
+                self._drive_pub.publish(codec.encode(topics.DRIVE, Drive(stamp, v, omega)))
+            if any(rates) or jogging:
+                self._jog_pub.publish(codec.encode(topics.remote(topics.ARM_JOG), ArmJog(stamp, rates)))
+            moving, jogging = (v, omega) != (0.0, 0.0), any(rates)
+            line = (f"speed {keys.speed_m_s:.2f} m/s, turn {keys.turn_rad_s:.2f} rad/s: "
+                    + (f"driving {v:+.2f} m/s {omega:+.2f} rad/s" if moving else "stopped")
+                    + (f", jogging {rates}" if jogging else ""))
+            if line != shown:
+                print(line, flush=True)
+                shown = line
+            rclpy.spin_once(self.node, timeout_sec=0.0)
+
+
 def _split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
     if "--ros-args" in argv:
         i = argv.index("--ros-args")
@@ -245,6 +306,7 @@ def _parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=text)
         p.add_argument("--repeat", type=float, default=1.0, help="seconds to keep sending (default 1)")
     sub.add_parser("cancel", help="cancel the running mission (the base stops where it is)")
+    sub.add_parser("drive", help="drive the base and jog the arm from this terminal (teleop_twist_keyboard keys)")
     web = sub.add_parser("web", help="serve the operator station to a browser (see SECURITY.md before exposing it)")
     web.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
     web.add_argument("--port", type=int, default=8080, help="port (default 8080)")
@@ -277,6 +339,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"mission {status['mission_id']} {status['state']}: {status['message']}")
                 return EXIT_OK if status["state"] == "done" else EXIT_FAILED
             operator.linger()
+        elif options.command == "drive":
+            operator.drive()
+            print("stopped")
         elif options.command == "cancel":
             operator.send_mission(Mission((), "cancel"))
             print("mission cancelled")

@@ -34,7 +34,7 @@ from excavator_base_control.mission import MAX_WAYPOINTS
 from excavator_base_control.teleop import DriveSettings
 from excavator_common import codec, names, topics
 from excavator_common.guards import TokenBucket
-from excavator_common.values import ArmGoal, Drive, PathValue
+from excavator_common.values import ArmGoal, ArmJog, Drive, PathValue
 from excavator_plant.arm_model import ArmParams
 from excavator_ros import qos
 from excavator_ros.runtime import StartupError, declare_config, message_class, now_ns
@@ -55,11 +55,12 @@ class WebConsoleNode(Node):
         self.lock = threading.Lock()
         self.state = LiveState(workspace=self.config.workspace)
         self.control = Control()
-        self._driving: int | None = None           # the client whose drive request was not zero
+        self._driving: int | None = None           # the client whose drive (or jog) request was not zero
+        self._jogging: int | None = None
         self._pubs = {topic: self.create_publisher(message_class(topics.KNOWN_TYPES[topic]), topic,
                                                    qos.for_topic(topic))
                       for topic in (topics.MISSION, topics.remote(topics.ESTOP), topics.DRIVE,
-                                    topics.remote(topics.ARM_GOAL))}
+                                    topics.remote(topics.ARM_GOAL), topics.remote(topics.ARM_JOG))}
         s = self.state
         for topic, handler in ((topics.remote(topics.ODOM), s.on_pose), (topics.BASE_REFERENCE, s.on_reference),
                                (topics.PLANNED_PATH, lambda p: s.on_path(p, mission=False)),
@@ -117,6 +118,9 @@ class WebConsoleNode(Node):
         elif request.op == "drive":
             self._driving = client if (request.v, request.omega) != (0.0, 0.0) else None
             self._publish(topics.DRIVE, Drive(stamp, request.v, request.omega))
+        elif request.op == "jog":
+            self._jogging = client if any(request.rates) else None
+            self._publish(topics.remote(topics.ARM_JOG), ArmJog(stamp, request.rates))
         elif request.op == "dig":
             key_poses = dig_cycle_key_poses(ArmParams())
             validate_key_poses(key_poses, self.config.joint_limits)
@@ -124,14 +128,18 @@ class WebConsoleNode(Node):
                 (float(t), tuple(float(v) for v in q)) for t, q in key_poses)))
         elif request.op == "take_control":
             previous = self.control.take(client)
-            if previous is not None and self._driving == previous:
+            if previous is not None and previous in (self._driving, self._jogging):
                 self._stop_driving()
             self.get_logger().info(f"browser {client} took control" + (f" from browser {previous}" if previous else ""))
         return None
 
     def _stop_driving(self) -> None:
-        self._driving = None
-        self._publish(topics.DRIVE, Drive(now_ns(self), 0.0, 0.0))
+        """Stop the base and the arm's jog of whoever drove (a browser left or lost control)."""
+        if self._driving is not None:
+            self._publish(topics.DRIVE, Drive(now_ns(self), 0.0, 0.0))
+        if self._jogging is not None:
+            self._publish(topics.remote(topics.ARM_JOG), ArmJog(now_ns(self), (0.0, 0.0, 0.0)))
+        self._driving = self._jogging = None
 
     # -- browser side -------------------------------------------------------------------------------
     def _serve(self, host: str, port: int, started: threading.Event) -> None:
@@ -192,7 +200,7 @@ class WebConsoleNode(Node):
             self._browsers.pop(client, None)
             with self.lock:
                 had_control = self.control.disconnected(client)
-                if self._driving == client:
+                if client in (self._driving, self._jogging):
                     self._stop_driving()
             self.get_logger().info(f"browser {client} left" + (" (it had control)" if had_control else ""))
 
@@ -219,8 +227,7 @@ class WebConsoleNode(Node):
     def close(self) -> None:
         """Stop driving, close the browsers' connections and the server."""
         with self.lock:
-            if self._driving is not None:
-                self._stop_driving()
+            self._stop_driving()
         if self._server is not None:
             self._loop.call_soon_threadsafe(self._server.close)
         self._thread.join(timeout=3.0)

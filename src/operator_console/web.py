@@ -5,7 +5,8 @@ Every WebSocket text message from a browser is one JSON object with an ``op`` (:
 ``mission`` (``waypoints`` [[x, y], ...] in metres, checked against the workspace as the CLI
 checks a mission file), ``cancel``, ``estop``, ``release`` (with ``"confirm": true``), ``drive``
 (``v`` [m/s], ``omega`` [rad/s], sent every 50 ms while held; the remote side clamps and ramps
-them), ``dig`` (the default dig cycle) and ``take_control``. Anything else (not JSON, unknown
+them), ``jog`` (``rates`` [boom, stick, bucket] in rad/s, held the same way; the arm controller
+clamps and ramps them), ``dig`` (the default dig cycle) and ``take_control``. Anything else (not JSON, unknown
 ops or fields, numbers that are not finite or beyond twice the limits, more than
 :data:`MAX_MESSAGE_BYTES`) is a :class:`BadRequest`, and the server drops the connection. A
 browser can ask for nothing the CLI console could not send.
@@ -24,6 +25,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from excavator_arm_control.tracking import JogSettings
 from excavator_base_control.mission import MissionError, Workspace, validate_waypoints
 from excavator_base_control.teleop import DriveSettings
 from excavator_common.values import PathValue, PoseSample, Status
@@ -34,7 +36,7 @@ FRAME_RATE_HZ = 15.0
 MESSAGES_PER_S = 60.0               # per connection: drive requests at 20 Hz and clicks, with room
 TRAIL_POINTS = 600
 OPS = {"mission": {"waypoints"}, "cancel": set(), "estop": set(), "release": {"confirm"}, "drive": {"v", "omega"},
-       "dig": set(), "take_control": set()}
+       "jog": {"rates"}, "dig": set(), "take_control": set()}
 
 
 class BadRequest(ValueError):
@@ -49,6 +51,7 @@ class Request:
     waypoints: tuple[tuple[float, float], ...] = ()
     v: float = 0.0
     omega: float = 0.0
+    rates: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 def _number(value: Any, name: str, limit: float) -> float:
@@ -59,7 +62,8 @@ def _number(value: Any, name: str, limit: float) -> float:
     return float(value)
 
 
-def parse(text: str | bytes, workspace: Workspace, drive: DriveSettings, max_waypoints: int) -> Request:
+def parse(text: str | bytes, workspace: Workspace, drive: DriveSettings, max_waypoints: int,
+          jog: JogSettings | None = None) -> Request:
     """The request a browser message makes, or :class:`BadRequest`."""
     if isinstance(text, bytes) or len(text.encode()) > MAX_MESSAGE_BYTES:
         raise BadRequest(f"messages are JSON text of at most {MAX_MESSAGE_BYTES} bytes")
@@ -86,6 +90,13 @@ def parse(text: str | bytes, workspace: Workspace, drive: DriveSettings, max_way
     if op == "drive":
         return Request(op, v=_number(message.get("v"), "v", 2 * drive.max_speed_m_s),
                        omega=_number(message.get("omega"), "omega", 2 * drive.max_turn_rate_rad_s))
+    if op == "jog":
+        raw = message.get("rates")
+        if not isinstance(raw, list) or len(raw) != 3:
+            raise BadRequest("rates must be [boom, stick, bucket] joint rates in rad/s")
+        limit = 2 * (jog or JogSettings()).max_rate_rad_s
+        a, b, c = (_number(r, "joint rate", limit) for r in raw)
+        return Request(op, rates=(a, b, c))
     if op == "release" and message.get("confirm") is not True:
         raise BadRequest('release needs "confirm": true (the page asks the operator first)')
     return Request(op)

@@ -2,9 +2,10 @@
 // Every request is one JSON object with an op (see operator_console/web.py); the server checks it.
 "use strict";
 
-const DRIVE = { v: 0.3, omega: 0.8, periodMs: 50 };     // what a held key asks for, and how often
+const DRIVE = { v: 0.3, omega: 0.8, jog: 0.2, periodMs: 50 };   // what a held key asks for, and how often
 const state = { frame: null, pending: [], view: { scale: 40, cx: 0, cy: 0 }, drive: { v: 0, omega: 0 },
-                keys: new Set(), stick: null, socket: null };
+                keys: new Set(), stick: null, socket: null, jogKeys: new Set(), jogButtons: new Set(),
+                jog: [0, 0, 0] };
 // Figures the tests and the bench read: when the page loaded, frames, requests sent.
 const metrics = { loadedAt: performance.now(), firstFrameAt: null, frames: 0, frameTimes: [], driveSent: 0,
                   lastDriveSentAt: null, closed: false };
@@ -134,6 +135,25 @@ function wanted() {
   state.keys.forEach((k) => { v += KEYS[k][0]; w += KEYS[k][1]; });
   return { v: Math.sign(v) * DRIVE.v, omega: Math.sign(w) * DRIVE.omega };
 }
+const JOG_KEYS = { KeyR: [0, 1], KeyF: [0, -1], KeyT: [1, 1], KeyG: [1, -1], KeyY: [2, 1], KeyH: [2, -1] };
+function wantedJog() {
+  const rates = [0, 0, 0];
+  [...state.jogKeys].map((k) => JOG_KEYS[k]).concat([...state.jogButtons]).forEach(([j, sign]) => { rates[j] += sign; });
+  return rates.map((r) => Math.sign(r) * DRIVE.jog);
+}
+function jogTick() {
+  const rates = wantedJog(), moving = rates.some((r) => r !== 0), wasMoving = state.jog.some((r) => r !== 0);
+  if (moving || wasMoving) send({ op: "jog", rates });
+  state.jog = rates;
+}
+setInterval(jogTick, DRIVE.periodMs);
+document.querySelectorAll(".jog button").forEach((button) => {
+  const joint = [Number(button.dataset.joint), Number(button.dataset.sign)];
+  const stop = () => { state.jogButtons.delete(joint); button.classList.remove("held"); jogTick(); };
+  button.addEventListener("pointerdown", () => { state.jogButtons.add(joint); button.classList.add("held"); jogTick(); });
+  button.addEventListener("pointerup", stop);
+  button.addEventListener("pointerleave", stop);
+});
 function driveTick() {
   const { v, omega } = wanted();
   const moving = v !== 0 || omega !== 0, wasMoving = state.drive.v !== 0 || state.drive.omega !== 0;
@@ -147,11 +167,15 @@ setInterval(driveTick, DRIVE.periodMs);
 document.addEventListener("keydown", (event) => {
   if (event.code === "Space") { event.preventDefault(); if (!event.repeat) send({ op: "estop" }); return; }
   if (KEYS[event.code]) { event.preventDefault(); if (!state.keys.has(event.code)) { state.keys.add(event.code); driveTick(); } }
+  if (JOG_KEYS[event.code] && !state.jogKeys.has(event.code)) { state.jogKeys.add(event.code); jogTick(); }
 });
 document.addEventListener("keyup", (event) => {
   if (KEYS[event.code]) { state.keys.delete(event.code); driveTick(); }
+  if (JOG_KEYS[event.code]) { state.jogKeys.delete(event.code); jogTick(); }
 });
-window.addEventListener("blur", () => { state.keys.clear(); state.stick = null; driveTick(); });
+window.addEventListener("blur", () => {
+  state.keys.clear(); state.stick = null; state.jogKeys.clear(); state.jogButtons.clear(); driveTick(); jogTick();
+});
 const stick = $("stick"), knob = $("knob");
 function stickAt(event) {
   const rect = stick.getBoundingClientRect(), r = rect.width / 2;
