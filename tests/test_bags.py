@@ -269,7 +269,7 @@ def test_report_has_every_figure_and_agrees_with_the_emulator(tmp_path, stack_co
     metrics = write_report([bag], tmp_path / "report")
     for name in ("trajectory", "wheel_torques", "tracking_error", "network"):
         assert (tmp_path / "report" / f"{name}.png").stat().st_size > 10_000
-    assert set(metrics["figures"]) <= set(FIGURES)
+    assert set(metrics["figures"]) == {"trajectory", "wheel_torques", "tracking_error", "network"} <= set(FIGURES)
     for name, link in metrics["links"].items():
         emulator = metrics["emulator"][name]
         # every packet the emulator dropped is missing on the far side; none other is
@@ -281,6 +281,9 @@ def test_report_has_every_figure_and_agrees_with_the_emulator(tmp_path, stack_co
     assert html.count("<img") == len(metrics["figures"])
     compared = write_report([bag, bag], tmp_path / "compare")
     assert len(compared["runs"]) == 2
+    dig = tmp_path / "dig"                 # the arm's figures appear when the arm moved
+    BatchRun(stack_config, arm_goal="dig", bag_path=dig, max_duration_s=8.0).run()
+    assert {"arm_errors", "arm_torques"} <= set(write_report([dig], tmp_path / "dig-report")["figures"])
 
 
 def test_player_cli_refuses_bad_options(tmp_path, capsys):

@@ -73,11 +73,11 @@ def test_mission_through_the_launch_scripts(stack):
         assert link["lost"] == int(reported["dropped"])
         assert link["delivered"] == int(reported["delivered"])
 
-    # The report from this bag alone: every figure (the arm holds its pose under its controller
-    # at the machine meanwhile), and its network section shows the same counts.
+    # The report from this bag alone: every figure but the arm's (it only holds its pose under its
+    # controller at the machine meanwhile), and its network section shows the same counts.
     from excavator_bags.report import FIGURES, write_report
     metrics = write_report([stack.bag], stack.tmp / "report")
-    assert set(metrics["figures"]) == set(FIGURES)
+    assert set(metrics["figures"]) == set(FIGURES) - {"arm_errors", "arm_torques"}
     report = (stack.tmp / "report" / "report.md").read_text()
     for name in ("odom", "cmd_vel"):
         reported = summary["emulator"][name]

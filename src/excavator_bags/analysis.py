@@ -63,6 +63,7 @@ class Run:
     emulator: dict[str, dict[str, str]] = field(default_factory=dict)
     emulator_series: list[tuple[int, str, dict[str, str]]] = field(default_factory=list)
     mission: dict[str, str] = field(default_factory=dict)
+    waypoints: list[tuple[float, float]] = field(default_factory=list)             # the last mission's
     status_changes: list[tuple[int, str]] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
 
@@ -71,6 +72,14 @@ class Run:
         sample are both in the bag."""
         return [(stamp, math.hypot(x - self.odom[stamp][0], y - self.odom[stamp][1]))
                 for stamp, x, y in self.references if stamp in self.odom]
+
+    @property
+    def arm_moved(self) -> bool:
+        """Whether the arm's reference moved (a goal or a jog), not only held a pose."""
+        if not self.arm_refs:
+            return False
+        q = np.asarray([ref for _, ref in self.arm_refs], dtype=float)
+        return bool(q.size and np.ptp(q, axis=0).max() > 1e-6)
 
     def arm_errors(self) -> list[tuple[int, float, float]]:
         """(sample stamp, O3 error, O4 error [m]): the arm reference joined with the measured sample."""
@@ -144,6 +153,8 @@ def load_run(path: Path | str) -> Run:
                 values = {kv.key: kv.value for kv in status.values}
                 run.emulator[status.name.removeprefix("link ")] = values
                 run.emulator_series.append((t_ns, status.name.removeprefix("link "), values))
+        elif topic == topics.MISSION and msg.poses:
+            run.waypoints = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
         elif topic == topics.MISSION_STATUS and msg.status:
             run.mission = {kv.key: kv.value for kv in msg.status[0].values}
             run.mission["message"] = msg.status[0].message

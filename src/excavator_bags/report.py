@@ -1,10 +1,11 @@
 """Reports from bags alone: metrics (JSON), Markdown and HTML with PNG figures in the style of the
 paper's figures; ``compare`` overlays several runs in one report.
 
-Figures: the base trajectory against the reference (as Figure 13), the wheel torques (Figures
-14-15), the arm's O3/O4 tracking errors and joint torques (Figures 5-10), and per-direction
-packet delay and loss over time, matched from the machine-side and remote-side copies of each
-sample (with the emulator's own counts from ``/network/statistics`` for comparison).
+Figures: the base trajectory against the reference with the waypoints (as Figure 13), the wheel
+torques (Figures 14-15), the arm's O3/O4 tracking errors and joint torques (Figures 5-10; only
+when the arm moved), and per-direction packet delay over time with a tick per lost packet,
+matched from the machine-side and remote-side copies of each sample (with the emulator's own
+counts from ``/network/statistics`` for comparison).
 """
 
 from __future__ import annotations
@@ -63,10 +64,18 @@ def figures(runs: Sequence[Run], out: Path) -> dict[str, Path]:
         for run in runs:
             ref = np.asarray([(x, y) for _, x, y in run.references]) if run.references else np.zeros((0, 2))
             xy = np.asarray([run.odom[s][:2] for s in sorted(run.odom)])
-            if len(ref):
-                ax.plot(ref[:, 0], ref[:, 1], "--", lw=1.0, color="k" if len(runs) == 1 else None,
-                        label=f"reference {_label(run, runs)}".strip())
-            ax.plot(xy[:, 0], xy[:, 1], lw=1.2, label=f"actual {_label(run, runs)}".strip())
+            label = _label(run, runs)
+            if len(ref):     # wide and light underneath: visible where the machine tracks it exactly
+                ax.plot(ref[:, 0], ref[:, 1], "-", lw=5, alpha=0.35, color="tab:green" if len(runs) == 1 else None,
+                        label=f"reference {label}".strip(), zorder=1)
+            ax.plot(xy[:, 0], xy[:, 1], lw=1.2, label=f"actual {label}".strip(), zorder=2)
+            ax.plot(*xy[0], "k^", ms=8, label="start" if run is runs[0] else None, zorder=3)
+            if run.waypoints:
+                w = np.asarray(run.waypoints)
+                ax.plot(w[:, 0], w[:, 1], "o", mfc="none", mec="tab:blue", ms=9, mew=1.5,
+                        label="waypoints" if run is runs[0] else None, zorder=3)
+                for k, (x, y) in enumerate(run.waypoints, start=1):
+                    ax.annotate(str(k), (x, y), textcoords="offset points", xytext=(6, 6), fontsize=8)
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_aspect("equal", adjustable="datalim")
@@ -95,11 +104,12 @@ def figures(runs: Sequence[Run], out: Path) -> dict[str, Path]:
 
     panels("wheel_torques", lambda run: run.wheel_torques, ("right wheel [N m]", "left wheel [N m]"))
     panels("tracking_error", lambda run: run.tracking_errors(), ("position error [mm]",), 1e3)
-    panels("arm_errors", lambda run: run.arm_errors(), ("O3 error [mm]", "O4 error [mm]"), 1e3)
-    panels("arm_torques", lambda run: [(t, *tau) for t, tau in run.arm_torques if len(tau) == 3],
-           ("boom [kN m]", "stick [kN m]", "bucket [kN m]"), 1e-3)
+    if any(run.arm_moved for run in runs):       # a base-only run's arm only holds: nothing to show
+        panels("arm_errors", lambda run: run.arm_errors(), ("O3 error [mm]", "O4 error [mm]"), 1e3)
+        panels("arm_torques", lambda run: [(t, *tau) for t, tau in run.arm_torques if len(tau) == 3],
+               ("boom [kN m]", "stick [kN m]", "bucket [kN m]"), 1e-3)
     carried = [(name, direction) for name, direction in STAMPED_LINKS
-               if any(r.sides[name]["machine" if direction == "uplink" else "remote"] for r in runs)]
+               if any(any(run.link_packets(name, direction)) for run in runs)]
     if carried:
         fig, axes = plt.subplots(len(carried), 1, figsize=(8, 2.6 * len(carried)), sharex=True, squeeze=False)
         for ax, (name, direction) in zip(axes[:, 0], carried):
@@ -109,9 +119,9 @@ def figures(runs: Sequence[Run], out: Path) -> dict[str, Path]:
                     d = np.asarray(delivered)
                     ax.plot(_seconds(run, d[:, 0].astype(np.int64)), d[:, 1], ".", ms=2,
                             label=f"delay {_label(run, runs)}".strip())
-                if lost:
-                    ax.plot(_seconds(run, lost), np.zeros(len(lost)), "x", ms=5, color="red",
-                            label=f"lost ({len(lost)}) {_label(run, runs)}".strip())
+                if lost:         # a tick at the top of the panel per lost packet (a loss has no delay)
+                    ax.plot(_seconds(run, lost), np.full(len(lost), 0.97), "|", ms=9, color="red",
+                            transform=ax.get_xaxis_transform(), label=f"lost ({len(lost)}) {_label(run, runs)}".strip())
             ax.set_ylabel(f"{direction} {name}\ndelay [ms]")
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7, loc="upper right")
