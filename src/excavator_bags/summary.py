@@ -9,10 +9,11 @@ from pathlib import Path
 
 from excavator_bags.analysis import format_summary, summarize_bag
 from excavator_bags.format import BagError
+from excavator_common.cli import description
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="excavator-bag-summary", description=__doc__)
+    parser = argparse.ArgumentParser(prog="excavator-bag-summary", description=description(__doc__))
     parser.add_argument("bag", type=Path, help="bag folder (with metadata.yaml)")
     parser.add_argument("--json", type=Path, help="also write the metrics as JSON to this file")
     options = parser.parse_args(argv)

@@ -21,6 +21,7 @@ from typing import Any
 from excavator_batch.config import DEFAULT_PARAMS, REPO_ROOT, load_stack_config
 from excavator_batch.runner import ArmRun, BatchRun
 from excavator_common import names
+from excavator_common.cli import description
 
 PAYLOAD_KG = 500.0
 PAPER_RC = {"rc.bound_form": "paper", "rc.boundary_layer": 0.0}
@@ -133,7 +134,7 @@ def figures(results: dict[str, dict[str, ArmRun]], out: Path) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="excavator-arm-compare", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="excavator-arm-compare", description=description(__doc__))
     parser.add_argument("--params-file", type=Path, action="append",
                         help=f"ROS parameter file, repeatable (default {DEFAULT_PARAMS.relative_to(REPO_ROOT)})")
     parser.add_argument("--out", type=Path, default=Path("reports") / "arm-compare", help="output folder")

@@ -14,13 +14,14 @@ from excavator_base_control.mission import MissionError
 from excavator_base_control.trajectory import TrajectoryError
 from excavator_batch.config import DEFAULT_MISSION, DEFAULT_PARAMS, REPO_ROOT, load_stack_config
 from excavator_batch.runner import BatchRun
+from excavator_common.cli import description
 from excavator_common.params import ParameterFileError
 from network_emulator.channels import ChannelConfigError
 from operator_console.mission import load_mission
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="excavator-batch", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="excavator-batch", description=description(__doc__))
     parser.add_argument("--params-file", type=Path, action="append",
                         help=f"ROS parameter file, repeatable (default {DEFAULT_PARAMS.relative_to(REPO_ROOT)})")
     parser.add_argument("--mission", type=Path, default=None,

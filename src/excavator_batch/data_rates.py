@@ -27,6 +27,7 @@ from excavator_base_control.trajectory import TrajectoryError
 from excavator_batch.config import DEFAULT_MISSION, DEFAULT_PARAMS, REPO_ROOT, load_stack_config
 from excavator_batch.runner import BatchResult, BatchRun
 from excavator_common import names, topics
+from excavator_common.cli import description
 from excavator_common.params import ParameterFileError
 from excavator_common.stats import percentiles
 from network_emulator.channels import ChannelConfigError
@@ -138,16 +139,18 @@ def plot(runs: Sequence[RateRun], path: Path) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="excavator-data-rates", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="excavator-data-rates", description=description(__doc__))
     parser.add_argument("--params-file", type=Path, action="append",
                         help=f"ROS parameter file, repeatable (default {DEFAULT_PARAMS.relative_to(REPO_ROOT)})")
     parser.add_argument("--mission", type=Path, default=DEFAULT_MISSION, help="mission file")
     parser.add_argument("--rates", type=float, nargs="+", default=list(DATA_RATES_MBPS), help="data rates [Mbps]")
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5], help="network seeds per rate")
-    parser.add_argument("--fading", choices=("rayleigh", "nakagami", "none"), default="rayleigh")
+    parser.add_argument("--fading", choices=("rayleigh", "nakagami", "none"), default="rayleigh",
+                        help="small-scale fading of the radio links (default rayleigh)")
     parser.add_argument("--engine", choices=("manet", "ns3"), default="manet",
                         help="the fast model (default) or the real ns-3, co-simulated (pip install '.[ns3]')")
-    parser.add_argument("--out", type=Path, default=REPO_ROOT / "reports" / "data-rates")
+    parser.add_argument("--out", type=Path, default=REPO_ROOT / "reports" / "data-rates",
+                        help="output folder for table.md, metrics.json and the figure (default reports/data-rates)")
     options = parser.parse_args(argv)
     bad = [r for r in options.rates if r not in DATA_RATES_MBPS]
     if bad:

@@ -25,17 +25,20 @@ from excavator_bags.info import bag_info
 from excavator_bags.reader import BagReader
 from excavator_bags.recover import recover
 from excavator_bags.report import write_report
+from excavator_common.cli import description, subcommand
 from excavator_ros import player
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="excavator-bag", description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__)
+    usage = __doc__.split("\n\n")[1] if __doc__ else ""
+    parser = argparse.ArgumentParser(prog="excavator-bag", description=description(__doc__),
+                                     formatter_class=argparse.RawDescriptionHelpFormatter,
+                                     epilog="examples:\n" + usage.replace("``", ""))
     sub = parser.add_subparsers(dest="command", required=True)
-    info = sub.add_parser("info", help="duration, start/end, topics with types, counts and rates")
-    info.add_argument("bag", type=Path)
-    play = sub.add_parser("play", help="republish a bag with its original timing")
-    play.add_argument("bag", type=Path)
+    info = subcommand(sub, "info", "duration, start/end, topics with types, counts and rates")
+    info.add_argument("bag", type=Path, help="bag folder, or one .mcap file")
+    play = subcommand(sub, "play", "republish a bag with its original timing")
+    play.add_argument("bag", type=Path, help="bag folder, or one .mcap file")
     play.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1)")
     play.add_argument("--start-offset", type=float, default=0.0, help="skip this many seconds of the bag")
     play.add_argument("--duration", type=float, default=None, help="play this many seconds of the bag")
@@ -49,18 +52,19 @@ def _parser() -> argparse.ArgumentParser:
     play.add_argument("--delay", type=float, default=0.2, help="seconds to wait after creating the publishers")
     play.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
                       help="wait (up to 10 s) until every topic has N subscribers")
-    rec = sub.add_parser("recover", help="make a bag readable after its recorder died (rebuilds files and metadata)")
-    rec.add_argument("bag", type=Path)
-    report = sub.add_parser("report", help="metrics (JSON) and a Markdown/HTML report with figures")
-    report.add_argument("bag", type=Path)
+    rec = subcommand(sub, "recover", "make a bag readable after its recorder died (rebuilds files and metadata)")
+    rec.add_argument("bag", type=Path, help="bag folder whose recorder died")
+    report = subcommand(sub, "report", "metrics (JSON) and a Markdown/HTML report with figures")
+    report.add_argument("bag", type=Path, help="bag folder, or one .mcap file")
     report.add_argument("--out", type=Path, help="output folder (default BAG/report)")
-    compare = sub.add_parser("compare", help="one report overlaying several runs")
-    compare.add_argument("bags", type=Path, nargs="+")
-    compare.add_argument("--out", type=Path, required=True)
-    export = sub.add_parser("export", help="topics to CSV or Parquet tables")
-    export.add_argument("bag", type=Path)
-    export.add_argument("--format", choices=("csv", "parquet"), default="csv")
-    export.add_argument("--topics", nargs="+", default=None)
+    compare = subcommand(sub, "compare", "one report overlaying several runs")
+    compare.add_argument("bags", type=Path, nargs="+", help="two or more bag folders or .mcap files")
+    compare.add_argument("--out", type=Path, required=True, help="output folder")
+    export = subcommand(sub, "export", "topics to CSV or Parquet tables")
+    export.add_argument("bag", type=Path, help="bag folder, or one .mcap file")
+    export.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                        help="one CSV file or Parquet table per topic (default csv; parquet needs pyarrow)")
+    export.add_argument("--topics", nargs="+", default=None, help="export only these topics (default: all)")
     export.add_argument("--out", type=Path, help="output folder (default BAG/export)")
     return parser
 

@@ -39,6 +39,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from excavator_arm_control.trajectory import ArmTrajectoryError, dig_cycle_key_poses, validate_key_poses
 from excavator_base_control.mission import MissionError
 from excavator_common import codec, names, topics
+from excavator_common.cli import subcommand
 from excavator_common.values import ArmGoal, ArmJog, Drive, PathValue, Status
 from excavator_plant.arm_model import ArmParams
 from excavator_ros import qos
@@ -288,26 +289,26 @@ def _split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="excavator-console", description="Operator console of the excavator.")
     sub = parser.add_subparsers(dest="command", required=True)
-    mission = sub.add_parser("mission", help="send a waypoint mission")
+    mission = subcommand(sub, "mission", "send a waypoint mission")
     mission.add_argument("file", nargs="?", type=Path, help="mission YAML file")
     mission.add_argument("--waypoints", nargs="+", metavar="X,Y", help="waypoints instead of a file")
     mission.add_argument("--wait", action="store_true", help="wait until the mission is done")
     mission.add_argument("--timeout", type=float, default=300.0, help="seconds to wait (default 300)")
-    dig = sub.add_parser("dig", help="send the default dig cycle to the arm")
-    goal = sub.add_parser("arm-goal", help="send arm key poses from a YAML file")
+    dig = subcommand(sub, "dig", "send the default dig cycle to the arm")
+    goal = subcommand(sub, "arm-goal", "send arm key poses from a YAML file")
     goal.add_argument("file", type=Path, help="arm goal YAML file")
     for p in (dig, goal):
         p.add_argument("--wait", action="store_true", help="wait until the goal is done")
         p.add_argument("--timeout", type=float, default=120.0, help="seconds to wait (default 120)")
-    link = sub.add_parser("link", help="reconfigure the network emulator's channels while it runs")
+    link = subcommand(sub, "link", "reconfigure the network emulator's channels while it runs")
     link.add_argument("settings", nargs="+", metavar="NAME=VALUE",
                       help="e.g. uplink.channel.loss_probability=0.1 (values are YAML: 0.1, true, netem)")
     for name, text in (("estop", "engage the e-stop (latched)"), ("release", "release the e-stop")):
-        p = sub.add_parser(name, help=text)
+        p = subcommand(sub, name, text)
         p.add_argument("--repeat", type=float, default=1.0, help="seconds to keep sending (default 1)")
-    sub.add_parser("cancel", help="cancel the running mission (the base stops where it is)")
-    sub.add_parser("drive", help="drive the base and jog the arm from this terminal (teleop_twist_keyboard keys)")
-    web = sub.add_parser("web", help="serve the operator station to a browser (see SECURITY.md before exposing it)")
+    subcommand(sub, "cancel", "cancel the running mission (the base stops where it is)")
+    subcommand(sub, "drive", "drive the base and jog the arm from this terminal (teleop_twist_keyboard keys)")
+    web = subcommand(sub, "web", "serve the operator station to a browser (see SECURITY.md before exposing it)")
     web.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
     web.add_argument("--port", type=int, default=8080, help="port (default 8080)")
     return parser

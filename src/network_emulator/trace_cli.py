@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 from excavator_common import names
+from excavator_common.cli import description, subcommand
 from excavator_common.params import ParameterFileError, load_parameter_files, node_parameters
 from excavator_common.stats import percentiles
 from network_emulator.channels import ChannelConfigError
@@ -58,17 +59,17 @@ def _seeds(text: str) -> list[int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="excavator-trace", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="excavator-trace", description=description(__doc__))
     sub = parser.add_subparsers(dest="command", required=True)
-    rec = sub.add_parser("record", help="record a trace from the configured channel models")
+    rec = subcommand(sub, "record", "record a trace from the configured channel models")
     rec.add_argument("--params-file", type=Path, action="append", help="ROS parameter file, repeatable")
     rec.add_argument("--packets", type=int, default=2400, help="state packets (default 2400 = 120 s)")
     rec.add_argument("-o", "--output", type=Path, required=True,
                      help="trace CSV to write ({seed} in the name is replaced by each seed's number)")
     rec.add_argument("--seeds", type=_seeds, help="model ns3 only: seeds to run, e.g. 1-20 or 1,3,5 "
                      "(default: the parameter file's seed)")
-    info = sub.add_parser("info", help="loss and delay figures of one or more traces (pooled)")
-    info.add_argument("trace", type=Path, nargs="+")
+    info = subcommand(sub, "info", "loss and delay figures of one or more traces (pooled)")
+    info.add_argument("trace", type=Path, nargs="+", help="trace CSV files (reference format), pooled")
     options = parser.parse_args(argv)
     try:
         if options.command == "record":
