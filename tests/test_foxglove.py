@@ -55,7 +55,8 @@ def test_foxglove_receives_the_topics_and_the_machine_in_3d(ros, tmp_path):
         for k in range(5):                   # the bridge advertises a channel at its first message
             publish(k)
             time.sleep(0.05)
-        with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"], open_timeout=10) as ws:
+        protocols = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+        with connect(f"ws://127.0.0.1:{port}", subprotocols=protocols, open_timeout=10) as ws:  # type: ignore[arg-type]
             channels: dict[int, str] = {}
             subscribed: dict[int, str] = {}
             received: dict[str, list[bytes]] = {}

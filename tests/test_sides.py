@@ -350,3 +350,14 @@ def test_a_handler_log_line_names_the_stepper():
     loop = VelocityLoop(VelocityLoopConfig(), lambda level, text: lines.append((level, text)))
     loop.on_command(T0, VelocityCommand(T0 - 10 * NS, 0.1, 0.0), EMULATOR)
     assert lines and lines[0][0] == logging.ERROR and "velocity_controller" in lines[0][1] and "stale" in lines[0][1]
+
+
+def test_every_status_also_goes_to_diagnostics_named_by_its_node():
+    side = _remote()
+    side.on_mission(T0, PathValue(T0, ((50.0, 0.0, 0.0),)), CONSOLE)          # refused: outside the workspace
+    out = side.take_outputs()
+    status = [v for topic, v in out if topic == topics.MISSION_STATUS][-1]
+    diagnostics = [v for topic, v in out if topic == topics.DIAGNOSTICS][-1]
+    assert [(name, level) for name, level, _, _ in diagnostics.entries] == \
+        [(f"{names.POSITION_CONTROLLER}: mission", status.entries[0][1])]
+    assert diagnostics.entries[0][1] == 1 and diagnostics.entries[0][2:] == status.entries[0][2:]     # WARN

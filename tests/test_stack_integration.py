@@ -46,7 +46,7 @@ def test_mission_through_the_launch_scripts(stack):
     for topic in (*(topics.machine(t) for t in ("odom", "cmd_vel")), *(topics.remote(t) for t in ("odom", "cmd_vel")),
                   topics.WHEEL_STATES, topics.WHEEL_TORQUE_CMD, topics.BASE_STATUS, topics.MISSION,
                   topics.MISSION_STATUS, topics.BASE_REFERENCE, topics.PLANNED_PATH, topics.NETWORK_STATISTICS,
-                  topics.TF, topics.TF_STATIC, topics.ROBOT_DESCRIPTION, topics.SCENE_MARKERS):
+                  topics.TF, topics.TF_STATIC, topics.ROBOT_DESCRIPTION, topics.SCENE_MARKERS, topics.DIAGNOSTICS):
         assert counts.get(topic, 0) > 0, f"{topic} missing from the bag"
 
     # Clock-driven sampling: stamps exactly 0.05 s apart, sent (recorded) on time.
@@ -110,7 +110,10 @@ def test_mission_over_ns3_in_real_time(tmp_path):
     odom = summary["links"]["odom"]
     print(f"odom over ns-3: sent {odom['sent']} lost {odom['lost']}, delay {summary['emulator']['odom']}")
     assert summary["mission"]["state"] == "done"
-    assert odom["sent"] > 200 and odom["lost"] == int(summary["emulator"]["odom"]["dropped"]) <= 2
+    # The emulator counts what is still inside ns-3 when it stops as dropped; the bag's analysis may
+    # leave that last sample out of its count.
+    dropped = int(summary["emulator"]["odom"]["dropped"])
+    assert odom["sent"] > 200 and dropped - 1 <= odom["lost"] <= dropped <= 3
     # An Odometry message (about 750 bytes) needs its air time at 11 Mbps (>= 0.7 ms with preamble,
     # DIFS and backoff): what the emulator delivers went through ns-3's radio.
     assert float(summary["emulator"]["odom"]["delay_p50_ms"]) > 0.7

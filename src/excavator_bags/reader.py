@@ -113,7 +113,8 @@ class BagReader:
         """Every record of a file in file order, up to the first damage."""
         try:
             with file.open("rb") as stream:
-                yield from StreamReader(stream, skip_magic=False).records
+                # CRCs checked: a chunk the writer did not finish is damage, not data
+                yield from StreamReader(stream, skip_magic=False, validate_crcs=True).records
         except Exception as exc:  # noqa: BLE001 - any damage ends the file, not the reading
             self.problems.append(f"{file}: {_describe(exc)}; the messages before it were read")
 

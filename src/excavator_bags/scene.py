@@ -94,9 +94,14 @@ class Scene:
                        (lim.bucket_min_rad, lim.bucket_max_rad))
         self.workspace = workspace or Workspace()
         self._started = False
+        # rosbags builds a type's serializer on first use (tens of milliseconds): not at the first
+        # sample of a run, which a recorder must write as promptly as the others.
+        tf_message(0, static_transforms(self.arm, self.base, self.soil))
+        self._markers(0, 0, {REFERENCE: [(0.0, 0.0)]})
+        serialize(_T[topics.STRING](data=""), topics.STRING)
 
     def start(self, t_ns: int) -> list[Record]:
-        """The model, the fixed frames and the workspace, once, at the first message."""
+        """The model, the fixed frames and the workspace, once, at the first message of the scene's streams."""
         self._started = True
         w = self.workspace
         corners = [(w.x_min, w.y_min), (w.x_max, w.y_min), (w.x_max, w.y_max), (w.x_min, w.y_max), (w.x_min, w.y_min)]
@@ -113,9 +118,9 @@ class Scene:
     def derive(self, topic: str, t_ns: int, data: bytes) -> list[Record]:
         """The scene's messages that a message on ``topic`` recorded at ``t_ns`` makes (a message
         that does not decode makes none: the bag keeps it as it came)."""
+        if topic not in _SOURCES:              # a bag without the machine's streams gets no scene
+            return []
         out = [] if self._started else self.start(t_ns)
-        if topic not in _SOURCES:
-            return out
         try:
             value = codec.decode(topic, data)
         except codec.MessageError:

@@ -132,6 +132,8 @@ class NetworkEmulatorNode(Node):
         codec.warm_up([topics.NETWORK_STATISTICS])
         self._stats_pub = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.NETWORK_STATISTICS,
                                                 qos.stream())
+        self._diagnostics_pub = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.DIAGNOSTICS,
+                                                      qos.stream())
         self.create_timer(float(params.get("statistics_period_s", 1.0)), self._publish_statistics)
         self.create_timer(0.2, self._bind_discovered_topics)
         self._held: dict[str, tuple[Flow, bytes, Any, float]] = {}   # latest packet per flow awaiting its sender's name
@@ -269,7 +271,10 @@ class NetworkEmulatorNode(Node):
             entries = tuple(self.links["uplink"].entries() + self.links["downlink"].entries())
             if self.engine is not None:
                 entries += (self._engine_entry(self.engine),)
-        self._stats_pub.publish(codec.encode(topics.NETWORK_STATISTICS, Status(now_ns(self), entries)))
+        status = Status(now_ns(self), entries)
+        self._stats_pub.publish(codec.encode(topics.NETWORK_STATISTICS, status))
+        self._diagnostics_pub.publish(codec.encode(topics.DIAGNOSTICS, Status(status.stamp_ns, tuple(
+            (f"{names.NETWORK_EMULATOR}: {name}", level, message, values) for name, level, message, values in entries))))
 
     def close(self) -> None:
         """Stop releasing packets and publish the final statistics."""

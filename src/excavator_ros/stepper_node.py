@@ -17,7 +17,7 @@ from typing import Any, Generic, TypeVar, cast
 
 from rclpy.node import Node
 
-from excavator_common import codec
+from excavator_common import codec, topics
 from excavator_common.guards import SETTLE_TIMEOUT_S, Source, TokenBucket, bounded
 from excavator_common.topics import KNOWN_TYPES
 from excavator_ros import qos
@@ -39,7 +39,7 @@ class StepperNode(Node, Generic[C]):
         codec.warm_up([*self.stepper.outputs, *(p.topic for p in self.stepper.inputs)])
         self._outputs = {topic: self.create_publisher(message_class(KNOWN_TYPES[topic]), topic,
                                                          qos.for_topic(topic))
-                            for topic in self.stepper.outputs}
+                            for topic in (*self.stepper.outputs, topics.DIAGNOSTICS)}
         self._buckets: dict[str, TokenBucket] = {}
         self._queries: dict[str, Any] = {}
         self._held: dict[str, tuple[Port, Any, int]] = {}   # the latest message per port awaiting its sender's name

@@ -3,7 +3,9 @@
 A runner (a ROS node, or the batch runner's event queue) delivers each received value to the
 port's handler with the time of arrival, collects what the stepper emitted with
 :meth:`Stepper.take_outputs` after every call, and calls :meth:`Stepper.tick` no later than
-:meth:`Stepper.next_tick_ns`. That is the whole contract; the rules live in the handlers.
+:meth:`Stepper.next_tick_ns`. That is the whole contract; the rules live in the handlers. Every
+status a stepper emits also goes to ``/diagnostics``, its lines named ``<node>: <line>``, as ROS
+tools (rqt_robot_monitor, Foxglove's diagnostics panels) expect.
 """
 
 from __future__ import annotations
@@ -13,7 +15,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+from excavator_common import topics
 from excavator_common.guards import Log, Refusals, Source, no_log
+from excavator_common.values import Status
 
 Handler = Callable[[int, Any, Source], None]
 
@@ -52,6 +56,9 @@ class Stepper:
 
     def emit(self, topic: str, value: Any) -> None:
         self._outbox.append((topic, value))
+        if isinstance(value, Status) and topic != topics.DIAGNOSTICS:
+            self._outbox.append((topics.DIAGNOSTICS, Status(value.stamp_ns, tuple(
+                (f"{self.node_name}: {name}", level, message, values) for name, level, message, values in value.entries))))
 
     def take_outputs(self) -> list[tuple[str, Any]]:
         """Everything emitted since the last call, in order: (topic, value)."""
