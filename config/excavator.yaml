@@ -190,7 +190,7 @@ network_emulator:
         loss_probability: 0.02
         seed: 1
     downlink:                    # remote -> machine
-      topics: [cmd_vel, estop, arm_torque_cmd, arm_goal]
+      topics: [cmd_vel, estop, arm_torque_cmd, arm_goal, arm_jog]
       channel:
         model: netem
         delay_s: 0.005

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import os
 import select
+import signal
 import sys
 import termios
 import time
@@ -235,11 +236,15 @@ class Operator:
         saved = termios.tcgetattr(fd) if os.isatty(fd) else None
         if saved is not None:
             tty.setcbreak(fd)                   # keys at once, unechoed; Ctrl-C still interrupts
+        # Ctrl-C must reach this loop as KeyboardInterrupt, with the ROS context still up for the
+        # final stop (rclpy's own handler would shut the context down first).
+        previous = signal.signal(signal.SIGINT, signal.default_int_handler)
         try:
             self._drive_loop(fd, keys)
         except KeyboardInterrupt:
             pass                                # Ctrl-C: the normal way out
         finally:
+            signal.signal(signal.SIGINT, previous)
             stamp = now_ns(self.node)
             self._drive_pub.publish(codec.encode(topics.DRIVE, Drive(stamp, 0.0, 0.0)))
             self._jog_pub.publish(codec.encode(topics.remote(topics.ARM_JOG), ArmJog(stamp, (0.0, 0.0, 0.0))))
