@@ -361,3 +361,13 @@ def test_every_status_also_goes_to_diagnostics_named_by_its_node():
     assert [(name, level) for name, level, _, _ in diagnostics.entries] == \
         [(f"{names.POSITION_CONTROLLER}: mission", status.entries[0][1])]
     assert diagnostics.entries[0][1] == 1 and diagnostics.entries[0][2:] == status.entries[0][2:]     # WARN
+
+
+def test_parameter_ranges_come_from_the_checks_themselves():
+    from excavator_common.params import accepted_range
+    from excavator_sides.machine import PlantConfig
+    assert accepted_range(PlantConfig, "base.mass_kg", 10.0) == (0.0, math.inf, True)          # > 0
+    assert accepted_range(PlantConfig, "arm.payload_kg", 0.0) == (0.0, math.inf, False)         # >= 0
+    assert accepted_range(PlantConfig, "soil.ground_y_m", -1.5) == (-math.inf, math.inf, False)  # any
+    from network_emulator.channels import NetemParams
+    assert accepted_range(NetemParams, "loss_probability", 0.0) == (0.0, 1.0, False)

@@ -182,6 +182,24 @@ def parameter_fields(cls: type[Any], prefix: str = "") -> list[tuple[str, Any, A
     return out
 
 
+def accepted_range(cls: type[Any], name: str, default: float) -> tuple[float, float, bool]:
+    """The range the checks of ``cls`` accept for the number field ``name`` (dotted), probed with
+    the others at their defaults: (lower, upper, lower excluded); +/-inf where no bound shows."""
+    def accepts(value: float) -> bool:
+        try:
+            from_parameters(cls, {name: value})
+        except (ParameterFileError, ValueError, TypeError):
+            return False
+        return True
+
+    lower, upper, open_lower = -math.inf, math.inf, False
+    if not accepts(-1.0) and default >= 0.0:
+        lower, open_lower = 0.0, not accepts(0.0)
+    if default <= 1.0 and not accepts(1.5) and accepts(1.0):
+        upper = 1.0
+    return lower, upper, open_lower
+
+
 # -- checks shared by every parameter dataclass -------------------------------------------------------
 # Called from ``__post_init__`` with the field names to check; the message names the field and the
 # value, and :func:`from_parameters` adds the group (``loop: watchdog_timeout_s must be ...``).

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import math
 import os
 import signal
 import sys
@@ -14,7 +15,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.duration import Duration
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import Executor, ExternalShutdownException
@@ -24,7 +25,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from excavator_common.guards import Log
-from excavator_common.params import ParameterFileError, from_parameters, parameter_fields
+from excavator_common.params import ParameterFileError, accepted_range, from_parameters, parameter_fields
 from excavator_ros.qos import LinkQosError
 
 T = TypeVar("T")
@@ -48,9 +49,16 @@ def unit(name: str) -> str:
     return next((u for suffix, u in _UNITS if leaf.endswith(suffix)), "")
 
 
-def _descriptor(name: str, hint: Any, owner: str) -> ParameterDescriptor:
-    text = f"{owner}.{name}" + (f" [{unit(name)}]" if unit(name) else "") + " (read-only: restart the node to change it)"
-    d = ParameterDescriptor(description=text, read_only=True, dynamic_typing=True)
+def _descriptor(name: str, hint: Any, default: Any, cls: type[Any]) -> ParameterDescriptor:
+    """Read-only, with the unit its name announces and, for a number, the range its checks accept."""
+    text = f"{cls.__name__}.{name}" + (f" [{unit(name)}]" if unit(name) else "")
+    d = ParameterDescriptor(read_only=True, dynamic_typing=True)
+    if hint is float and isinstance(default, (int, float)) and not isinstance(default, bool):
+        lower, upper, open_lower = accepted_range(cls, name, float(default))
+        if (lower, upper) != (-math.inf, math.inf):
+            d.floating_point_range = [FloatingPointRange(from_value=lower, to_value=upper, step=0.0)]
+            text += f", {'>' if open_lower else '>='} {lower:g}" + (f" and <= {upper:g}" if upper < math.inf else "")
+    d.description = text + " (read-only: restart the node to change it)"
     if typing.get_origin(hint) is tuple:
         kind = typing.get_args(hint)[0]
         d.type = ParameterType.PARAMETER_STRING_ARRAY if kind is str else ParameterType.PARAMETER_DOUBLE_ARRAY
@@ -65,7 +73,7 @@ def declare_config(node: Node, cls: type[T]) -> T:
     for name, hint, default in parameter_fields(cls):
         value = list(default) if isinstance(default, tuple) else default
         try:
-            values[name] = node.declare_parameter(name, value, _descriptor(name, hint, cls.__name__)).value
+            values[name] = node.declare_parameter(name, value, _descriptor(name, hint, default, cls)).value
         except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
             raise StartupError(f"parameter {name}: {exc}") from exc
     try:
