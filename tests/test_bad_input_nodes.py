@@ -56,12 +56,15 @@ def test_nan_torque_does_not_disturb_the_plant(ros, tmp_path):
     try:
         _spin(node, 30.0, until=lambda: len(poses) > 5 and pub.get_subscription_count() > 0)
         assert poses, "the plant published no pose"
+        huge = serialize_message(JointState(name=[f"j{i}" for i in range(100_000)]))
+        started = time.monotonic()
         for _ in range(50):
             for data in (torque(math.nan, 0.1), torque(math.inf, math.inf), torque(0.5, names=["right_wheel_joint"]),
                          torque(0.5, 0.5, stamp=0), torque(0.5, 0.5, stamp=time.time_ns() + 3600 * 10**9),
-                         b"\x00\x01garbage", serialize_message(JointState(name=[f"j{i}" for i in range(100_000)]))):
+                         b"\x00\x01garbage", huge):
                 pub.publish(data)
             _spin(node, 0.01)
+        bad_for_s = time.monotonic() - started
         _spin(node, 1.0)
         assert plant.poll() is None, "the plant died on a bad command"
         assert all(all(math.isfinite(v) for v in p) for p in poses)
@@ -77,7 +80,8 @@ def test_nan_torque_does_not_disturb_the_plant(ros, tmp_path):
     refusals = [line for line in lines if "refused excavator_plant" in line]
     for reason in ("malformed", "stale", "future", "oversized"):
         count = sum(f"({reason})" in line for line in refusals)
-        assert 1 <= count <= 3, f"expected at most one line per second for {reason}, got {count}"
+        assert 1 <= count <= math.ceil(bad_for_s) + 2, \
+            f"expected at most one line per second for {reason} over {bad_for_s:.1f} s, got {count}"
     assert max(len(line) for line in lines) < 600, "a log line grew with the bad message"
     assert any("exceeds the 4096-byte limit" in line for line in refusals)
 
