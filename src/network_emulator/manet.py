@@ -272,6 +272,8 @@ class ManetNetwork:
                           for n in range(p.nodes)]
         self._medium = _Medium()
         self._links: dict[int, dict[tuple[int, int], tuple[float, float]]] = {}   # link -> (learned, broken)
+        self._versions: dict[int, int] = {}       # changes of each node's link cache
+        self._paths: dict[tuple[int, int], tuple[int, float, float, tuple[int, ...] | None]] = {}
         self._searches: dict[tuple[int, int], _Search] = {}
         self._data_bps = p.data_rate_mbps * 1e6
         self._ack_s = PLCP_S + ACK_BYTES * 8 / ((p.ack_rate_mbps or p.data_rate_mbps) * 1e6)
@@ -406,13 +408,24 @@ class ManetNetwork:
             known = cache.get(link)
             if known is None or known[1] <= t or known[0] > t:
                 cache[link] = (t, math.inf)
+                self._versions[node] = self._versions.get(node, 0) + 1
 
     def _shortest(self, src: int, dst: int, t: float) -> tuple[int, ...] | None:
-        """The fewest-hop path from ``src`` to ``dst`` over the links ``src`` knows at ``t``."""
+        """The fewest-hop path from ``src`` to ``dst`` over the links ``src`` knows at ``t``. The
+        usable links change only when the cache does or when ``t`` passes one of their learn or
+        break times, so the answer is kept for that long (most packets reuse it)."""
+        version = self._versions.get(src, 0)
+        kept = self._paths.get((src, dst))
+        if kept is not None and kept[0] == version and kept[1] <= t < kept[2]:
+            return kept[3]
         usable: dict[int, list[int]] = {}
+        next_change = math.inf
         for (a, b), (since, until) in sorted(self._links.get(src, {}).items()):
             if since <= t < until:
                 usable.setdefault(a, []).append(b)
+                next_change = min(next_change, until)
+            elif since > t:
+                next_change = min(next_change, since)
         previous = {src: src}
         frontier = [src]
         while frontier and dst not in previous:
@@ -423,12 +436,14 @@ class ManetNetwork:
                         previous[b] = a
                         following.append(b)
             frontier = following
-        if dst not in previous:
-            return None
-        path = [dst]
-        while path[-1] != src:
-            path.append(previous[path[-1]])
-        return tuple(reversed(path))
+        path: tuple[int, ...] | None = None
+        if dst in previous:
+            hops = [dst]
+            while hops[-1] != src:
+                hops.append(previous[hops[-1]])
+            path = tuple(reversed(hops))
+        self._paths[(src, dst)] = (version, t, next_change, path)
+        return path
 
     def _route(self, src: int, dst: int, t: float) -> _Route | None:
         """The route to use at ``t`` from ``src``'s link cache (now, or as soon as a link it
@@ -452,6 +467,7 @@ class ManetNetwork:
             if link in cache:
                 since, until = cache[link]
                 cache[link] = (since, min(until, max(learned, since)))
+                self._versions[src] = self._versions.get(src, 0) + 1
 
     def send(self, src: int, dst: int, t: float, size_bytes: int) -> float | None:
         """Delivery time [s] at ``dst`` of a packet ``src`` sends at ``t`` [s], or None (lost)."""
