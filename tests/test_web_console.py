@@ -140,6 +140,18 @@ def test_the_operator_station_in_a_browser(tmp_path):
             times = np.asarray(metrics["frameTimes"])
             figures["frames_per_s"] = (len(times) - 1) * 1000 / (times[-1] - times[0])
             assert page.text_content("#control") == "you have control"
+            # A second client watches: it may not drive; garbage gets its connection dropped.
+            from websockets.exceptions import ConnectionClosed
+            from websockets.sync.client import connect
+            with connect(f"ws://127.0.0.1:{port}/ws", open_timeout=10) as watcher:
+                watcher.send(json.dumps({"op": "drive", "v": 0.3, "omega": 0.0}))
+                notices = [m for m in (watcher.recv(timeout=5) for _ in range(40)) if "notice" in m]
+                assert notices and "take control first" in notices[0]
+                watcher.send("{not json")
+                with pytest.raises(ConnectionClosed) as closed:
+                    for _ in range(100):
+                        watcher.recv(timeout=5)
+                assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
 
             # Three waypoints placed by clicking (40 px per metre around the origin), then sent.
             box = page.locator("#map").bounding_box()
@@ -236,5 +248,7 @@ def test_the_operator_station_in_a_browser(tmp_path):
     assert driven and min(driven) > 0.15, f"the terminal did not drive the base: {driven[:5]}"
     assert figures["terminal_last_key_to_stop_request_s"] <= HOLD_S + 0.1
     assert figures["terminal_stop_request_to_stop_s"] <= 0.55
+    log = (stack.logs / "web_console.log").read_text()
+    assert "sent a bad message and is disconnected: not JSON" in log
     missions = list(read_messages(stack.bag, {topics.MISSION}))
     assert [len(m.poses) for _, _, m in missions][:1] == [3]
