@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from excavator_base_control.position_controller import MissionState
-from excavator_base_control.teleop import DriveError, DriveSettings, Teleop
+from excavator_base_control.teleop import DriveSettings, Teleop
 from excavator_common import names, topics
 from excavator_common.guards import Source
 from excavator_common.values import NS, Drive, PathValue, PoseSample, VelocityCommand
@@ -118,8 +118,12 @@ def test_the_output_never_leaves_the_limits_nor_jumps(requests):
 
 
 def test_drive_settings_are_checked():
-    with pytest.raises(DriveError, match="drive.deadman_s must be finite and > 0"):
+    with pytest.raises(ValueError, match="deadman_s must be > 0"):
         DriveSettings(deadman_s=0.0)
+    from excavator_common.params import ParameterFileError, from_parameters
+    from excavator_sides.remote import PositionControllerConfig
+    with pytest.raises(ParameterFileError, match="drive: max_speed_m_s must be > 0"):
+        from_parameters(PositionControllerConfig, {"drive.max_speed_m_s": -1.0})
 
 
 # -- arm jogging --------------------------------------------------------------------------------------

@@ -23,6 +23,7 @@ from typing import Literal, Protocol
 import numpy as np
 
 from excavator_arm_control.trajectory import ArmReference, JointLimits, QuinticTrajectory
+from excavator_common.params import require_positive
 
 
 @dataclass(frozen=True)
@@ -36,10 +37,7 @@ class JogSettings:
     max_age_s: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("deadman_s", "max_rate_rad_s", "accel_rad_s2", "brake_rad_s2", "max_age_s"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise ValueError(f"jog.{name} must be finite and > 0, got {value!r}")
+        require_positive(self, "deadman_s", "max_rate_rad_s", "accel_rad_s2", "brake_rad_s2", "max_age_s")
 
 
 @dataclass

@@ -11,12 +11,9 @@ happened to the console.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-
-class DriveError(ValueError):
-    """A drive setting is not usable."""
+from excavator_common.params import require_positive
 
 
 @dataclass(frozen=True)
@@ -32,11 +29,8 @@ class DriveSettings:
     brake_turn_rad_s2: float = 8.0
 
     def __post_init__(self) -> None:
-        for name in ("deadman_s", "max_speed_m_s", "max_turn_rate_rad_s", "accel_m_s2", "turn_accel_rad_s2",
-                     "brake_m_s2", "brake_turn_rad_s2"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
-                raise DriveError(f"drive.{name} must be finite and > 0, got {value!r}")
+        require_positive(self, "deadman_s", "max_speed_m_s", "max_turn_rate_rad_s", "accel_m_s2", "turn_accel_rad_s2",
+                         "brake_m_s2", "brake_turn_rad_s2")
 
 
 def _toward(current: float, target: float, speed_up: float, slow_down: float) -> float:
