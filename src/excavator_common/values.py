@@ -112,3 +112,9 @@ class ArmJog:
 
     stamp_ns: int
     rates: tuple[float, ...]
+
+
+def for_diagnostics(node_name: str, status: Status) -> Status:
+    """``status`` as a ``/diagnostics`` array: its lines named ``<node>: <line>``, levels kept."""
+    return Status(status.stamp_ns, tuple((f"{node_name}: {name}", level, message, values)
+                                         for name, level, message, values in status.entries))

@@ -34,7 +34,7 @@ from rclpy.qos import DurabilityPolicy
 from excavator_common import codec, names, topics
 from excavator_common.guards import SETTLE_TIMEOUT_S, Refusals, Source
 from excavator_common.params import ParameterFileError
-from excavator_common.values import ERROR, OK, WARN, Entry, Status, entry
+from excavator_common.values import ERROR, OK, WARN, Entry, Status, entry, for_diagnostics
 from excavator_ros import qos
 from excavator_ros.runtime import StartupError, log_sink, message_class, now_ns, spin_node
 from network_emulator.channels import ChannelConfigError
@@ -273,8 +273,7 @@ class NetworkEmulatorNode(Node):
                 entries += (self._engine_entry(self.engine),)
         status = Status(now_ns(self), entries)
         self._stats_pub.publish(codec.encode(topics.NETWORK_STATISTICS, status))
-        self._diagnostics_pub.publish(codec.encode(topics.DIAGNOSTICS, Status(status.stamp_ns, tuple(
-            (f"{names.NETWORK_EMULATOR}: {name}", level, message, values) for name, level, message, values in entries))))
+        self._diagnostics_pub.publish(codec.encode(topics.DIAGNOSTICS, for_diagnostics(names.NETWORK_EMULATOR, status)))
 
     def close(self) -> None:
         """Stop releasing packets and publish the final statistics."""

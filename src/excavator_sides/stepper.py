@@ -17,7 +17,7 @@ from typing import Any
 
 from excavator_common import topics
 from excavator_common.guards import Log, Refusals, Source, no_log
-from excavator_common.values import Status
+from excavator_common.values import Status, for_diagnostics
 
 Handler = Callable[[int, Any, Source], None]
 
@@ -57,8 +57,7 @@ class Stepper:
     def emit(self, topic: str, value: Any) -> None:
         self._outbox.append((topic, value))
         if isinstance(value, Status) and topic != topics.DIAGNOSTICS:
-            self._outbox.append((topics.DIAGNOSTICS, Status(value.stamp_ns, tuple(
-                (f"{self.node_name}: {name}", level, message, values) for name, level, message, values in value.entries))))
+            self._outbox.append((topics.DIAGNOSTICS, for_diagnostics(self.node_name, value)))
 
     def take_outputs(self) -> list[tuple[str, Any]]:
         """Everything emitted since the last call, in order: (topic, value)."""
