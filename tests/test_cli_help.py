@@ -16,7 +16,8 @@ COMMANDS += [["excavator-trace", *sub] for sub in ([], ["record"], ["info"])]
 COMMANDS += [["excavator-console", *sub] for sub in ([], *([c] for c in (
     "mission", "dig", "arm-goal", "link", "estop", "release", "cancel", "drive", "web")))]
 COMMANDS += [[c] for c in ("excavator-data-rates", "excavator-batch", "excavator-record", "excavator-arm-compare",
-                           "excavator-bag-summary", "excavator-foxglove")]
+                           "excavator-bag-summary", "excavator-foxglove", "excavator-sweep")]
+COMMANDS += [["excavator-sweep", "report"]]
 
 
 def _problems(text: str) -> list[str]:

@@ -10,7 +10,8 @@ import textwrap
 from conftest import REPO
 
 PURE = ("excavator_common", "excavator_plant", "excavator_base_control", "excavator_arm_control",
-        "network_emulator", "excavator_sides", "excavator_bags", "excavator_batch", "operator_console")
+        "network_emulator", "excavator_sides", "excavator_bags", "excavator_batch", "excavator_campaign",
+        "operator_console")
 
 BLOCKED_IMPORT = textwrap.dedent("""
     import importlib, importlib.abc, pkgutil, sys

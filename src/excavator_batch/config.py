@@ -44,8 +44,12 @@ def merged_parameters(param_files: Sequence[Path | str],
 def load_stack_config(param_files: Sequence[Path | str] = (DEFAULT_PARAMS,),
                       overrides: Mapping[str, Mapping[str, Any]] | None = None) -> StackConfig:
     """Read parameter files into the steppers' configurations."""
-    files = merged_parameters(param_files, overrides)
-    source = ", ".join(map(str, param_files))
+    return stack_config(merged_parameters(param_files, overrides), ", ".join(map(str, param_files)))
+
+
+def stack_config(files: Mapping[str, Mapping[str, Any]], source: str = "parameters") -> StackConfig:
+    """The steppers' configurations from parameters by node section (as :func:`merged_parameters`
+    gives them); ``source`` names where they came from in error messages."""
 
     def node(cls: type[Any], name: str) -> Any:
         return from_parameters(cls, node_parameters(files, name), source=f"{source} [{name}]")

@@ -25,11 +25,11 @@ import numpy as np
 from excavator_base_control.mission import MissionError
 from excavator_base_control.trajectory import TrajectoryError
 from excavator_batch.config import DEFAULT_MISSION, DEFAULT_PARAMS, REPO_ROOT, load_stack_config
+from excavator_batch.metrics import flow_metrics
 from excavator_batch.runner import BatchResult, BatchRun
 from excavator_common import names, topics
 from excavator_common.cli import description
 from excavator_common.params import ParameterFileError
-from excavator_common.stats import percentiles
 from network_emulator.channels import ChannelConfigError
 from network_emulator.manet import DATA_RATES_MBPS
 from operator_console.mission import load_mission
@@ -50,12 +50,11 @@ class RateRun:
                                   "simulated_s": r.simulated_s, "mean_error_m": r.mean_error_m,
                                   "max_error_m": r.max_error_m}
         for direction, name in (("uplink", topics.ODOM), ("downlink", topics.CMD_VEL)):
-            flow = r.flows[name]
-            delays = percentiles(np.asarray(flow.delays_s()) * 1e3)
+            flow = flow_metrics(r.flows[name])
             values[direction] = {
-                "topic": name, "sent": flow.sent, "dropped": flow.dropped,
-                "loss_pct": 100.0 * flow.dropped / max(flow.sent, 1),
-                "delay_ms": {k: delays[k] for k in ("p50", "p95", "p99", "max")} if delays else {}}
+                "topic": name, **{k: flow[k] for k in ("sent", "dropped", "loss_pct")},
+                "delay_ms": {k: flow[f"delay_{k}_ms"] for k in ("p50", "p95", "p99", "max")}
+                if r.flows[name].delivered else {}}
         return values
 
 

@@ -25,6 +25,7 @@ import numpy as np
 from excavator_arm_control.trajectory import dig_cycle_key_poses
 from excavator_bags.writer import BagWriter
 from excavator_base_control.position_controller import FINISHED, MissionState, MissionStatus
+from excavator_base_control.supervisor import STOPPED_STATES
 from excavator_batch.config import StackConfig, scene_of
 from excavator_common import codec, names, topics
 from excavator_common.guards import Source
@@ -38,6 +39,8 @@ from network_emulator.config import make_links
 from network_emulator.link import Link, is_urgent
 from network_emulator.ns3_engine import EngineChannel, Ns3CoSimulation
 from network_emulator.statistics import FlowStatistics
+
+STOPPED = frozenset(state.value for state in STOPPED_STATES)
 
 
 class EventQueue:
@@ -170,6 +173,8 @@ class BatchResult:
     reference: list[tuple[float, float, float]] = field(default_factory=list)   # remote (t, x_ref, y_ref)
     arm: ArmRun | None = None
     arm_state: str = ""
+    base_stops: int = 0      # times the machine stopped the base (watchdog, e-stop, refused sender)
+    base_refused: int = 0    # control packets the machine's velocity loop refused (its last status)
 
     @property
     def mean_error_m(self) -> float:
@@ -259,7 +264,17 @@ class BatchRun:
             if state in {s.value for s in FINISHED} and int(status.values("mission")["mission_id"]) > 0:
                 self._finish("base", t_ns)
 
+        def base_status(t_ns: int, status: Status) -> None:
+            values = status.values("base")
+            state = values.get("state")
+            if state in STOPPED and previous[0] not in STOPPED:
+                result.base_stops += 1
+            previous[0] = state
+            result.base_refused = sum(int(v) for k, v in values.items() if k.startswith("refused_"))
+        previous: list[str | None] = [None]
+
         bus.probe(topics.machine(topics.ODOM), pose)
+        bus.probe(topics.BASE_STATUS, base_status)
         bus.probe(topics.BASE_REFERENCE, reference)
         bus.probe(topics.MISSION_STATUS, mission)
         if self.arm is not None:

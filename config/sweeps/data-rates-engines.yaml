@@ -1,0 +1,26 @@
+# Figure 13 on both network engines side by side: the fast model and the real ns-3, co-simulated
+# packet by packet (pip install '.[ns3]'; an ns-3 run takes 10-20 s, so 40 runs take about
+# 5 minutes on 2 cores). Same settings as data-rates.yaml, 5 seeds per rate and engine.
+#   excavator-sweep config/sweeps/data-rates-engines.yaml
+#   excavator-sweep report reports/sweeps/data-rates-engines --metric error_mean_m --metric odom_loss_pct
+name: data-rates-engines
+job: base
+params_files: [../excavator.yaml]
+mission: ../missions/default.yaml
+set:
+  network_emulator/uplink.topics: [odom]
+  network_emulator/downlink.topics: [cmd_vel]
+  network_emulator/channel.fading: rayleigh
+  velocity_controller/loop.resume_policy: automatic
+  position_controller/mission.comm_loss_abort_s: 0.0
+axes:
+  engine:
+    params: [network_emulator/channel.model]
+    values: [manet, ns3]
+  data_rate_mbps:
+    params: [network_emulator/channel.data_rate_mbps]
+    values: [1.0, 2.0, 5.5, 11.0]
+  seed:
+    params: [network_emulator/channel.seed]
+    range: [1, 6]
+report: {metric: error_mean_m, x: data_rate_mbps, by: engine}

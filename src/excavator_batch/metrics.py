@@ -1,0 +1,50 @@
+"""The figures of one batch run as flat, named values: one row of a results table.
+
+Units are in the names (``_m``, ``_ms``, ``_pct``, ``_nm``); a job the run did not have leaves its
+columns out. Flow columns are per topic the links carried (``odom_loss_pct``,
+``cmd_vel_delay_p99_ms``, ...).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from excavator_batch.runner import BatchResult
+from excavator_common.stats import percentiles
+from network_emulator.statistics import FlowStatistics
+
+JOINTS = ("boom", "stick", "bucket")
+
+
+def flow_metrics(flow: FlowStatistics) -> dict[str, Any]:
+    """Packets sent and lost by the channel, loss [%] and one-way delay percentiles [ms] (NaN with
+    nothing delivered)."""
+    delays = percentiles(np.asarray(flow.delays_s()) * 1e3)
+    values: dict[str, Any] = {"sent": flow.sent, "dropped": flow.dropped,
+                              "loss_pct": 100.0 * flow.dropped / max(flow.sent, 1)}
+    values.update({f"delay_{k}_ms": delays.get(k, math.nan) for k in ("p50", "p95", "p99", "max")})
+    return values
+
+
+def run_metrics(result: BatchResult) -> dict[str, Any]:
+    """Every figure of a run: the base mission's tracking and stops, the arm's O3/O4 errors and
+    torques, each carried flow's loss and delays."""
+    row: dict[str, Any] = {"simulated_s": result.simulated_s}
+    if result.status is not None:
+        errors = result.position_errors_m
+        row.update({"base_state": result.status.state.value, "error_mean_m": result.mean_error_m,
+                    "error_max_m": result.max_error_m, "error_final_m": errors[-1] if errors else math.nan,
+                    "base_stops": result.base_stops, "base_refused": result.base_refused})
+    if result.arm is not None:
+        m = result.arm.metrics
+        row.update({"arm_state": result.arm_state or "unfinished",
+                    **{k: m[k] for k in ("o3_mean_m", "o3_max_m", "o4_mean_m", "o4_max_m")},
+                    "arm_stale_periods": m["stale_periods"]})
+        for key in ("torque_rms_nm", "torque_peak_nm", "chatter_nm"):
+            row.update({f"{key[:-3]}_{joint}_nm": float(v) for joint, v in zip(JOINTS, m[key])})
+    for name, flow in result.flows.items():
+        row.update({f"{name}_{k}": v for k, v in flow_metrics(flow).items()})
+    return row

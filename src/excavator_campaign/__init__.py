@@ -1,0 +1,1 @@
+"""Experiment campaigns: sweeps of batch runs over parameters, on a process pool or a Ray cluster."""
