@@ -269,7 +269,8 @@ def test_confidence_interval_is_students_t():
     values = [1.0, 2.0, 4.0, 7.0]
     mean, low, high, std = confidence_interval(values)
     expected = stats.t.interval(0.95, len(values) - 1, loc=np.mean(values), scale=stats.sem(values))
-    assert mean == pytest.approx(3.5) and (low, high) == pytest.approx(expected) and std == pytest.approx(np.std(values, ddof=1))
+    assert mean == pytest.approx(3.5) and (low, high) == pytest.approx(expected)
+    assert std == pytest.approx(np.std(values, ddof=1))
     assert all(math.isnan(v) for v in confidence_interval([2.0])[1:])
 
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from excavator_batch.runner import BatchResult
+from excavator_batch.runner import BatchResult, mission_done
 from excavator_common.stats import percentiles
 from network_emulator.statistics import FlowStatistics
 
@@ -30,12 +30,14 @@ def flow_metrics(flow: FlowStatistics) -> dict[str, Any]:
 
 
 def run_metrics(result: BatchResult) -> dict[str, Any]:
-    """Every figure of a run: the base mission's tracking and stops, the arm's O3/O4 errors and
-    torques, each carried flow's loss and delays."""
+    """Every figure of a run: the base mission's outcome (``base_done`` 1 or 0, so that a report's
+    mean is the share of missions done), tracking and stops, the arm's O3/O4 errors and torques,
+    each carried flow's loss and delays."""
     row: dict[str, Any] = {"simulated_s": result.simulated_s}
     if result.status is not None:
         errors = result.position_errors_m
-        row.update({"base_state": result.status.state.value, "error_mean_m": result.mean_error_m,
+        row.update({"base_state": result.status.state.value, "base_done": int(mission_done(result)),
+                    "error_mean_m": result.mean_error_m,
                     "error_max_m": result.max_error_m, "error_final_m": errors[-1] if errors else math.nan,
                     "base_stops": result.base_stops, "base_refused": result.base_refused})
     if result.arm is not None:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import random
 import signal
 import sys
 import time
@@ -122,6 +123,7 @@ def run_sweep(options: argparse.Namespace) -> int:
     (out / SWEEP).write_text(json.dumps(describe(spec, runs), indent=2, default=str))
     log = RunLog(out)
     todo = [r for r in runs if not log.done(r.key)]
+    random.Random(0).shuffle(todo)   # runs of every kind spread over the sweep, so the ETA is honest early
     retried = sum(r.key in log.rows for r in todo)
     try:
         executor: Executor = RayExecutor(options.ray, options.workers) if options.ray else LocalPool(options.workers)
