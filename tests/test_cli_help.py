@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import re
-import subprocess
-from concurrent.futures import ThreadPoolExecutor
+import sys
+from importlib.metadata import entry_points
 
 import pytest
 
-from conftest import REPO
-
-BIN = REPO / ".venv" / "bin"
 COMMANDS = [["excavator-bag", *sub] for sub in ([], ["info"], ["play"], ["recover"], ["report"], ["compare"], ["export"])]
 COMMANDS += [["excavator-trace", *sub] for sub in ([], ["record"], ["info"])]
 COMMANDS += [["excavator-console", *sub] for sub in ([], *([c] for c in (
@@ -35,12 +34,23 @@ def _problems(text: str) -> list[str]:
     return problems
 
 
-def test_every_help_is_clean():
-    with ThreadPoolExecutor(4) as pool:
-        outputs = list(pool.map(lambda cmd: subprocess.run([str(BIN / cmd[0]), *cmd[1:], "--help"], capture_output=True,
-                                                           text=True, timeout=60), COMMANDS))
-    found = {" ".join(cmd): _problems(out.stdout) for cmd, out in zip(COMMANDS, outputs) if _problems(out.stdout)}
-    assert all(out.returncode == 0 for out in outputs)
+def _help(command: list[str]) -> tuple[object, str]:
+    """(exit code, stdout) of ``command --help``, through its installed entry point, in this process
+    (the commands' imports are shared: a subprocess each took 20 s)."""
+    script = next(e for e in entry_points(group="console_scripts") if e.name == command[0])
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), pytest.raises(SystemExit) as exited:
+        sys.argv = [command[0], *command[1:], "--help"]
+        script.load()()
+    return exited.value.code, out.getvalue()
+
+
+def test_every_help_is_clean(monkeypatch):
+    monkeypatch.setenv("COLUMNS", "80")          # as in a terminal of 80 columns, wherever the test runs
+    monkeypatch.setattr(sys, "argv", list(sys.argv))
+    outputs = {" ".join(cmd): _help(cmd) for cmd in COMMANDS}
+    assert all(code == 0 for code, _ in outputs.values()), {c: code for c, (code, _) in outputs.items() if code != 0}
+    found = {cmd: _problems(text) for cmd, (_, text) in outputs.items() if _problems(text)}
     assert not found, found
 
 

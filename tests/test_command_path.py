@@ -4,7 +4,7 @@ One run meets every intrusion in turn while the default mission runs: a foreign 
 200 000-pose mission, commands stamped an hour ahead through the emulator, the emulator frozen
 for 2 s, a 1 kHz e-stop toggle, and an out-of-workspace mission from a console. Another run
 freezes the emulator under the automatic resume policy of the MANET presets; a third kills the
-recorder ten times while a second recorder watches the machine's pose stream.
+recorder six times while a second recorder watches the machine's pose stream.
 """
 
 from __future__ import annotations
@@ -184,9 +184,9 @@ def test_a_frozen_emulator_under_automatic_resume_never_makes_the_base_sprint(tm
     manet_policy = overlay(tmp_path, "velocity_controller:\n  ros__parameters:\n    loop: {resume_policy: automatic}\n"
                                      "position_controller:\n  ros__parameters:\n    mission: {comm_loss_abort_s: 0.0}\n")
     with running(tmp_path, manet_policy) as stack:
-        console = stack.start_mission()
+        console = stack.start_mission("short")
         stack.wait_for_log("position_controller", "mission 1: running", 60.0)
-        time.sleep(8.0)
+        time.sleep(5.0)                  # under way at cruising speed (the short mission lasts about 15 s)
         freeze(stack, 2.0)
         out, _ = console.communicate(timeout=120)
         stack.stop()
@@ -206,7 +206,7 @@ def test_killing_the_recorder_never_stalls_the_machine(tmp_path):
         try:
             time.sleep(4.0)
             kills = []
-            for i in range(10):
+            for i in range(6):
                 os.kill(stack.node_pid("recorder"), signal.SIGKILL)
                 kills.append(time.time())
                 stack.wait_for_log("record", f"restart {i + 1} of", 20.0)

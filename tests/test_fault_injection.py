@@ -45,14 +45,16 @@ def zombie_segments() -> int:
 
 
 @pytest.fixture
-def running(tmp_path):
-    """A stack with the default mission under way (a console waiting for it)."""
+def running(tmp_path, request):
+    """A stack with a mission under way (a console waiting for it): the default mission, or
+    ``config/missions/NAME.yaml`` for a test parametrized indirectly with NAME (the tests that wait
+    for the mission's end take the short one)."""
     zombie_segments()                                     # start from a clean slate
     stack = Stack(tmp_path)
     stack.env["EXCAVATOR_RESTART_DELAY_S"] = "1"
     try:
         stack.start()
-        console = stack.start_mission()
+        console = stack.start_mission(getattr(request, "param", "default"))
         stack.wait_for_log("position_controller", "mission 1: running", 60.0)
         time.sleep(4.0)
         yield stack, console
@@ -119,6 +121,7 @@ def test_emulator_killed_stops_the_machine_and_aborts_the_mission(running):
         "the remote side did not abort the mission"
 
 
+@pytest.mark.parametrize("running", ["short"], indirect=True)
 def test_console_killed_does_not_disturb_the_mission(running):
     stack, console = running
     os.killpg(console.pid, signal.SIGKILL)
@@ -131,6 +134,7 @@ def test_console_killed_does_not_disturb_the_mission(running):
     assert done
 
 
+@pytest.mark.parametrize("running", ["short"], indirect=True)
 def test_recorder_killed_does_not_disturb_control_and_its_bag_is_recoverable(running):
     stack, _ = running
     killed = kill(stack, "recorder")

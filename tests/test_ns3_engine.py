@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -80,8 +81,9 @@ def test_the_batch_runner_co_simulates_every_packet_through_ns3_deterministicall
     for direction in ("uplink", "downlink"):      # one hop, 30 m, each message at its real size
         overrides["network_emulator"].update({f"{direction}.channel.scenario": "fixed",
                                               f"{direction}.channel.payload_bytes": 0})
-    runs = [BatchRun(load_stack_config(overrides=overrides), waypoints=waypoints).run() for _ in range(2)]
-    first, second = runs
+    with ThreadPoolExecutor(2) as pool:           # two co-simulations side by side (each ns-3 is a process)
+        first, second = pool.map(lambda _: BatchRun(load_stack_config(overrides=overrides), waypoints=waypoints).run(),
+                                 range(2))
     assert mission_done(first), first.status
     assert first.position_errors_m == second.position_errors_m          # deterministic for a seed
     odom, cmd = first.flows["odom"], first.flows["cmd_vel"]

@@ -238,7 +238,7 @@ def test_killed_sweep_resumes_with_only_the_missing_runs(tmp_path, local_results
     assert (out / "results.csv").read_bytes() == (local_results / "results.csv").read_bytes()
 
 
-def test_a_failed_run_is_a_row_and_is_retried(tmp_path):
+def test_a_failed_run_is_a_row_and_is_retried_and_bags_are_kept(tmp_path):
     garbage = tmp_path / "garbage.csv"
     garbage.write_text("not,a,trace\n")
     spec = sweep_file(tmp_path, f"""\
@@ -251,8 +251,9 @@ def test_a_failed_run_is_a_row_and_is_retried(tmp_path):
             values: [ideal, trace, netem]
         """)
     out = tmp_path / "out"
-    first = run(str(spec), "--out", str(out), "--workers", "2")
+    first = run(str(spec), "--out", str(out), "--workers", "2", "--bags")
     assert first.returncode == 1, first.stdout + first.stderr
+    assert sorted(p.name for p in (out / "bags").iterdir() if (p / "metadata.yaml").exists()) == ["run-0000", "run-0002"]
     rows = _rows(out)
     assert [r["status"] for r in rows] == ["ok", "failed", "ok"]
     assert "TraceError" in rows[1]["error"] and "expected a header" in rows[1]["error"]

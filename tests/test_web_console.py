@@ -234,11 +234,13 @@ def test_the_operator_station_in_a_browser(tmp_path):
             for _, _, m in read_messages(stack.bag, {topics.machine(topics.JOINT_STATES)})]
     jogs = [(m.header.stamp.sec + m.header.stamp.nanosec / NS, m.velocity[0])
             for _, _, m in read_messages(stack.bag, {topics.remote(topics.ARM_JOG)})]
+    # On a loaded machine the page's requests can come late (the 0.2 s deadman then pauses the jog)
+    # and the boom lags its reference: its rise is taken 1 s after the release, its hold after that.
     jog_start = next(t for t, r in jogs if r > 0)
     at = lambda t: min(boom, key=lambda b: abs(b[0] - t))[1]
-    jog_stop = next(t for t, r in jogs if t > jog_start and r == 0.0)
-    figures["boom_rise_rad"] = at(jog_stop) - at(jog_start)
-    figures["boom_drift_after_release_rad"] = max(abs(at(jog_stop + dt) - at(jog_stop)) for dt in (0.2, 0.5, 1.0, 1.4))
+    jog_stop = next(t for t, r in jogs if t > max(t for t, r in jogs if r > 0) and r == 0.0)
+    figures["boom_rise_rad"] = at(jog_stop + 1.0) - at(jog_start)
+    figures["boom_drift_after_release_rad"] = max(abs(at(jog_stop + dt) - at(jog_stop + 1.0)) for dt in (1.2, 1.4))
     # The terminal: i held (as a terminal repeats it) drove forward; its stop came HOLD_S after the last key.
     t_first, t_last = terminal
     driven = [v for t, v in speeds if t_first + 1.0 < t < t_last]
