@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
+import threading
 import time
 
 import numpy as np
@@ -73,6 +75,10 @@ def test_mission_through_the_launch_scripts(stack):
         assert link["lost"] == int(reported["dropped"])
         assert link["delivered"] == int(reported["delivered"])
 
+    # The release thread says how it is scheduled: real time where a process here may have it.
+    scheduling = summary["emulator"]["release thread"]["scheduling"]
+    assert scheduling == ("SCHED_FIFO 50" if may_run_real_time() else "SCHED_OTHER (SCHED_FIFO not permitted)")
+
     # The report from this bag alone: every figure but the arm's (it only holds its pose under its
     # controller at the machine meanwhile), and its network section shows the same counts.
     from excavator_bags.report import FIGURES, write_report
@@ -82,6 +88,22 @@ def test_mission_through_the_launch_scripts(stack):
     for name in ("odom", "cmd_vel"):
         reported = summary["emulator"][name]
         assert f"`{name}`: bag {reported['sent']} sent, {reported['dropped']} lost" in report
+
+
+def may_run_real_time() -> bool:
+    """Whether a thread of this process may take SCHED_FIFO (tried in a thread that then ends)."""
+    result: list[bool] = []
+
+    def attempt() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            result.append(True)
+        except OSError:
+            result.append(False)
+    thread = threading.Thread(target=attempt)
+    thread.start()
+    thread.join()
+    return result[0]
 
 
 @pytest.mark.skipif(not ns3_engine.available(), reason="ns-3 not installed: pip install '.[ns3]'")

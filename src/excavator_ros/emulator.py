@@ -4,10 +4,11 @@ For every flow of its two links it subscribes to the sending side's copy of the 
 serialized bytes (any message type, discovered from the graph), lets the link admit the packet
 (rate limit, allowed senders) and decide when it arrives or that it is lost, and republishes the
 same bytes on the receiving side's copy at that time. A dedicated thread releases packets at
-their delivery times; per-flow statistics go to ``/network/statistics`` periodically and once more
-at shutdown. A direction's channel can be changed while running (``<direction>.channel.*``
-parameters): the new channel is built first, and a bad value is refused with the reason while
-the previous channel keeps running.
+their delivery times, under real-time scheduling where the process may have it (the
+``release thread`` line of the statistics says which); per-flow statistics go to
+``/network/statistics`` periodically and once more at shutdown. A direction's channel can be
+changed while running (``<direction>.channel.*`` parameters): the new channel is built first,
+and a bad value is refused with the reason while the previous channel keeps running.
 
 With ``model: ns3`` the packets go through the real ns-3 in real time
 (:mod:`network_emulator.ns3_live`): each enters ns-3 as a UDP packet of its serialized size and
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import os
 import sys
 import threading
 import time
@@ -45,6 +47,19 @@ from network_emulator.ns3_engine import EngineChannel
 from network_emulator.ns3_live import LAG_WARN_S, Ns3RealTime
 
 RELEASE_SWITCH_INTERVAL_S = 0.0002
+RELEASE_PRIORITY = 50          # SCHED_FIFO priority of the release thread, where the process may have it
+FORWARDING_PRIORITY = 40       # of every other thread (executor, DDS receive): a GIL holder is not preempted
+
+
+def realtime_thread(priority: int) -> str:
+    """Run the calling thread under SCHED_FIFO at ``priority`` (it then preempts every ordinary
+    thread of the machine when a packet is due); without the permission, stay as it is. Returns
+    the scheduling it runs under, in words."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError):        # no CAP_SYS_NICE / RLIMIT_RTPRIO, or not Linux
+        return "SCHED_OTHER (SCHED_FIFO not permitted)"
+    return f"SCHED_FIFO {priority}"
 
 
 @dataclass
@@ -63,6 +78,7 @@ class ReleaseScheduler(threading.Thread):
 
     def __init__(self, lock: threading.Lock) -> None:
         super().__init__(name="packet-release", daemon=True)
+        self.scheduling = "starting"
         self._stats_lock = lock
         self._cv = threading.Condition()
         self._heap: list[tuple[float, int, Flow, bytes, float]] = []
@@ -82,6 +98,7 @@ class ReleaseScheduler(threading.Thread):
             return len(self._heap)
 
     def run(self) -> None:
+        self.scheduling = realtime_thread(RELEASE_PRIORITY)
         while True:
             with self._cv:
                 while self._running and (not self._heap or self._heap[0][0] > time.monotonic()):
@@ -271,6 +288,8 @@ class NetworkEmulatorNode(Node):
             entries = tuple(self.links["uplink"].entries() + self.links["downlink"].entries())
             if self.engine is not None:
                 entries += (self._engine_entry(self.engine),)
+        entries += (entry("release thread", OK, self._scheduler.scheduling, {
+            "scheduling": self._scheduler.scheduling, "switch_interval_ms": f"{sys.getswitchinterval() * 1e3:g}"}),)
         status = Status(now_ns(self), entries)
         self._stats_pub.publish(codec.encode(topics.NETWORK_STATISTICS, status))
         self._diagnostics_pub.publish(codec.encode(topics.DIAGNOSTICS, for_diagnostics(names.NETWORK_EMULATOR, status)))
@@ -290,6 +309,10 @@ def main(args: list[str] | None = None) -> int:
     # The release thread must get the interpreter promptly when a packet is due, not after the
     # default 5 ms switch interval of a busy subscription thread.
     sys.setswitchinterval(RELEASE_SWITCH_INTERVAL_S)
+    # Before any thread starts: the executor's and DDS's threads inherit it. A thread holding the
+    # interpreter lock must not be preempted by the machine's other processes while the release
+    # thread waits for it.
+    realtime_thread(FORWARDING_PRIORITY)
     return spin_node(NetworkEmulatorNode, args)
 
 
