@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import heapq
 import itertools
-import os
 import sys
 import threading
 import time
@@ -38,7 +37,7 @@ from excavator_common.guards import SETTLE_TIMEOUT_S, Refusals, Source
 from excavator_common.params import ParameterFileError
 from excavator_common.values import ERROR, OK, WARN, Entry, Status, entry, for_diagnostics
 from excavator_ros import qos
-from excavator_ros.runtime import StartupError, log_sink, message_class, now_ns, spin_node
+from excavator_ros.runtime import StartupError, log_sink, message_class, now_ns, realtime_thread, spin_node
 from network_emulator.channels import ChannelConfigError
 from network_emulator.config import LinkSpec, link_specs, make_links
 from network_emulator.factory import DIRECTIONS, make_channels
@@ -49,17 +48,6 @@ from network_emulator.ns3_live import LAG_WARN_S, Ns3RealTime
 RELEASE_SWITCH_INTERVAL_S = 0.0002
 RELEASE_PRIORITY = 50          # SCHED_FIFO priority of the release thread, where the process may have it
 FORWARDING_PRIORITY = 40       # of every other thread (executor, DDS receive): a GIL holder is not preempted
-
-
-def realtime_thread(priority: int) -> str:
-    """Run the calling thread under SCHED_FIFO at ``priority`` (it then preempts every ordinary
-    thread of the machine when a packet is due); without the permission, stay as it is. Returns
-    the scheduling it runs under, in words."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, AttributeError):        # no CAP_SYS_NICE / RLIMIT_RTPRIO, or not Linux
-        return "SCHED_OTHER (SCHED_FIFO not permitted)"
-    return f"SCHED_FIFO {priority}"
 
 
 @dataclass
@@ -309,11 +297,9 @@ def main(args: list[str] | None = None) -> int:
     # The release thread must get the interpreter promptly when a packet is due, not after the
     # default 5 ms switch interval of a busy subscription thread.
     sys.setswitchinterval(RELEASE_SWITCH_INTERVAL_S)
-    # Before any thread starts: the executor's and DDS's threads inherit it. A thread holding the
-    # interpreter lock must not be preempted by the machine's other processes while the release
-    # thread waits for it.
-    realtime_thread(FORWARDING_PRIORITY)
-    return spin_node(NetworkEmulatorNode, args)
+    # Every thread real-time: one holding the interpreter lock must not be preempted by the
+    # machine's other processes while the release thread waits for it.
+    return spin_node(NetworkEmulatorNode, args, priority=FORWARDING_PRIORITY)
 
 
 if __name__ == "__main__":

@@ -128,12 +128,28 @@ def _drain(node: Node, executor: Executor) -> None:
             idle_since = time.monotonic()
 
 
-def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int:
+def realtime_thread(priority: int) -> str:
+    """Run the calling thread (and the threads it starts later, which inherit it) under SCHED_FIFO
+    at ``priority``, unless ``EXCAVATOR_REALTIME=off``; without the permission (CAP_SYS_NICE or
+    RLIMIT_RTPRIO), stay as it is. Returns the scheduling it runs under, in words."""
+    if os.environ.get("EXCAVATOR_REALTIME", "on") == "off":
+        return "SCHED_OTHER (EXCAVATOR_REALTIME=off)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError):        # not permitted, or not Linux
+        return "SCHED_OTHER (SCHED_FIFO not permitted)"
+    return f"SCHED_FIFO {priority}"
+
+
+def spin_node(factory: Callable[[], Node], args: list[str] | None = None, priority: int | None = None) -> int:
     """Start-up and shutdown for every node; returns the exit code (2: refused configuration).
 
     SIGINT and SIGTERM end the spin loop while the ROS context is still valid, so that a node's
-    ``close()`` can still publish (final statistics) and flush (a bag) before shutdown.
+    ``close()`` can still publish (final statistics) and flush (a bag) before shutdown. With
+    ``priority``, every thread of the node (the executor's and DDS's, started later) runs under
+    SCHED_FIFO at that priority where the process may (:func:`realtime_thread`); the node logs which.
     """
+    scheduling = realtime_thread(priority) if priority is not None else None
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
@@ -150,6 +166,8 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None) -> int
     executor = EventsExecutor()
     try:
         node = factory()
+        if scheduling is not None:
+            node.get_logger().info(f"scheduling: {scheduling}")
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
