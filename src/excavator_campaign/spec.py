@@ -48,12 +48,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from excavator_base_control.mission import MissionError
 from excavator_batch.config import DEFAULT_MISSION, DEFAULT_PARAMS, merged_parameters, stack_config
 from excavator_common import names
-from excavator_common.params import ParameterFileError, parameter_defaults
+from excavator_common.params import ParameterFileError, parameter_defaults, read_yaml
 from excavator_sides.arm import ArmControllerConfig
 from excavator_sides.machine import PlantConfig, VelocityLoopConfig
 from excavator_sides.remote import PositionControllerConfig
@@ -253,12 +252,7 @@ def _axis(path: Path, name: str, body: Any) -> Axis:
 def load_spec(path: Path | str) -> SweepSpec:
     """Read and check a sweep file (the runs' own parameters are checked by :func:`plan`)."""
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise SweepSpecError(f"cannot read sweep file {path}: {exc.strerror}") from exc
-    except yaml.YAMLError as exc:
-        raise SweepSpecError(f"sweep file {path} is not valid YAML: {exc}") from exc
+    document = read_yaml(path, "sweep", SweepSpecError)
     if not isinstance(document, dict):
         raise SweepSpecError(f"{path}: expected a mapping with job, axes, ... (see config/sweeps)")
     unknown = sorted(set(document) - TOP_KEYS)

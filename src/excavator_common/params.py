@@ -37,16 +37,22 @@ def _flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
         out[prefix] = value
 
 
+def read_yaml(path: Path, what: str, error: type[ValueError] = ParameterFileError) -> Any:
+    """The YAML document in ``path``; an unreadable or malformed file raises ``error`` naming
+    ``what`` (``parameter``, ``mission``, ``sweep``, ...) and the file."""
+    try:
+        return yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise error(f"cannot read {what} file {path}: {exc.strerror}") from exc
+    except yaml.YAMLError as exc:
+        raise error(f"{what} file {path} is not valid YAML: {exc}") from exc
+
+
 def load_parameter_files(paths: Sequence[Path | str]) -> dict[str, dict[str, Any]]:
     """Parameters per node name from one or more files; later files override earlier ones."""
     merged: dict[str, dict[str, Any]] = {}
     for path in map(Path, paths):
-        try:
-            document = yaml.safe_load(path.read_text())
-        except OSError as exc:
-            raise ParameterFileError(f"cannot read parameter file {path}: {exc.strerror}") from exc
-        except yaml.YAMLError as exc:
-            raise ParameterFileError(f"parameter file {path} is not valid YAML: {exc}") from exc
+        document = read_yaml(path, "parameter")
         if document is None:
             continue
         if not isinstance(document, dict):

@@ -19,10 +19,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from excavator_arm_control.trajectory import JointLimits
 from excavator_base_control.mission import MissionError, Workspace, number, validate_waypoints
+from excavator_common.params import read_yaml
 
 
 @dataclass(frozen=True)
@@ -42,19 +41,10 @@ class Mission:
     name: str = "mission"
 
 
-def _read_yaml(path: Path, what: str) -> Any:
-    try:
-        return yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise MissionError(f"cannot read {what} file {path}: {exc.strerror}") from exc
-    except yaml.YAMLError as exc:
-        raise MissionError(f"{path} is not valid YAML: {exc}") from exc
-
-
 def load_mission(path: Path | str, workspace: Workspace) -> Mission:
     """Read and validate a mission YAML file."""
     path = Path(path)
-    document = _read_yaml(path, "mission")
+    document = read_yaml(path, "mission", MissionError)
     if not isinstance(document, dict) or not isinstance(document.get("mission"), dict):
         raise MissionError(f"{path}: expected a top-level 'mission:' mapping with 'waypoints:'")
     body = document["mission"]
@@ -89,7 +79,7 @@ def load_arm_goal(path: Path | str) -> list[tuple[float, tuple[float, float, flo
     Shape and finiteness are checked here; joint limits by the caller.
     """
     path = Path(path)
-    document = _read_yaml(path, "arm goal")
+    document = read_yaml(path, "arm goal", MissionError)
     body = document.get("arm_goal") if isinstance(document, dict) else None
     if not isinstance(body, dict) or not isinstance(body.get("key_poses"), list) or not body["key_poses"]:
         raise MissionError(f"{path}: expected 'arm_goal:' with a non-empty 'key_poses:' list")
