@@ -62,3 +62,10 @@ def test_batch_refuses_a_bad_parameter_file_naming_it(tmp_path):
     result = subprocess.run([str(BIN / "excavator-batch"), "--params-file", str(REPO / "config" / "excavator.yaml"),
                              "--params-file", str(bad)], capture_output=True, text=True, timeout=120)
     assert result.returncode == 2 and "torque_limit_nm" in result.stderr and "Traceback" not in result.stderr
+
+
+def test_an_unknown_realtime_mode_is_refused_by_name(tmp_path):
+    env = isolated_env(tmp_path) | {"EXCAVATOR_REALTIME": "always"}
+    result = subprocess.run([str(BIN / "excavator-network-emulator")], env=env, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert "EXCAVATOR_REALTIME must be one of ['on', 'all', 'off'], got 'always'" in result.stderr

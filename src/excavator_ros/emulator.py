@@ -37,7 +37,7 @@ from excavator_common.guards import SETTLE_TIMEOUT_S, Refusals, Source
 from excavator_common.params import ParameterFileError
 from excavator_common.values import ERROR, OK, WARN, Entry, Status, entry, for_diagnostics
 from excavator_ros import qos
-from excavator_ros.runtime import StartupError, log_sink, message_class, now_ns, realtime_thread, spin_node
+from excavator_ros.runtime import StartupError, log_sink, message_class, now_ns, realtime_mode, realtime_thread, spin_node
 from network_emulator.channels import ChannelConfigError
 from network_emulator.config import LinkSpec, link_specs, make_links
 from network_emulator.factory import DIRECTIONS, make_channels
@@ -47,7 +47,7 @@ from network_emulator.ns3_live import LAG_WARN_S, Ns3RealTime
 
 RELEASE_SWITCH_INTERVAL_S = 0.0002
 RELEASE_PRIORITY = 50          # SCHED_FIFO priority of the release thread, where the process may have it
-FORWARDING_PRIORITY = 40       # of every other thread (executor, DDS receive): a GIL holder is not preempted
+FORWARDING_PRIORITY = 40       # of every other thread with EXCAVATOR_REALTIME=all (executor, DDS receive)
 
 
 @dataclass
@@ -277,7 +277,8 @@ class NetworkEmulatorNode(Node):
             if self.engine is not None:
                 entries += (self._engine_entry(self.engine),)
         entries += (entry("release thread", OK, self._scheduler.scheduling, {
-            "scheduling": self._scheduler.scheduling, "switch_interval_ms": f"{sys.getswitchinterval() * 1e3:g}"}),)
+            "scheduling": self._scheduler.scheduling, "realtime_mode": realtime_mode(),
+            "switch_interval_ms": f"{sys.getswitchinterval() * 1e3:g}"}),)
         status = Status(now_ns(self), entries)
         self._stats_pub.publish(codec.encode(topics.NETWORK_STATISTICS, status))
         self._diagnostics_pub.publish(codec.encode(topics.DIAGNOSTICS, for_diagnostics(names.NETWORK_EMULATOR, status)))
@@ -297,8 +298,8 @@ def main(args: list[str] | None = None) -> int:
     # The release thread must get the interpreter promptly when a packet is due, not after the
     # default 5 ms switch interval of a busy subscription thread.
     sys.setswitchinterval(RELEASE_SWITCH_INTERVAL_S)
-    # Every thread real-time: one holding the interpreter lock must not be preempted by the
-    # machine's other processes while the release thread waits for it.
+    # With EXCAVATOR_REALTIME=all every thread is real-time: one holding the interpreter lock is
+    # then not preempted by the machine's other processes while the release thread waits for it.
     return spin_node(NetworkEmulatorNode, args, priority=FORWARDING_PRIORITY)
 
 

@@ -128,11 +128,24 @@ def _drain(node: Node, executor: Executor) -> None:
             idle_since = time.monotonic()
 
 
+REALTIME_MODES = ("on", "all", "off")
+
+
+def realtime_mode() -> str:
+    """``EXCAVATOR_REALTIME``: ``on`` (default: the threads that keep time, such as the emulator's
+    release thread, run real-time), ``all`` (every thread of the nodes that offer it too) or
+    ``off``; another value is a :class:`StartupError`."""
+    mode = os.environ.get("EXCAVATOR_REALTIME", "on")
+    if mode not in REALTIME_MODES:
+        raise StartupError(f"EXCAVATOR_REALTIME must be one of {list(REALTIME_MODES)}, got {mode!r}")
+    return mode
+
+
 def realtime_thread(priority: int) -> str:
     """Run the calling thread (and the threads it starts later, which inherit it) under SCHED_FIFO
     at ``priority``, unless ``EXCAVATOR_REALTIME=off``; without the permission (CAP_SYS_NICE or
     RLIMIT_RTPRIO), stay as it is. Returns the scheduling it runs under, in words."""
-    if os.environ.get("EXCAVATOR_REALTIME", "on") == "off":
+    if realtime_mode() == "off":
         return "SCHED_OTHER (EXCAVATOR_REALTIME=off)"
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
@@ -146,10 +159,15 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None, priori
 
     SIGINT and SIGTERM end the spin loop while the ROS context is still valid, so that a node's
     ``close()`` can still publish (final statistics) and flush (a bag) before shutdown. With
-    ``priority``, every thread of the node (the executor's and DDS's, started later) runs under
-    SCHED_FIFO at that priority where the process may (:func:`realtime_thread`); the node logs which.
+    ``priority`` and ``EXCAVATOR_REALTIME=all``, every thread of the node (the executor's and
+    DDS's, started later) runs under SCHED_FIFO at that priority where the process may
+    (:func:`realtime_thread`); the node logs which.
     """
-    scheduling = realtime_thread(priority) if priority is not None else None
+    try:
+        scheduling = realtime_thread(priority) if priority is not None and realtime_mode() == "all" else None
+    except StartupError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
