@@ -275,6 +275,15 @@ def test_confidence_interval_is_students_t():
     assert all(math.isnan(v) for v in confidence_interval([2.0])[1:])
 
 
+def test_bootstrap_interval_stays_inside_heavy_tailed_data():
+    losses = [0.0] * 25 + [2.0, 3.0, 20.0, 35.0, 50.0]        # per-seed loss [%]: mostly none, a few bad seeds
+    mean, low, high, _ = confidence_interval(losses)
+    assert low < 0.0 < mean < high                              # Student's t reaches below zero
+    b_mean, b_low, b_high, _ = confidence_interval(losses, interval="bootstrap")
+    assert b_mean == mean and 0.0 <= b_low < mean < b_high <= 50.0
+    assert confidence_interval(losses, interval="bootstrap") == (b_mean, b_low, b_high, _)    # the same every time
+
+
 def test_cells_pool_the_seeds_and_count_failures():
     rows = [{"rate": r, "engine": e, "seed": s, "status": "ok", "err": r * 10 + s + (100 if e == "ns3" else 0)}
             for r in (1, 11) for e in ("manet", "ns3") for s in (1, 2, 3)]

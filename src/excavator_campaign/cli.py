@@ -184,8 +184,8 @@ def run_report(options: argparse.Namespace) -> int:
     pooled = reporting.pooled_axes(axes, x, by)
     texts = []
     for metric in metrics:
-        table = reporting.cells(rows, metric, x, by)
-        texts.append(reporting.markdown(metric, x, by, table, pooled))
+        table = reporting.cells(rows, metric, x, by, options.interval)
+        texts.append(reporting.markdown(metric, x, by, table, pooled, options.interval))
         if not options.no_plots:
             name = f"{metric}_vs_{x}" + (f"_by_{by}" if by else "") + ".png"
             reporting.plot(metric, x, by, table, out / name)
@@ -207,6 +207,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.add_argument("--x", help="the axis along x (default: the sweep file's report.x, else the first axis)")
         parser.add_argument("--by", help="a second axis compared side by side (series and table columns)")
         parser.add_argument("--out", type=Path, help="where report.md and the plots go (default: the results folder)")
+        parser.add_argument("--interval", choices=reporting.INTERVALS, default="t",
+                            help="Student t (default) or percentile bootstrap intervals of the mean")
         parser.add_argument("--no-plots", action="store_true", help="the table only")
         return run_report(parser.parse_args(argv[1:]))
     parser = argparse.ArgumentParser(prog="excavator-sweep", description=description(__doc__),

@@ -2,8 +2,11 @@
 confidence intervals over the runs of each cell (the other axes, seeds above all):
 ``excavator-sweep report RESULTS``.
 
-The interval is Student's t: mean +/- t(0.975, n - 1) s / sqrt(n) over the cell's successful runs
-(none with fewer than two). Writes ``report.md`` (one table per metric) and a PNG per metric.
+The interval is Student's t by default: mean +/- t(0.975, n - 1) s / sqrt(n) over the cell's
+successful runs (none with fewer than two); ``bootstrap`` gives the percentile bootstrap interval
+of the mean instead (2000 resamples, a fixed seed: the same table every time), which stays inside
+the data for heavy-tailed metrics such as per-seed loss percentages, where the t interval reaches
+below zero. Writes ``report.md`` (one table per metric) and a PNG per metric.
 """
 
 from __future__ import annotations
@@ -32,8 +35,13 @@ class Cell:
     std: float
 
 
-def confidence_interval(values: Sequence[float], level: float = 0.95) -> tuple[float, float, float, float]:
-    """(mean, low, high, standard deviation) of ``values`` (NaN where undefined)."""
+INTERVALS = ("t", "bootstrap")
+
+
+def confidence_interval(values: Sequence[float], level: float = 0.95,
+                        interval: str = "t") -> tuple[float, float, float, float]:
+    """(mean, low, high, standard deviation) of ``values`` (NaN where undefined); ``interval``
+    ``t`` (Student) or ``bootstrap`` (percentile bootstrap of the mean)."""
     a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
     if a.size == 0:
         return math.nan, math.nan, math.nan, math.nan
@@ -41,6 +49,10 @@ def confidence_interval(values: Sequence[float], level: float = 0.95) -> tuple[f
     if a.size < 2:
         return mean, math.nan, math.nan, math.nan
     std = float(a.std(ddof=1))
+    if interval == "bootstrap":
+        ci = stats.bootstrap((a,), np.mean, n_resamples=2000, confidence_level=level, method="percentile",
+                             rng=np.random.default_rng(0)).confidence_interval
+        return mean, float(ci.low), float(ci.high), std
     half = float(stats.t.ppf(0.5 + level / 2, a.size - 1)) * std / math.sqrt(a.size)
     return mean, mean - half, mean + half, std
 
@@ -53,7 +65,8 @@ def _order(values: Sequence[Any]) -> list[Any]:
         return distinct
 
 
-def cells(rows: Sequence[Mapping[str, Any]], metric: str, x: str, by: str | None = None) -> list[Cell]:
+def cells(rows: Sequence[Mapping[str, Any]], metric: str, x: str, by: str | None = None,
+          interval: str = "t") -> list[Cell]:
     """One cell per (x, by) value, in sorted order; runs that failed are counted, not averaged."""
     out = []
     for bv in _order([r.get(by) for r in rows]) if by else [None]:
@@ -63,7 +76,7 @@ def cells(rows: Sequence[Mapping[str, Any]], metric: str, x: str, by: str | None
                 continue
             ok = [r for r in group if r.get("status") == "ok"]
             values = [float(r[metric]) for r in ok if isinstance(r.get(metric), int | float)]
-            mean, low, high, std = confidence_interval(values)
+            mean, low, high, std = confidence_interval(values, interval=interval)
             out.append(Cell(xv, bv, len(values), len(group) - len(ok), mean, low, high, std))
     return out
 
@@ -73,12 +86,14 @@ def pooled_axes(axes: Sequence[str], x: str, by: str | None) -> list[str]:
     return [a for a in axes if a not in (x, by)]
 
 
-def markdown(metric: str, x: str, by: str | None, table: Sequence[Cell], pooled: Sequence[str]) -> str:
+def markdown(metric: str, x: str, by: str | None, table: Sequence[Cell], pooled: Sequence[str],
+             interval: str = "t") -> str:
     """A table: x down, one column group per ``by`` value (side by side), mean [95 % CI] (n)."""
     groups = list(dict.fromkeys(c.by for c in table))
     header = [x] + [f"{by} = {g}" if by else metric for g in groups]
     lines = [f"### {metric} against {x}" + (f", by {by}" if by else ""), "",
-             f"Mean [95 % confidence interval] (runs) over {', '.join(pooled) or 'the runs'}; "
+             f"Mean [95 % confidence interval, {'bootstrap' if interval == 'bootstrap' else 'Student t'}] (runs) "
+             f"over {', '.join(pooled) or 'the runs'}; "
              f"failed runs are counted apart.", "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for xv in list(dict.fromkeys(c.x for c in table)):
