@@ -264,6 +264,8 @@ class BatchRun:
             if state in {s.value for s in FINISHED} and int(status.values("mission")["mission_id"]) > 0:
                 self._finish("base", t_ns)
 
+        previous: list[str | None] = [None]      # the base's state at its last status
+
         def base_status(t_ns: int, status: Status) -> None:
             values = status.values("base")
             state = values.get("state")
@@ -271,7 +273,6 @@ class BatchRun:
                 result.base_stops += 1
             previous[0] = state
             result.base_refused = sum(int(v) for k, v in values.items() if k.startswith("refused_"))
-        previous: list[str | None] = [None]
 
         bus.probe(topics.machine(topics.ODOM), pose)
         bus.probe(topics.BASE_STATUS, base_status)

@@ -169,7 +169,7 @@ def run_report(options: argparse.Namespace) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     defaults = sweep.get("report", {})
-    axes = sweep.get("axes") or [k for k in ("seed",) if rows and k in rows[0]]
+    axes = sweep.get("axes", [])
     metrics = options.metric or [defaults.get("metric", "error_mean_m")]
     x = options.x or defaults.get("x") or (axes[0] if axes else None)
     by = options.by if options.by is not None else defaults.get("by")

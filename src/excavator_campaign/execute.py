@@ -28,7 +28,7 @@ RAY_HINT = "install Ray with `.venv/bin/pip install '.[cluster]'`"
 
 def execute(run: RunSpec) -> dict[str, Any]:
     """Run one batch run; its row: run index, key, axis values, status (ok|failed), error, metrics."""
-    row: dict[str, Any] = {"run": run.index, "key": run.key, **dict(run.values), "status": "ok", "error": ""}
+    row = _row(run, "ok")
     try:
         config = stack_config(run.parameters, f"run {run.index}")
         batch = BatchRun(config, waypoints=run.waypoints if run.job != "arm" else None,
@@ -88,10 +88,10 @@ class LocalPool:
                     yield future.result()
                 except concurrent.futures.process.BrokenProcessPool as exc:
                     broken = exc
-                    yield _lost(run, f"its worker process died ({exc})")
+                    yield _row(run, "failed", f"its worker process died ({exc})")
             if broken is not None:
                 for run in pending.values():
-                    yield _lost(run, f"its worker process died ({broken})")
+                    yield _row(run, "failed", f"its worker process died ({broken})")
                 pending.clear()
                 self._pool.shutdown(wait=False)
                 self._pool = self._new_pool()
@@ -103,8 +103,10 @@ class LocalPool:
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _lost(run: RunSpec, why: str) -> dict[str, Any]:
-    return {"run": run.index, "key": run.key, **dict(run.values), "status": "failed", "error": why}
+def _row(run: RunSpec, status: str, error: str = "") -> dict[str, Any]:
+    """The leading columns of a run's row: index, key, axis values, status, error."""
+    return {"run": run.index, "key": run.key, **dict(run.values), "status": status, "error": error}
+
 
 
 class RayExecutor:
@@ -141,7 +143,7 @@ class RayExecutor:
                     try:
                         yield ray.get(ref)
                     except ray.exceptions.RayError as exc:
-                        yield _lost(run, f"Ray could not run it: {type(exc).__name__}: {str(exc)[:300]}")
+                        yield _row(run, "failed", f"Ray could not run it: {type(exc).__name__}: {str(exc)[:300]}")
         finally:
             for ref in pending:
                 ray.cancel(ref, force=True)

@@ -66,6 +66,7 @@ DRAWS = ("uniform", "loguniform", "integers")
 NODE_CONFIGS: dict[str, type[Any]] = {names.PLANT: PlantConfig, names.VELOCITY_CONTROLLER: VelocityLoopConfig,
                                       names.POSITION_CONTROLLER: PositionControllerConfig,
                                       names.ARM_CONTROLLER: ArmControllerConfig}
+CHANNEL_PARAMETERS = frozenset({"model", *itertools.chain.from_iterable(c.__dataclass_fields__ for c in MODELS.values())})
 RUN_SETTINGS = {"mission": str, "max_duration_s": float}
 TOP_KEYS = {"name", "job", "params_files", "mission", "set", "axes", "sample", "bags", "report", "max_duration_s"}
 DEFAULT_MAX_DURATION_S = 600.0
@@ -169,10 +170,9 @@ def _emulator_parameter(rest: str) -> str | None:
         return None
     if group in ("rate_limit_hz", "senders") and item:
         return None
-    channel_names = {"model", *itertools.chain.from_iterable(c.__dataclass_fields__ for c in MODELS.values())}
-    if group == "channel" and item in channel_names:
+    if group == "channel" and item in CHANNEL_PARAMETERS:
         return None
-    return f"network_emulator has no parameter {rest!r}; channel parameters: {sorted(channel_names)}"
+    return f"network_emulator has no parameter {rest!r}; channel parameters: {sorted(CHANNEL_PARAMETERS)}"
 
 
 def _transform(path: Path, entry: str, raw: Any) -> tuple[float, float]:
@@ -392,12 +392,13 @@ def plan(spec: SweepSpec, bags_dir: Path | None = None) -> list[RunSpec]:
         raise SweepSpecError(f"{spec.path}: params_files: {exc}") from exc
     source = ", ".join(map(str, spec.params_files))
     missions: dict[Path, tuple[tuple[float, float], ...]] = {}
+    fixed: dict[str, Any] = {}
+    for name, value in spec.fixed:
+        _assign(fixed, name, value)
+    axes = {a.name: a for a in spec.axes}
     runs = []
     for index, values in enumerate(combinations(spec)):
-        settings: dict[str, Any] = {}
-        for name, value in spec.fixed:
-            _assign(settings, name, value)
-        axes = {a.name: a for a in spec.axes}
+        settings = dict(fixed)
         for axis_name, value in values:
             for param, scale, offset in axes[axis_name].params:
                 _assign(settings, param, value if (scale, offset) == (1.0, 0.0) else _linear(value, scale, offset))

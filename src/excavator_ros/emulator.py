@@ -123,6 +123,7 @@ class NetworkEmulatorNode(Node):
                                    f"{spec.channel}")
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._t0 = time.monotonic()
+        self._realtime_mode = realtime_mode()
         self._scheduler = ReleaseScheduler(self._lock)
         self._scheduler.start()
         self._closing = False
@@ -277,7 +278,7 @@ class NetworkEmulatorNode(Node):
             if self.engine is not None:
                 entries += (self._engine_entry(self.engine),)
         entries += (entry("release thread", OK, self._scheduler.scheduling, {
-            "scheduling": self._scheduler.scheduling, "realtime_mode": realtime_mode(),
+            "scheduling": self._scheduler.scheduling, "realtime_mode": self._realtime_mode,
             "switch_interval_ms": f"{sys.getswitchinterval() * 1e3:g}"}),)
         status = Status(now_ns(self), entries)
         self._stats_pub.publish(codec.encode(topics.NETWORK_STATISTICS, status))
