@@ -4,6 +4,7 @@ is a row, and the report's intervals are Student's t."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -202,7 +203,8 @@ def ray_head():
             head.wait(2)
         except subprocess.TimeoutExpired:
             pass
-        os.killpg(head.pid, signal.SIGKILL)      # what the graceful stop left (its group: only Ray's processes)
+        with contextlib.suppress(ProcessLookupError):   # what the graceful stop left (its group: only Ray's)
+            os.killpg(head.pid, signal.SIGKILL)
         head.wait(10)
         shutil.rmtree(temp, ignore_errors=True)
 
