@@ -21,6 +21,7 @@ import numpy as np
 from excavator_bags.format import BagError
 from excavator_bags.reader import BagReader
 from excavator_common import topics
+from excavator_common.codec import stamp_ns, yaw
 from excavator_common.stats import percentiles
 from excavator_plant.arm_model import ArmModel, ArmParams
 
@@ -33,11 +34,7 @@ def read_messages(path: Path, wanted: set[str] | None = None) -> Iterator[tuple[
 
 
 def _stamp(msg: Any) -> int:
-    return int(msg.header.stamp.sec) * NS + int(msg.header.stamp.nanosec)
-
-
-def _yaw(q: Any) -> float:
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return stamp_ns(msg.header.stamp)
 
 
 STAMPED_LINKS = ((topics.ODOM, "uplink"), (topics.JOINT_STATES, "uplink"),
@@ -136,7 +133,7 @@ def load_run(path: Path | str) -> Run:
             run.sides[name][side][_stamp(msg)] = t_ns
             if topic == topics.machine(topics.ODOM):
                 p = msg.pose.pose
-                run.odom[_stamp(msg)] = (p.position.x, p.position.y, _yaw(p.orientation))
+                run.odom[_stamp(msg)] = (p.position.x, p.position.y, yaw(p.orientation))
             elif topic == topics.machine(topics.JOINT_STATES):
                 run.joints[_stamp(msg)] = tuple(msg.position)
             elif topic == topics.machine(topics.ARM_TORQUE_CMD):

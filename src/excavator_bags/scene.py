@@ -20,7 +20,7 @@ import numpy as np
 
 from excavator_arm_control.trajectory import JointLimits
 from excavator_base_control.mission import Workspace
-from excavator_common import codec, topics
+from excavator_common import cdr, codec, topics
 from excavator_common.codec import STORE, header, serialize
 from excavator_plant.arm_model import ArmParams, SoilParams
 from excavator_plant.base_model import BaseParams
@@ -57,12 +57,7 @@ STYLES = {WAYPOINTS: _Style("waypoints", 7, 0.08, (0.1, 0.5, 1.0, 1.0)),      # 
 
 def tf_message(t_ns: int, transforms: Sequence[Transform]) -> bytes:
     """A ``tf2_msgs/TFMessage`` of ``transforms`` stamped ``t_ns``."""
-    stamped = [_T["geometry_msgs/msg/TransformStamped"](
-        header=header(t_ns, tr.parent), child_frame_id=tr.child,
-        transform=_T["geometry_msgs/msg/Transform"](
-            translation=_T["geometry_msgs/msg/Vector3"](*tr.translation),
-            rotation=_T["geometry_msgs/msg/Quaternion"](*tr.rotation))) for tr in transforms]
-    return serialize(_T[topics.TF_MESSAGE](transforms=stamped), topics.TF_MESSAGE)
+    return cdr.tf_message([(t_ns, tr.parent, tr.child, tr.translation + tr.rotation) for tr in transforms])
 
 
 def _marker(t_ns: int, key: int, points: Sequence[tuple[float, float]]) -> Any:
@@ -115,16 +110,18 @@ class Scene:
         array = _T[topics.MARKER_ARRAY](markers=[_marker(stamp_ns, key, pts) for key, pts in shapes.items()])
         return topics.SCENE_MARKERS, topics.MARKER_ARRAY, t_ns, serialize(array, topics.MARKER_ARRAY)
 
-    def derive(self, topic: str, t_ns: int, data: bytes) -> list[Record]:
+    def derive(self, topic: str, t_ns: int, data: bytes, value: Any = None) -> list[Record]:
         """The scene's messages that a message on ``topic`` recorded at ``t_ns`` makes (a message
-        that does not decode makes none: the bag keeps it as it came)."""
+        that does not decode makes none: the bag keeps it as it came). ``value``: the message's
+        decoded value, if the caller has it (then ``data`` is not decoded)."""
         if topic not in _SOURCES:              # a bag without the machine's streams gets no scene
             return []
         out = [] if self._started else self.start(t_ns)
-        try:
-            value = codec.decode(topic, data)
-        except codec.MessageError:
-            return out
+        if value is None:
+            try:
+                value = codec.decode(topic, data)
+            except codec.MessageError:
+                return out
         if topic == topics.machine(topics.ODOM):
             out.append((topics.TF, topics.TF_MESSAGE, t_ns, tf_message(
                 value.stamp_ns, [base_transform(value.x, value.y, value.theta, self.base)])))

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import IO
+from typing import IO, Any
 
 import yaml
 from mcap.writer import CompressionType, Writer
@@ -154,12 +154,13 @@ class BagWriter:
         self._topics[topic] = entry
         self._connect(entry)
 
-    def write(self, topic: str, msgtype: str, t_ns: int, data: bytes) -> None:
+    def write(self, topic: str, msgtype: str, t_ns: int, data: bytes, value: Any = None) -> None:
         """Write one serialized message received (or produced) at ``t_ns`` (and what the scene
-        derives from it)."""
+        derives from it; ``value``: the message's decoded value when the caller has it, which
+        saves the scene decoding it again)."""
         self._write(topic, msgtype, t_ns, data)
         if self.scene is not None:
-            for derived, derived_type, derived_t_ns, derived_data in self.scene.derive(topic, t_ns, data):
+            for derived, derived_type, derived_t_ns, derived_data in self.scene.derive(topic, t_ns, data, value):
                 if derived not in self._topics:
                     self.add_topic(derived, derived_type, [qos(transient_local=derived in topics.LATCHED_TOPICS)])
                 self._write(derived, derived_type, derived_t_ns, derived_data)

@@ -102,7 +102,7 @@ class Bus:
         data = None
         if self.bag is not None:
             data = codec.encode(topic, value)
-            self.bag.write(topic, codec.CODECS[topic].typename, t_ns, data)
+            self.bag.write(topic, codec.CODECS[topic].typename, t_ns, data, value)
         for fn in self.probes.get(topic, ()):
             fn(t_ns, value)
         if self.sides_stopped:

@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import math
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Generic, Protocol, TypeVar
 
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
+from excavator_common import cdr
 from excavator_common import topics as t
 from excavator_common.values import (
     NS,
@@ -44,6 +45,7 @@ STORE: Typestore = get_typestore(Stores.ROS2_JAZZY)
 _T = STORE.types
 Time, Header = _T["builtin_interfaces/msg/Time"], _T["std_msgs/msg/Header"]
 V = TypeVar("V")
+F = TypeVar("F")
 
 
 class MessageError(ValueError):
@@ -97,8 +99,13 @@ def header(t_ns: int, frame_id: str = "") -> Any:
 
 
 def yaw(q: Any) -> float:
-    """Planar yaw [rad] of a quaternion (not normalised)."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    """Planar yaw [rad] of a quaternion message (not normalised)."""
+    return yaw_of(q.x, q.y, q.z, q.w)
+
+
+def yaw_of(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Planar yaw [rad] of the quaternion (qx, qy, qz, qw) (not normalised)."""
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 class Codec(Protocol[V]):
@@ -129,23 +136,39 @@ class _Bounded(Generic[V]):
         self._check_size(data)
         return deserialize(data, self.typename)
 
+    def _fields(self, data: bytes | memoryview, read: Callable[[bytes | memoryview], F],
+                fields: Callable[[Any], F]) -> F:
+        """The message's fields as :mod:`~excavator_common.cdr` ``read`` gives them, or, for bytes it
+        leaves to rosbags, as ``fields`` takes them from rosbags' message (which may refuse it)."""
+        self._check_size(data)
+        try:
+            return read(data)
+        except cdr.UNREADABLE:
+            return fields(deserialize(data, self.typename))
+
 
 # -- nav_msgs/Odometry --------------------------------------------------------------------------------
 
-_Odometry = _T[t.ODOMETRY]
-_PoseCov, _Pose = _T["geometry_msgs/msg/PoseWithCovariance"], _T["geometry_msgs/msg/Pose"]
+_Pose = _T["geometry_msgs/msg/Pose"]
 _Point, _Quaternion = _T["geometry_msgs/msg/Point"], _T["geometry_msgs/msg/Quaternion"]
-_TwistCov, _Twist = _T["geometry_msgs/msg/TwistWithCovariance"], _T["geometry_msgs/msg/Twist"]
-_Vector3 = _T["geometry_msgs/msg/Vector3"]
-_ZERO36 = np.zeros(36)
 
 
 def _quaternion(theta: float) -> Any:
     return _Quaternion(x=0.0, y=0.0, z=math.sin(theta / 2.0), w=math.cos(theta / 2.0))
 
 
-def _twist(v: float, omega: float) -> Any:
-    return _Twist(linear=_Vector3(x=float(v), y=0.0, z=0.0), angular=_Vector3(x=0.0, y=0.0, z=float(omega)))
+def _vector(v: Any) -> tuple[float, float, float]:
+    return v.x, v.y, v.z
+
+
+def _twist_of(tw: Any) -> tuple[float, ...]:
+    return _vector(tw.linear) + _vector(tw.angular)
+
+
+def _odometry_fields(msg: Any) -> tuple[int, str, str, tuple[float, ...], tuple[float, ...]]:
+    p, q = msg.pose.pose.position, msg.pose.pose.orientation
+    return (stamp_ns(msg.header.stamp), msg.header.frame_id, msg.child_frame_id, _vector(p) + (q.x, q.y, q.z, q.w),
+            _twist_of(msg.twist.twist))
 
 
 class OdometryCodec(_Bounded[PoseSample]):
@@ -157,25 +180,20 @@ class OdometryCodec(_Bounded[PoseSample]):
         return PoseSample(0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def encode(self, value: PoseSample) -> bytes:
-        msg = _Odometry(header=header(value.stamp_ns, ODOM_FRAME), child_frame_id=BASE_FRAME,
-                        pose=_PoseCov(pose=_Pose(position=_Point(x=float(value.x), y=float(value.y), z=0.0),
-                                                 orientation=_quaternion(value.theta)), covariance=_ZERO36),
-                        twist=_TwistCov(twist=_twist(value.v, value.omega), covariance=_ZERO36))
-        return serialize(msg, self.typename)
+        half = value.theta / 2.0
+        return cdr.odometry(value.stamp_ns, ODOM_FRAME, BASE_FRAME,
+                            (float(value.x), float(value.y), 0.0, 0.0, 0.0, math.sin(half), math.cos(half)),
+                            (float(value.v), 0.0, 0.0, 0.0, 0.0, float(value.omega)))
 
     def decode(self, data: bytes | memoryview) -> PoseSample:
-        msg = self._message(data)
-        p, q = msg.pose.pose.position, msg.pose.pose.orientation
-        if math.isfinite(q.w) and q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w < 1e-12:
+        t_ns, _, _, pose, twist = self._fields(data, cdr.read_odometry, _odometry_fields)
+        x, y, _, qx, qy, qz, qw = pose
+        if math.isfinite(qw) and qx * qx + qy * qy + qz * qz + qw * qw < 1e-12:
             raise MessageError("odometry orientation is a zero quaternion")
-        return PoseSample(stamp_ns(msg.header.stamp), p.x, p.y, yaw(q), msg.twist.twist.linear.x,
-                          msg.twist.twist.angular.z)
+        return PoseSample(t_ns, x, y, yaw_of(qx, qy, qz, qw), twist[0], twist[5])
 
 
 # -- geometry_msgs/TwistStamped -----------------------------------------------------------------------
-
-_TwistStamped = _T[t.TWIST_STAMPED]
-
 
 class TwistCodec(_Bounded[V]):
     """A planar velocity (u1 = linear.x, u2 = angular.z): :class:`VelocityCommand` or :class:`Drive`."""
@@ -190,15 +208,16 @@ class TwistCodec(_Bounded[V]):
 
     def encode(self, value: V) -> bytes:
         v: Any = value
-        return serialize(_TwistStamped(header=header(v.stamp_ns, BASE_FRAME), twist=_twist(v.v, v.omega)),
-                         self.typename)
+        return cdr.twist_stamped(v.stamp_ns, BASE_FRAME, (float(v.v), 0.0, 0.0, 0.0, 0.0, float(v.omega)))
 
     def decode(self, data: bytes | memoryview) -> V:
-        msg = self._message(data)
-        tw = msg.twist
-        if any(x != 0.0 for x in (tw.linear.y, tw.linear.z, tw.angular.x, tw.angular.y)):
+        t_ns, _, twist = self._fields(data, cdr.read_twist_stamped,
+                                      lambda msg: (stamp_ns(msg.header.stamp), msg.header.frame_id,
+                                                   _twist_of(msg.twist)))
+        vx, vy, vz, wx, wy, wz = twist
+        if any(x != 0.0 for x in (vy, vz, wx, wy)):
             raise MessageError("velocity has components a planar base cannot follow (linear.y/z, angular.x/y)")
-        return self.kind(stamp_ns(msg.header.stamp), tw.linear.x, tw.angular.z)  # type: ignore[call-arg]
+        return self.kind(t_ns, vx, wz)  # type: ignore[call-arg]
 
 
 # -- std_msgs/Bool, std_msgs/String -------------------------------------------------------------------
@@ -233,7 +252,6 @@ class StringCodec(_Bounded[str]):
 
 # -- sensor_msgs/JointState ---------------------------------------------------------------------------
 
-_JointState = _T[t.JOINT_STATE]
 _EMPTY = np.zeros(0)
 
 
@@ -259,22 +277,20 @@ class JointStateCodec(_Bounded[V]):
     def encode(self, value: V) -> bytes:
         v: Any = value
         if isinstance(v, TorqueCommand):
-            position, velocity, effort = _EMPTY, _EMPTY, np.array(v.torque, dtype=float)
-        elif isinstance(v, ArmJog):
-            position, velocity, effort = _EMPTY, np.array(v.rates, dtype=float), _EMPTY
-        else:
-            position, velocity, effort = (np.array(x, dtype=float) for x in (v.position, v.velocity, v.effort))
-        return serialize(_JointState(header=header(v.stamp_ns), name=list(self.joints), position=position,
-                                     velocity=velocity, effort=effort), self.typename)
+            return cdr.joint_state(v.stamp_ns, "", self.joints, (), (), v.torque)
+        if isinstance(v, ArmJog):
+            return cdr.joint_state(v.stamp_ns, "", self.joints, (), v.rates, ())
+        return cdr.joint_state(v.stamp_ns, "", self.joints, v.position, v.velocity, v.effort)
 
     def decode(self, data: bytes | memoryview) -> V:
-        msg = self._message(data)
-        names = list(msg.name)
+        t_ns, _, names, position, velocity, effort = self._fields(
+            data, cdr.read_joint_state, lambda msg: (stamp_ns(msg.header.stamp), msg.header.frame_id, list(msg.name),
+                                                     msg.position, msg.velocity, msg.effort))
+        arrays = {"position": position, "velocity": velocity, "effort": effort}
         n = len(names)
-        for field in ("position", "velocity", "effort"):
-            size = len(getattr(msg, field))
-            if size not in (0, n):
-                raise MessageError(f"joint state has {n} names but {size} {field} values")
+        for field, values in arrays.items():
+            if len(values) not in (0, n):
+                raise MessageError(f"joint state has {n} names but {len(values)} {field} values")
         index = {name: i for i, name in enumerate(names)}
         if len(index) != n:
             raise MessageError(f"joint state repeats joint names: {brief(names)}")
@@ -284,26 +300,21 @@ class JointStateCodec(_Bounded[V]):
         order = [index[j] for j in self.joints]
 
         def pick(field: str) -> tuple[float, ...]:
-            values = getattr(msg, field)
+            values = arrays[field]
             return tuple(float(values[i]) for i in order) if len(values) else ()
 
-        stamp_value = stamp_ns(msg.header.stamp)
         needed = {TorqueCommand: ("effort",), ArmJog: ("velocity",)}.get(self.kind, ("position", "velocity"))
         for field in needed:
-            if not len(getattr(msg, field)):
+            if not len(arrays[field]):
                 raise MessageError(f"joint state has no {field} values")
         if self.kind is TorqueCommand:
-            return TorqueCommand(stamp_value, pick("effort"))  # type: ignore[return-value]
+            return TorqueCommand(t_ns, pick("effort"))  # type: ignore[return-value]
         if self.kind is ArmJog:
-            return ArmJog(stamp_value, pick("velocity"))  # type: ignore[return-value]
-        return JointSample(stamp_value, pick("position"), pick("velocity"), pick("effort"))  # type: ignore[return-value]
+            return ArmJog(t_ns, pick("velocity"))  # type: ignore[return-value]
+        return JointSample(t_ns, pick("position"), pick("velocity"), pick("effort"))  # type: ignore[return-value]
 
 
 # -- diagnostic_msgs/DiagnosticArray ------------------------------------------------------------------
-
-_DiagnosticArray = _T[t.DIAGNOSTIC_ARRAY]
-_DiagnosticStatus, _KeyValue = _T["diagnostic_msgs/msg/DiagnosticStatus"], _T["diagnostic_msgs/msg/KeyValue"]
-
 
 class DiagnosticsCodec(_Bounded[Status]):
     typename = t.DIAGNOSTIC_ARRAY
@@ -312,10 +323,8 @@ class DiagnosticsCodec(_Bounded[Status]):
         return Status(0, (("x", 0, "", (("k", "v"),)),))
 
     def encode(self, value: Status) -> bytes:
-        statuses = [_DiagnosticStatus(level=level, name=name, message=message, hardware_id="",
-                                      values=[_KeyValue(key=k, value=v) for k, v in values])
-                    for name, level, message, values in value.entries]
-        return serialize(_DiagnosticArray(header=header(value.stamp_ns), status=statuses), self.typename)
+        return cdr.diagnostic_array(value.stamp_ns, "", [(level, name, message, "", values)
+                                                         for name, level, message, values in value.entries])
 
     def decode(self, data: bytes | memoryview) -> Status:
         msg = self._message(data)

@@ -1,0 +1,259 @@
+"""Direct little-endian CDR for the stack's high-rate messages, byte for byte as rosbags.
+
+rosbags builds a message object per nested field, sizes it and then packs it (10-20 us a message
+here), and builds them again when it reads; the samples, commands, statuses and transforms the
+stack sends a hundred times a second are packed here instead, field by field into one buffer,
+with the alignment and zeroed padding of rosbags' serializer, so the bytes are the same (asserted
+against rosbags in the tests). :class:`CdrReader` reads well-formed little-endian messages of the
+same types with rosbags' checks (string lengths and terminators, sequence bounds); anything it
+does not read (big-endian, truncated, a bad string) raises :class:`Unreadable`, and the caller
+hands the bytes to rosbags, which decides, so a message decodes here exactly as it would there.
+Other types go through rosbags.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from functools import lru_cache
+
+_ENCAPSULATION = b"\x00\x01\x00\x00"          # CDR little-endian, no options
+_ZEROS = bytes(8)
+_U32 = struct.Struct("<I")
+_I8 = struct.Struct("<b")
+_STAMP = struct.Struct("<iI")
+_COVARIANCE = bytes(36 * 8)                   # 36 zero float64
+_NS = 1_000_000_000
+
+
+class Unreadable(Exception):
+    """Bytes this reader does not read (the caller decodes them with rosbags, which decides)."""
+
+
+@lru_cache(maxsize=1024)
+def _string(text: str) -> bytes:
+    """A string's CDR bytes: uint32 length with the terminating NUL, the UTF-8 bytes, NUL."""
+    data = text.encode()
+    return _U32.pack(len(data) + 1) + data + b"\x00"
+
+
+class CdrWriter:
+    """Appends CDR fields to a buffer; alignment counts from the end of the encapsulation header."""
+
+    __slots__ = ("buf",)
+
+    def __init__(self) -> None:
+        self.buf = bytearray(_ENCAPSULATION)
+
+    def align(self, size: int) -> None:
+        pad = (4 - len(self.buf)) % size
+        if pad:
+            self.buf += _ZEROS[:pad]
+
+    def stamp(self, t_ns: int) -> None:
+        """builtin_interfaces/Time (int32 sec, uint32 nanosec), 4-aligned."""
+        self.align(4)
+        self.buf += _STAMP.pack(t_ns // _NS, t_ns % _NS)
+
+    def string(self, text: str) -> None:
+        """A string (4-aligned length, then the text and its NUL)."""
+        self.align(4)
+        self.buf += _string(text)
+
+    def header(self, t_ns: int, frame_id: str) -> None:
+        """std_msgs/Header."""
+        self.stamp(t_ns)
+        self.buf += _string(frame_id)
+
+    def byte(self, value: int) -> None:
+        """A ``byte`` field (int8, as rosbags packs it)."""
+        self.buf += _I8.pack(value)
+
+    def count(self, n: int) -> None:
+        """A sequence's length (uint32)."""
+        self.align(4)
+        self.buf += _U32.pack(n)
+
+    def doubles(self, values: Sequence[float]) -> None:
+        """Consecutive float64 fields (8-aligned)."""
+        self.align(8)
+        self.buf += struct.pack(f"<{len(values)}d", *values)
+
+    def double_sequence(self, values: Sequence[float]) -> None:
+        """A float64[] sequence: its length, then the values (8-aligned; an empty one is only its length)."""
+        self.count(len(values))
+        if len(values):
+            self.doubles(values)
+
+    def zero_covariance(self) -> None:
+        """A float64[36] of zeros."""
+        self.align(8)
+        self.buf += _COVARIANCE
+
+    def finish(self) -> bytes:
+        """The message's bytes."""
+        return bytes(self.buf)
+
+
+def odometry(t_ns: int, frame_id: str, child_frame_id: str, pose: Sequence[float], twist: Sequence[float]) -> bytes:
+    """nav_msgs/Odometry: ``pose`` (x, y, z, qx, qy, qz, qw), ``twist`` (vx, vy, vz, wx, wy, wz),
+    zero covariances."""
+    w = CdrWriter()
+    w.header(t_ns, frame_id)
+    w.string(child_frame_id)
+    w.doubles(pose)
+    w.zero_covariance()
+    w.doubles(twist)
+    w.zero_covariance()
+    return w.finish()
+
+
+def twist_stamped(t_ns: int, frame_id: str, twist: Sequence[float]) -> bytes:
+    """geometry_msgs/TwistStamped: ``twist`` (vx, vy, vz, wx, wy, wz)."""
+    w = CdrWriter()
+    w.header(t_ns, frame_id)
+    w.doubles(twist)
+    return w.finish()
+
+
+def joint_state(t_ns: int, frame_id: str, names: Sequence[str], position: Sequence[float],
+                velocity: Sequence[float], effort: Sequence[float]) -> bytes:
+    """sensor_msgs/JointState."""
+    w = CdrWriter()
+    w.header(t_ns, frame_id)
+    w.count(len(names))
+    for name in names:
+        w.string(name)
+    w.double_sequence(position)
+    w.double_sequence(velocity)
+    w.double_sequence(effort)
+    return w.finish()
+
+
+def tf_message(transforms: Sequence[tuple[int, str, str, Sequence[float]]]) -> bytes:
+    """tf2_msgs/TFMessage of (stamp [ns], parent, child, (tx, ty, tz, qx, qy, qz, qw)) transforms."""
+    w = CdrWriter()
+    w.count(len(transforms))
+    for t_ns, parent, child, pose in transforms:
+        w.header(t_ns, parent)
+        w.string(child)
+        w.doubles(pose)
+    return w.finish()
+
+
+def diagnostic_array(t_ns: int, frame_id: str,
+                     statuses: Sequence[tuple[int, str, str, str, Sequence[tuple[str, str]]]]) -> bytes:
+    """diagnostic_msgs/DiagnosticArray of (level, name, message, hardware_id, key-value pairs) statuses."""
+    w = CdrWriter()
+    w.header(t_ns, frame_id)
+    w.count(len(statuses))
+    for level, name, message, hardware_id, values in statuses:
+        w.byte(level)
+        w.string(name)
+        w.string(message)
+        w.string(hardware_id)
+        w.count(len(values))
+        for key, value in values:
+            w.string(key)
+            w.string(value)
+    return w.finish()
+
+
+class CdrReader:
+    """Reads CDR fields of a little-endian message in order; raises :class:`Unreadable` (or
+    ``struct.error`` / ``UnicodeDecodeError``, see :data:`UNREADABLE`) where rosbags might differ."""
+
+    __slots__ = ("data", "pos")
+
+    def __init__(self, data: bytes | memoryview) -> None:
+        if len(data) < 4 or data[0] != 0 or data[1] != 1:
+            raise Unreadable("not little-endian CDR")
+        self.data = data
+        self.pos = 4
+
+    def _align(self, size: int) -> None:
+        self.pos += (4 - self.pos) % size
+
+    def count(self) -> int:
+        """A uint32 (a sequence's length)."""
+        self._align(4)
+        (n,) = _U32.unpack_from(self.data, self.pos)
+        self.pos += 4
+        return int(n)
+
+    def stamp_ns(self) -> int:
+        """builtin_interfaces/Time as nanoseconds."""
+        self._align(4)
+        sec, nanosec = _STAMP.unpack_from(self.data, self.pos)
+        self.pos += 8
+        return int(sec) * _NS + int(nanosec)
+
+    def string(self) -> str:
+        length = self.count()
+        end = self.pos + length
+        if length < 1 or end > len(self.data) or self.data[end - 1] != 0:
+            raise Unreadable("bad string")
+        text = bytes(self.data[self.pos:end - 1]).decode()
+        self.pos = end
+        return text
+
+    def header(self) -> tuple[int, str]:
+        """std_msgs/Header as (stamp [ns], frame_id)."""
+        return self.stamp_ns(), self.string()
+
+    def doubles(self, n: int) -> tuple[float, ...]:
+        """``n`` consecutive float64 (8-aligned when ``n`` > 0)."""
+        if not n:
+            return ()
+        self._align(8)
+        values = struct.unpack_from(f"<{n}d", self.data, self.pos)
+        self.pos += 8 * n
+        return values
+
+    def double_sequence(self) -> tuple[float, ...]:
+        n = self.count()
+        if 8 * n > len(self.data) - self.pos:
+            raise Unreadable("sequence longer than the message")
+        return self.doubles(n)
+
+    def skip_doubles(self, n: int) -> None:
+        self._align(8)
+        if self.pos + 8 * n > len(self.data):
+            raise Unreadable("truncated")
+        self.pos += 8 * n
+
+
+UNREADABLE = (Unreadable, struct.error, UnicodeDecodeError)
+"""What the readers below raise for bytes they leave to rosbags."""
+
+
+def read_odometry(data: bytes | memoryview) -> tuple[int, str, str, tuple[float, ...], tuple[float, ...]]:
+    """nav_msgs/Odometry as (stamp [ns], frame_id, child_frame_id, pose (x, y, z, qx, qy, qz, qw),
+    twist (vx, vy, vz, wx, wy, wz)); the covariances are skipped."""
+    r = CdrReader(data)
+    t_ns, frame_id = r.header()
+    child = r.string()
+    pose = r.doubles(7)
+    r.skip_doubles(36)
+    twist = r.doubles(6)
+    r.skip_doubles(36)
+    return t_ns, frame_id, child, pose, twist
+
+
+def read_twist_stamped(data: bytes | memoryview) -> tuple[int, str, tuple[float, ...]]:
+    """geometry_msgs/TwistStamped as (stamp [ns], frame_id, (vx, vy, vz, wx, wy, wz))."""
+    r = CdrReader(data)
+    t_ns, frame_id = r.header()
+    return t_ns, frame_id, r.doubles(6)
+
+
+def read_joint_state(data: bytes | memoryview) -> tuple[int, str, list[str], tuple[float, ...],
+                                                        tuple[float, ...], tuple[float, ...]]:
+    """sensor_msgs/JointState as (stamp [ns], frame_id, names, position, velocity, effort)."""
+    r = CdrReader(data)
+    t_ns, frame_id = r.header()
+    n = r.count()
+    if 5 * n > len(data) - r.pos:
+        raise Unreadable("more names than the message holds")
+    names = [r.string() for _ in range(n)]
+    return t_ns, frame_id, names, r.double_sequence(), r.double_sequence(), r.double_sequence()
