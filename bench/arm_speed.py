@@ -16,7 +16,7 @@ import time
 from excavator_batch.arm_compare import PAPER_RC, arm_overrides
 from excavator_batch.config import DEFAULT_PARAMS, load_stack_config
 from excavator_batch.runner import BatchRun
-from excavator_plant import arm_model
+from excavator_plant.compiled import COMPILED
 
 
 def main() -> None:
@@ -34,7 +34,7 @@ def main() -> None:
             simulated = BatchRun(config, arm_goal="dig").run().simulated_s
             speeds[kind].append(simulated / (time.perf_counter() - started))
     print(f"dig cycle: {simulated:.1f} s simulated, RK4 step 1 ms, control 10 ms, "
-          f"arm core {'compiled (numba)' if arm_model.COMPILED else 'pure Python'}")
+          f"arm core {'compiled (numba)' if COMPILED else 'pure Python'}")
     for kind, values in speeds.items():
         print(f"{kind.upper():4s} median {statistics.median(values):5.0f}x real time "
               f"(min {min(values):.0f}x, max {max(values):.0f}x)")

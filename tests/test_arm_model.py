@@ -9,6 +9,7 @@ import pytest
 
 from excavator_plant.arm_model import ArmModel, ArmModelError, ArmParams, SoilParams, soil_force, soil_torque
 from excavator_plant.arm_plant import ArmPlant
+from excavator_plant.compiled import COMPILED
 
 Q = (0.5, -1.2, -0.8)
 DQ = (0.3, -0.4, 0.5)
@@ -137,7 +138,7 @@ def test_agrees_with_an_independent_rigid_body_formulation():
 
 def test_compiled_core_equals_the_python_source():
     from excavator_plant import arm_model
-    if not arm_model.COMPILED:
+    if not COMPILED:
         pytest.skip("numba not installed: the pure-Python core is the only one")
     k = ArmModel(ArmParams(payload_kg=500.0, boom_friction_nms=10.0)).constants
     s = arm_model.soil_constants(SoilParams(ground_y_m=10.0))

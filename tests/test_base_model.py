@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import random
 
 import pytest
 
@@ -108,3 +109,37 @@ def test_wheels_brake_when_torque_commands_stop():
     assert abs(v) < 0.005                                 # stopped within 2 s (about 0.5 s to 1 cm/s)
     with pytest.raises(ValueError, match="gain_nms_rad"):
         BrakeSettings(gain_nms_rad=-1.0)
+
+
+def test_compiled_core_equals_the_python_source_bit_for_bit():
+    from excavator_plant import base_model
+    from excavator_plant.compiled import COMPILED
+    if not COMPILED:
+        pytest.skip("numba not installed: the pure-Python core is the only one")
+    rng = random.Random(7)
+    for form in ("skew", "transcribed"):
+        k = base_model.constants(BaseParams(coriolis_form=form, com_offset_m=0.05))
+        for _ in range(200):
+            x = tuple(rng.uniform(-5.0, 5.0) for _ in range(7))
+            u = (rng.uniform(-2.0, 2.0), rng.uniform(-2.0, 2.0))
+            h, n = rng.choice([0.005, 0.0013]), rng.randint(1, 4)
+            assert base_model._rk4_steps(k, x, u, h, n) == base_model._rk4_steps.py_func(k, x, u, h, n)
+
+
+def test_resting_base_is_not_integrated_yet_ends_where_integration_would():
+    """At rest without torque the state's derivative is exactly zero: skipping those steps changes
+    nothing, before, during or after the rest."""
+    def run(skip_rest: bool) -> list[tuple[float, ...]]:
+        plant = BasePlant(BaseParams(), initial_pose=(0.3, -0.2, 0.4))
+        if not skip_rest:
+            plant._integrator.at_rest = None
+        states = []
+        for i in range(1, 400):
+            plant.advance_to(i * 0.0037)
+            if i == 100:
+                plant.apply_torque(0.4, -0.1)
+            if i == 200:
+                plant.apply_torque(0.0, 0.0)
+            states.append(plant.state)
+        return states
+    assert run(skip_rest=True) == run(skip_rest=False)

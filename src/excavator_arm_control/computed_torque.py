@@ -31,6 +31,4 @@ class ComputedTorqueController:
         qa, dqa = np.asarray(q), np.asarray(dq)
         e, de = qa - ref.q, dqa - ref.dq
         v_dot = np.asarray(ref.ddq) - self.gains.kv * de - self.gains.kp * e
-        m = self.model
-        tau: np.ndarray = m.mass_matrix(qa) @ v_dot + m.coriolis_matrix(qa, dqa) @ dqa + m.gravity(qa) + m.friction(dqa)
-        return tau
+        return self.model.inverse_dynamics(qa, dqa, v_dot, dqa)

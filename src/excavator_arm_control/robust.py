@@ -65,12 +65,6 @@ class RobustController:
             self.theta_0, self.rho = m_bu + m_max / 2.0, m_max / 2.0
         self.last_switching = 0.0   # f of the last call, for diagnostics
 
-    def _expression(self, model: ArmModel, q: np.ndarray, dq: np.ndarray, v: np.ndarray,
-                    a_minus_mu_r: np.ndarray) -> np.ndarray:
-        out: np.ndarray = model.mass_matrix(q) @ a_minus_mu_r + model.coriolis_matrix(q, dq) @ v + model.gravity(q) \
-            + model.friction(dq)
-        return out
-
     def torque(self, q_measured: Sequence[float], dq_measured: Sequence[float], ref: ArmReference) -> np.ndarray:
         g = self.gains
         q, dq = np.asarray(q_measured), np.asarray(dq_measured)
@@ -78,8 +72,8 @@ class RobustController:
         v = np.asarray(ref.dq) - g.p12 * e
         r = de + g.p12 * e
         a_minus_mu_r = np.asarray(ref.ddq) - g.p12 * de - g.mu * r
-        e0 = self._expression(self._model0, q, dq, v, a_minus_mu_r)
-        w = self._expression(self._model1, q, dq, v, a_minus_mu_r) - e0     # regressor, per kg
+        e0 = self._model0.inverse_dynamics(q, dq, a_minus_mu_r, v)
+        w = self._model1.inverse_dynamics(q, dq, a_minus_mu_r, v) - e0     # regressor, per kg
         w0 = e0 - self._m0 * w                                               # mass-free part
         f = float(r @ w)                                                     # (31), (33)
         self.last_switching = f

@@ -98,6 +98,10 @@ class Bus:
             source = self._sources[sender] = Source.fixed(sender)
         return source
 
+    def wanted(self, topic: str) -> bool:
+        """Whether anything would take a value on ``topic`` (a port, a probe, a link or the bag)."""
+        return self.bag is not None or topic in self._ports or topic in self.probes or topic in self._crossing
+
     def publish(self, t_ns: int, topic: str, value: Any, sender: str) -> None:
         data = None
         if self.bag is not None:
@@ -339,8 +343,9 @@ class BatchRun:
             self.queue.at(at, bus.publish, topics.remote(topics.ARM_GOAL), goal, names.OPERATOR_CONSOLE)
 
     def _statistics(self, t_ns: int, bus: Bus) -> None:
-        bus.publish(t_ns, topics.NETWORK_STATISTICS, Status(t_ns, tuple(self.uplink.entries() + self.downlink.entries())),
-                    names.NETWORK_EMULATOR)
+        if bus.wanted(topics.NETWORK_STATISTICS):     # percentiles of every flow: not made for nobody
+            bus.publish(t_ns, topics.NETWORK_STATISTICS,
+                        Status(t_ns, tuple(self.uplink.entries() + self.downlink.entries())), names.NETWORK_EMULATOR)
         self.queue.at(t_ns + round(self.config.statistics_period_s * NS), self._statistics, bus)
 
     def run(self) -> BatchResult:

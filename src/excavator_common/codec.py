@@ -263,8 +263,11 @@ class JointStateCodec(_Bounded[V]):
     typename = t.JOINT_STATE
 
     def __init__(self, kind: type[V], joints: Sequence[str]) -> None:
+        if len(set(joints)) != len(joints):
+            raise ValueError(f"joint names must be distinct, got {list(joints)}")
         self.kind = kind
         self.joints = tuple(joints)
+        self._needed = {TorqueCommand: ("effort",), ArmJog: ("velocity",)}.get(kind, ("position", "velocity"))
 
     def example(self) -> V:
         zeros = (0.0,) * len(self.joints)
@@ -291,20 +294,23 @@ class JointStateCodec(_Bounded[V]):
         for field, values in arrays.items():
             if len(values) not in (0, n):
                 raise MessageError(f"joint state has {n} names but {len(values)} {field} values")
-        index = {name: i for i, name in enumerate(names)}
-        if len(index) != n:
-            raise MessageError(f"joint state repeats joint names: {brief(names)}")
-        missing = [j for j in self.joints if j not in index]
-        if missing:
-            raise MessageError(f"joint state lacks joint(s) {missing}; got {brief(names)}")
-        order = [index[j] for j in self.joints]
+        order: list[int] | None = None          # None: the joints exactly in this codec's order
+        if tuple(names) != self.joints:
+            index = {name: i for i, name in enumerate(names)}
+            if len(index) != n:
+                raise MessageError(f"joint state repeats joint names: {brief(names)}")
+            missing = [j for j in self.joints if j not in index]
+            if missing:
+                raise MessageError(f"joint state lacks joint(s) {missing}; got {brief(names)}")
+            order = [index[j] for j in self.joints]
 
         def pick(field: str) -> tuple[float, ...]:
             values = arrays[field]
-            return tuple(float(values[i]) for i in order) if len(values) else ()
+            if not len(values):
+                return ()
+            return tuple(map(float, values)) if order is None else tuple(float(values[i]) for i in order)
 
-        needed = {TorqueCommand: ("effort",), ArmJog: ("velocity",)}.get(self.kind, ("position", "velocity"))
-        for field in needed:
+        for field in self._needed:
             if not len(arrays[field]):
                 raise MessageError(f"joint state has no {field} values")
         if self.kind is TorqueCommand:

@@ -68,6 +68,7 @@ class Source:
     def __init__(self, query: Callable[[], tuple[Sequence[str], int]]) -> None:
         self._query = query
         self._answer: tuple[tuple[str, ...], int] | None = None
+        self.verdicts: dict[Authority, str | None] = {}   # Authority.refusal of this answer, once each
 
     @classmethod
     def fixed(cls, *publishers: str) -> Source:
@@ -111,7 +112,15 @@ class Authority:
         return cls(frozenset(names))
 
     def refusal(self, source: Source) -> str | None:
-        """None if the message may be applied, else why not."""
+        """None if the message may be applied, else why not (decided once per source: its answer
+        does not change)."""
+        try:
+            return source.verdicts[self]
+        except KeyError:
+            verdict = source.verdicts[self] = self._refusal(source)
+            return verdict
+
+    def _refusal(self, source: Source) -> str | None:
         if not source.publishers:
             return "the ROS graph lists no publisher of the topic (yet)"
         foreign = [p for p in source.publishers if p not in self.allowed]

@@ -23,6 +23,8 @@ from functools import cached_property
 
 import numpy as np
 
+from excavator_plant.compiled import scalar_core
+
 Vector = Sequence[float] | np.ndarray
 """Joint angles or rates: a sequence or an array of three floats."""
 
@@ -212,19 +214,13 @@ def _rk4_steps(K, S, x, u, h, n):
     return x
 
 
-try:
-    from numba import njit
-except ImportError:  # pragma: no cover - numba is a declared dependency; this keeps the model usable without it
-    COMPILED = False
-else:
-    COMPILED = True
-    _terms = njit(cache=True)(_terms)
-    _tip = njit(cache=True)(_tip)
-    _soil_force = njit(cache=True)(_soil_force)
-    _soil_torque = njit(cache=True)(_soil_torque)
-    _acceleration = njit(cache=True)(_acceleration)
-    _derivative = njit(cache=True)(_derivative)
-    _rk4_steps = njit(cache=True)(_rk4_steps)
+_terms = scalar_core(_terms)
+_tip = scalar_core(_tip)
+_soil_force = scalar_core(_soil_force)
+_soil_torque = scalar_core(_soil_torque)
+_acceleration = scalar_core(_acceleration)
+_derivative = scalar_core(_derivative)
+_rk4_steps = scalar_core(_rk4_steps)
 
 
 class ArmModel:
@@ -261,8 +257,18 @@ class ArmModel:
     # -- numpy API --------------------------------------------------------------------------------
     def mass_matrix(self, q: Vector) -> np.ndarray:
         """D(q), (6) [kg m^2]."""
-        (a, b, c, d, e, f), _ = self.terms(q, (0.0, 0.0, 0.0))
-        return np.array([[a, b, c], [b, d, e], [c, e, f]])
+        return self._mass_and_gravity(q)[0]
+
+    def _mass_and_gravity(self, q: Vector) -> tuple[np.ndarray, np.ndarray]:
+        (a, b, c, d, e, f), bias = self.terms(q, (0.0, 0.0, 0.0))
+        return np.array([[a, b, c], [b, d, e], [c, e, f]]), np.array(bias)
+
+    def inverse_dynamics(self, q: Vector, dq: Vector, acceleration: Vector, velocity: Vector) -> np.ndarray:
+        """D(q) a + C(q, q') v + G(q) + B q' [N m]: the model side of (23) (a = v', v = q') and of
+        (25) (a = v' - mu r, v the reference velocity)."""
+        d, g = self._mass_and_gravity(q)
+        out: np.ndarray = d @ acceleration + self.coriolis_matrix(q, dq) @ velocity + g + self.friction(dq)
+        return out
 
     def coriolis_matrix(self, q: Vector, dq: Vector) -> np.ndarray:
         """C(q, q'), (7), Christoffel form [N m s/rad]."""
@@ -283,7 +289,7 @@ class ArmModel:
 
     def gravity(self, q: Vector) -> np.ndarray:
         """G(q), (8) [N m]: at rest, C q' and B q' vanish and the core's bias term is G alone."""
-        return np.array(self.terms(q, (0.0, 0.0, 0.0))[1])
+        return self._mass_and_gravity(q)[1]
 
     def friction(self, dq: Vector) -> np.ndarray:
         """B q', (9) [N m]."""

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from typing import Literal
 
-from excavator_plant.integration import GridIntegrator, rk4_stepper
+from excavator_plant.compiled import scalar_core
+from excavator_plant.integration import GridIntegrator
 
 State = tuple[float, float, float, float, float, float, float]
 STATE_NAMES = ("x_m", "y_m", "theta_rad", "wheel_right_rad", "wheel_left_rad",
@@ -106,31 +107,85 @@ def base_dynamics(t: float, x: Sequence[float], u: Sequence[float], params: Base
     return derivative(params)(x, u)
 
 
+# Scalar core (compiled by numba when installed, see excavator_plant.compiled):
+# K = (r/2, r/(2R), A, B, A^2 - B^2, c, skew), c = r^2 M d / (2R) (skew) or A/2 (transcribed).
+
+def _derivative(K, x, u):
+    """(1)-(4): the state's time derivative."""
+    half_r, turn, a, b, det, c_gain, skew = K
+    theta, w_r, w_l = x[2], x[5], x[6]
+    v = half_r * (w_r + w_l)
+    theta_dot = turn * (w_r - w_l)
+    if skew != 0.0:     # C_c = [[0, c], [-c, 0]], c = r^2 M d theta' / (2R)
+        c = c_gain * theta_dot
+        cq_r, cq_l = c * w_l, -c * w_r
+    else:               # transcribed C_c = [[0, K], [K, 0]], K = A/2
+        cq_r, cq_l = c_gain * w_l, c_gain * w_r
+    # D_c q'' = tau - C_c q', D_c = [[A, B], [B, A]]
+    rhs_r, rhs_l = u[0] - cq_r, u[1] - cq_l
+    return (v * math.cos(theta), v * math.sin(theta), theta_dot, w_r, w_l,
+            (a * rhs_r - b * rhs_l) / det, (a * rhs_l - b * rhs_r) / det)
+
+
+def _shifted(x, k, s):
+    return (x[0] + s * k[0], x[1] + s * k[1], x[2] + s * k[2], x[3] + s * k[3], x[4] + s * k[4],
+            x[5] + s * k[5], x[6] + s * k[6])
+
+
+def _rk4_steps(K, x, u, h, n):
+    """``n`` classical RK4 steps of the base under held wheel torques ``u``."""
+    for _ in range(n):
+        k1 = _derivative(K, x, u)
+        k2 = _derivative(K, _shifted(x, k1, 0.5 * h), u)
+        k3 = _derivative(K, _shifted(x, k2, 0.5 * h), u)
+        k4 = _derivative(K, _shifted(x, k3, h), u)
+        h6 = h / 6.0
+        x = (x[0] + h6 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+             x[1] + h6 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+             x[2] + h6 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+             x[3] + h6 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+             x[4] + h6 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+             x[5] + h6 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+             x[6] + h6 * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]))
+    return x
+
+
+_derivative = scalar_core(_derivative)
+_shifted = scalar_core(_shifted)
+_rk4_steps = scalar_core(_rk4_steps)
+
+
 @lru_cache(maxsize=16)
-def derivative(params: BaseParams) -> Callable[[Sequence[float], Sequence[float]], State]:
-    """``x' = f(x, u)`` for fixed ``params``, with the model constants computed once."""
+def constants(params: BaseParams) -> tuple[float, float, float, float, float, float, float]:
+    """K of the scalar core for ``params``."""
     r, big_r = params.wheel_radius_m, params.half_track_m
     a, b = params.inertia_a, params.inertia_b
-    det = a * a - b * b
-    half_r, turn = r / 2.0, r / (2.0 * big_r)
     skew = params.coriolis_form == "skew"
     c_gain = r * r * params.mass_kg * params.com_offset_m / (2.0 * big_r) if skew else a / 2.0
+    return (r / 2.0, r / (2.0 * big_r), a, b, a * a - b * b, c_gain, 1.0 if skew else 0.0)
 
-    def f(x: Sequence[float], u: Sequence[float]) -> State:
-        theta, w_r, w_l = x[2], x[5], x[6]
-        v = half_r * (w_r + w_l)
-        theta_dot = turn * (w_r - w_l)
-        if skew:    # C_c = [[0, c], [-c, 0]], c = r^2 M d theta' / (2R)
-            c = c_gain * theta_dot
-            cq_r, cq_l = c * w_l, -c * w_r
-        else:       # transcribed C_c = [[0, K], [K, 0]], K = A/2
-            cq_r, cq_l = c_gain * w_l, c_gain * w_r
-        # D_c q'' = tau - C_c q', D_c = [[A, B], [B, A]]
-        rhs_r, rhs_l = u[0] - cq_r, u[1] - cq_l
-        return (v * math.cos(theta), v * math.sin(theta), theta_dot, w_r, w_l,
-                (a * rhs_r - b * rhs_l) / det, (a * rhs_l - b * rhs_r) / det)
 
-    return f
+def derivative(params: BaseParams) -> Callable[[Sequence[float], Sequence[float]], State]:
+    """``x' = f(x, u)`` for fixed ``params``."""
+    k = constants(params)
+    return lambda x, u: _derivative(k, tuple(map(float, x)), tuple(map(float, u)))
+
+
+def rk4_stepper(params: BaseParams) -> Callable[[Sequence[float], Sequence[float], float, int], State]:
+    """``steps(x, u, h, n)``: ``n`` RK4 steps of size ``h`` [s] from ``x`` under held wheel torques
+    ``u`` (floats: the compiled core is typed by its first call)."""
+    k = constants(params)
+    return lambda x, u, h, n: _rk4_steps(k, x, u, h, n)
+
+
+def warm_up() -> None:
+    """Compile the scalar core now (see :func:`excavator_plant.arm_model.warm_up`)."""
+    rk4_stepper(BaseParams())((0.0,) * 7, (0.1, 0.2), 0.005, 1)
+
+
+def _at_rest(x: Sequence[float], u: Sequence[float]) -> bool:
+    """Wheels still and no torque: every term of (1)-(4) is zero, the state stays as it is."""
+    return x[5] == 0.0 and x[6] == 0.0 and u[0] == 0.0 and u[1] == 0.0
 
 
 def kinetic_energy(x: Sequence[float], params: BaseParams) -> float:
@@ -148,9 +203,9 @@ class BasePlant:
         if not (math.isfinite(step_s) and step_s > 0.0):
             raise BaseModelError(f"integration step must be finite and > 0, got {step_s!r}")
         self.params = params
-        self._integrator = GridIntegrator(rk4_stepper(derivative(params)),
+        self._integrator = GridIntegrator(rk4_stepper(params),
                                           (*initial_pose, 0.0, 0.0, 0.0, 0.0), (0.0, 0.0),
-                                          step_s=step_s, t0_s=t0_s)
+                                          step_s=step_s, t0_s=t0_s, at_rest=_at_rest)
 
     @property
     def state(self) -> State:
@@ -172,7 +227,7 @@ class BasePlant:
         """Hold new wheel torques from now on (saturated); returns the torques applied."""
         if not (math.isfinite(tau_right) and math.isfinite(tau_left)):
             raise BaseModelError(f"non-finite wheel torque ({tau_right!r}, {tau_left!r})")
-        torque = saturate_torques(tau_right, tau_left, self.params)
+        torque = saturate_torques(float(tau_right), float(tau_left), self.params)
         self._integrator.set_input(torque)
         return torque
 

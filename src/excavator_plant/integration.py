@@ -1,4 +1,4 @@
-"""Fixed-step RK4 under zero-order-hold inputs, independent of how often it is queried."""
+"""Fixed-step integration under zero-order-hold inputs, independent of how often it is queried."""
 
 from __future__ import annotations
 
@@ -6,29 +6,8 @@ import math
 from collections.abc import Callable, Sequence
 
 State = tuple[float, ...]
-Derivative = Callable[[Sequence[float], Sequence[float]], Sequence[float]]
 Stepper = Callable[[Sequence[float], Sequence[float], float, int], State]
 """``steps(x, u, h, n)``: ``n`` fixed steps of size ``h`` from ``x`` under held input ``u``."""
-
-
-def rk4_step(f: Derivative, x: Sequence[float], u: Sequence[float], h: float) -> State:
-    """One classical Runge-Kutta step of ``x' = f(x, u)`` with ``u`` held."""
-    k1 = f(x, u)
-    k2 = f([xi + 0.5 * h * ki for xi, ki in zip(x, k1)], u)
-    k3 = f([xi + 0.5 * h * ki for xi, ki in zip(x, k2)], u)
-    k4 = f([xi + h * ki for xi, ki in zip(x, k3)], u)
-    h6 = h / 6.0
-    return tuple([xi + h6 * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)])
-
-
-def rk4_stepper(f: Derivative) -> Stepper:
-    """A :data:`Stepper` of classical RK4 steps of ``x' = f(x, u)``."""
-    def steps(x: Sequence[float], u: Sequence[float], h: float, n: int) -> State:
-        state = tuple(x)
-        for _ in range(n):
-            state = rk4_step(f, state, u, h)
-        return state
-    return steps
 
 
 class GridIntegrator:
@@ -40,10 +19,12 @@ class GridIntegrator:
     """
 
     def __init__(self, steps: Stepper, x0: Sequence[float], u0: Sequence[float], *, step_s: float,
-                 t0_s: float = 0.0) -> None:
+                 t0_s: float = 0.0, at_rest: Callable[[State, tuple[float, ...]], bool] | None = None) -> None:
         if not (math.isfinite(step_s) and step_s > 0.0):
             raise ValueError(f"integration step must be finite and > 0, got {step_s!r}")
         self.steps = steps
+        # at_rest(x, u): x' = f(x, u) is exactly zero, so steps from x would return x: skipped.
+        self.at_rest = at_rest
         self.step_s = step_s
         self.u: tuple[float, ...] = tuple(u0)
         self.time_s = t0_s
@@ -74,9 +55,10 @@ class GridIntegrator:
         n = 0
         while self._grid_origin_s + (self._grid_steps + n + 1) * h <= t_s + 1e-12:
             n += 1
-        x = self.steps(self._grid_state, self.u, h, n) if n else self._grid_state
+        resting = self.at_rest is not None and self.at_rest(self._grid_state, self.u)
+        x = self.steps(self._grid_state, self.u, h, n) if n and not resting else self._grid_state
         self._grid_steps += n
         self._grid_state = x
         rest = t_s - self._grid_time_s
-        self.state = self.steps(x, self.u, rest, 1) if rest > 1e-12 else x
+        self.state = self.steps(x, self.u, rest, 1) if rest > 1e-12 and not resting else x
         self.time_s = t_s

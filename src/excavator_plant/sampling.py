@@ -50,14 +50,12 @@ class SampleClock:
         self.period_ns = round(period_s * 1e9)
         self.t0_ns = t0_ns
         self.count = 0
-
-    @property
-    def next_ns(self) -> int:
-        """The next sample instant not yet taken."""
-        return self.t0_ns + self.count * self.period_ns
+        self.next_ns = t0_ns
+        """The next sample instant not yet taken (``t0 + count * period``, exact in integers)."""
 
     def take(self) -> int:
         """Consume and return the next sample instant."""
         t = self.next_ns
         self.count += 1
+        self.next_ns = self.t0_ns + self.count * self.period_ns
         return t

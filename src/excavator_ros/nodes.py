@@ -12,7 +12,7 @@ from typing import TypeVar
 
 from excavator_common import names, topics
 from excavator_common.values import NS
-from excavator_plant.arm_model import warm_up
+from excavator_plant import arm_model, base_model
 from excavator_ros.runtime import now_ns, restart_count, spin_node
 from excavator_ros.stepper_node import StepperNode
 from excavator_sides.arm import ArmController, ArmControllerConfig
@@ -28,7 +28,8 @@ class PlantNode(StepperNode[PlantConfig]):
     ``start_timeout_s``), so the first sample reaches every consumer."""
 
     def __init__(self) -> None:
-        warm_up()  # compile the arm core before anything is sampled
+        arm_model.warm_up()  # compile the plants' cores before anything is sampled
+        base_model.warm_up()
         super().__init__(names.PLANT, PlantConfig, lambda config, log, started: PlantSide(config, log))
         self.plant: PlantSide = self.stepper  # type: ignore[assignment]
         self._pose_pub = self._outputs[topics.machine(topics.ODOM)]
@@ -72,7 +73,7 @@ def position_node() -> StepperNode[PositionControllerConfig]:
 
 
 def arm_node() -> StepperNode[ArmControllerConfig]:
-    warm_up()  # compile the arm core before the first joint state arrives
+    arm_model.warm_up()  # compile the arm core before the first joint state arrives
     return _started(StepperNode(names.ARM_CONTROLLER, ArmControllerConfig,
                                 lambda config, log, started: ArmController(config, log, started)))
 

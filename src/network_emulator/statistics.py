@@ -67,10 +67,10 @@ class FlowStatistics:
                                      "policed": self.policed, "refused": self.refused,
                                      "in_flight": self.in_flight}
         if self._delays_s:
-            p = percentiles(np.asarray(self._delays_s) * 1e3)
+            p = percentiles(np.fromiter(self._delays_s, float, len(self._delays_s)) * 1e3)
             values.update({f"delay_{k}_ms": f"{v:.3f}" for k, v in p.items()})
         if self._late_s:
-            p = percentiles(np.asarray(self._late_s) * 1e3)
+            p = percentiles(np.fromiter(self._late_s, float, len(self._late_s)) * 1e3)
             values.update({f"release_late_{k}_ms": f"{p[k]:.3f}" for k in ("p50", "p99", "max")})
         return values
 
