@@ -1,6 +1,6 @@
 """The fast MANET model against ns-3, scenario by scenario: the calibration criteria.
 
-    .venv/bin/python bench/manet_calibration.py [--seeds 1-5] [--rates 1,11] [--fast-seeds 1-5]
+    .venv/bin/python bench/manet_calibration.py [--seeds 1-5] [--rates 1,11] [--fast-seeds 1-5] [--by-distance]
 
 For each scenario (mobile with fading, mobile without fading, fixed 30 m with fading, fixed
 110 m with fading, where relays carry every packet) and rate, runs the reference protocol (2400
@@ -31,7 +31,7 @@ from scipy import stats
 
 from network_emulator.manet import CONTROLLER, MACHINE, ManetChannel, ManetNetwork, ManetParams, RandomWaypoint
 from network_emulator.ns3_engine import Ns3Params, simulate_seeds
-from network_emulator.traces import PacketTrace, load_trace, record_trace, trace_figures
+from network_emulator.traces import PacketTrace, TraceRecord, load_trace, record_trace, trace_figures
 
 REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ns3-traces"
 SCENARIOS = {"mobile-fading": ("mobile_ray", {"scenario": "mobile", "fading": "rayleigh"}),
@@ -69,7 +69,7 @@ def burst_shares(traces: list[PacketTrace]) -> list[float]:
     for trace in traces:
         run = 0
         for r in trace.records:
-            if r.ctrl_recv is None or r.ctrl_recv - r.state_send > 3.0:
+            if _lost(r):
                 run += 1
             elif run:
                 lengths.append(run)
@@ -78,6 +78,23 @@ def burst_shares(traces: list[PacketTrace]) -> list[float]:
             lengths.append(run)
     total = sum(lengths)
     return [100.0 * sum(n for n in lengths if lo <= n <= hi) / total if total else 0.0 for lo, hi in BURST_BINS]
+
+
+DISTANCE_BINS_M = (0.0, 40.0, 60.0, 79.0, 100.0, 130.0, math.inf)
+
+
+def _lost(r: TraceRecord) -> bool:
+    return r.ctrl_recv is None or r.ctrl_recv - r.state_send > 3.0
+
+
+def loss_by_distance(traces: list[PacketTrace]) -> list[str]:
+    """Round-trip loss [%] per machine-controller distance bin (:data:`DISTANCE_BINS_M`), "-" for none."""
+    records = [r for t in traces for r in t.records if not math.isnan(r.dist_m)]
+    out = []
+    for lo, hi in zip(DISTANCE_BINS_M, DISTANCE_BINS_M[1:]):
+        inside = [_lost(r) for r in records if lo <= r.dist_m < hi]
+        out.append(f"{100.0 * sum(inside) / len(inside):5.1f}" if inside else "    -")
+    return out
 
 
 def mark(ok: bool) -> str:
@@ -162,6 +179,8 @@ def main() -> None:
     parser.add_argument("--rates", default="1,11", help="data rates [Mbps] (default 1,11)")
     parser.add_argument("--scenarios", default=",".join(SCENARIOS), help="comma-separated scenario names")
     parser.add_argument("--mobility", action="store_true", help="only the random way-point check against ns-3")
+    parser.add_argument("--by-distance", action="store_true",
+                        help="also the round-trip loss by machine-controller distance, fast model and ns-3")
     parser.add_argument("--mobility-child", action="store_true", help=argparse.SUPPRESS)
     options = parser.parse_args()
     if options.mobility_child:
@@ -193,6 +212,11 @@ def main() -> None:
                   + "/".join(f"{v:.0f}" for v in burst_shares(ns3))
                   + f"  distance median {np.median(d_fast):5.1f} / {np.median(d_ns3):5.1f} m, KS {ks:.3f} "
                   f"{mark(ks <= 0.1)}", flush=True)
+            if options.by_distance:
+                edges = " ".join(f"{lo:g}-{hi:g}" if hi < math.inf else f"{lo:g}+" for lo, hi in
+                                 zip(DISTANCE_BINS_M, DISTANCE_BINS_M[1:]))
+                print(f"    round-trip loss [%] by distance {edges} m: fast {' '.join(loss_by_distance(fast))} | "
+                      f"ns-3 {' '.join(loss_by_distance(ns3))}", flush=True)
 
 
 if __name__ == "__main__":
