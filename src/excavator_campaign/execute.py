@@ -108,7 +108,6 @@ def _row(run: RunSpec, status: str, error: str = "") -> dict[str, Any]:
     return {"run": run.index, "key": run.key, **dict(run.values), "status": status, "error": error}
 
 
-
 class RayExecutor:
     """Runs on a Ray cluster: ``address`` as ``ray.init`` takes it (``auto``, ``HOST:PORT`` of a
     head node, ``ray://HOST:10001`` for Ray Client, or ``local`` for a cluster of this machine

@@ -201,6 +201,17 @@ class CdrReader:
         """std_msgs/Header as (stamp [ns], frame_id)."""
         return self.stamp_ns(), self.string()
 
+    def skip_string(self) -> None:
+        """Past a string by its length alone, unchecked (counting ahead of a full decode)."""
+        length = self.count()
+        self.pos += length
+
+    def skip_header(self) -> None:
+        """Past a std_msgs/Header, its frame id unchecked."""
+        self._align(4)
+        self.pos += 8
+        self.skip_string()
+
     def doubles(self, n: int) -> tuple[float, ...]:
         """``n`` consecutive float64 (8-aligned when ``n`` > 0)."""
         if not n:

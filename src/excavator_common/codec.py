@@ -1,9 +1,10 @@
-"""The stack's one message encoder and decoder: values to and from CDR bytes through rosbags.
+"""The stack's one message encoder and decoder: values to and from CDR bytes.
 
 Every node publishes the bytes :meth:`Codec.encode` makes and decodes what it receives with
-:meth:`Codec.decode`; the batch runner writes the same bytes into its bags. rosbags' serializer
-zeroes alignment padding, so the same values give the same bytes (batch bags are reproducible
-bit for bit). Decoding is bounded: a message larger than its type's limit
+:meth:`Codec.decode`; the batch runner writes the same bytes into its bags. The high-rate types
+go through :mod:`excavator_common.cdr` (byte for byte as rosbags, which decides whatever that
+reader leaves), the others through rosbags; alignment padding is zeroed, so the same values give
+the same bytes (batch bags are reproducible bit for bit). Decoding is bounded: a message larger than its type's limit
 (:data:`excavator_common.topics.MAX_BYTES`), or a path or trajectory with more points than its
 limit, is refused from its length alone, before anything is decoded. Decoding checks structure
 (joint names present and not repeated, array lengths consistent); what the numbers mean (finite,
@@ -343,15 +344,10 @@ class DiagnosticsCodec(_Bounded[Status]):
 _Path, _PoseStamped = _T[t.PATH], _T["geometry_msgs/msg/PoseStamped"]
 
 
-def _after_header(data: bytes | memoryview) -> int:
-    """Offset (from the start of ``data``) just after a leading std_msgs/Header, 4-aligned."""
-    length = int(struct.unpack_from("<I", data, 4 + 8)[0])
-    pos = 4 + 12 + length
-    return pos + (-(pos - 4) % 4)
-
-
-def _count(data: bytes | memoryview, pos: int) -> int:
-    return int(struct.unpack_from("<I", data, pos)[0])
+def _path_poses(data: bytes | memoryview) -> int:
+    r = cdr.CdrReader(data)
+    r.skip_header()
+    return r.count()
 
 
 def _peek(data: bytes | memoryview, what: str, reader: Any) -> int:
@@ -380,7 +376,7 @@ class PathCodec(_Bounded[PathValue]):
         return serialize(_Path(header=head, poses=poses), self.typename)
 
     def decode(self, data: bytes | memoryview) -> PathValue:
-        n = _peek(data, "path", lambda d: _count(d, _after_header(d)))   # O(1): before the size check
+        n = _peek(data, "path", _path_poses)   # O(1): before the size check
         if n > MAX_PATH_POINTS:
             raise OversizedMessage(f"path has {n} poses, more than the {MAX_PATH_POINTS} accepted")
         msg = self._message(data)
@@ -395,13 +391,11 @@ _Duration = _T["builtin_interfaces/msg/Duration"]
 
 
 def _trajectory_points(data: bytes | memoryview) -> int:
-    pos = _after_header(data)
-    names = _count(data, pos)
-    pos += 4
-    for _ in range(names):                   # each joint name: length, characters, alignment
-        pos += 4 + _count(data, pos)
-        pos += -(pos - 4) % 4
-    return _count(data, pos)
+    r = cdr.CdrReader(data)
+    r.skip_header()
+    for _ in range(r.count()):               # the joint names
+        r.skip_string()
+    return r.count()
 
 
 class TrajectoryCodec(_Bounded[ArmGoal]):

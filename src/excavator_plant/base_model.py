@@ -104,7 +104,7 @@ def saturate_torques(tau_right: float, tau_left: float, params: BaseParams) -> t
 def base_dynamics(t: float, x: Sequence[float], u: Sequence[float], params: BaseParams) -> State:
     """Time derivative of the base state, kinematics (1)-(3) and dynamics (4)."""
     del t  # time-invariant
-    return derivative(params)(x, u)
+    return _derivative(constants(params), tuple(map(float, x)), tuple(map(float, u)))
 
 
 # Scalar core (compiled by numba when installed, see excavator_plant.compiled):
@@ -163,12 +163,6 @@ def constants(params: BaseParams) -> tuple[float, float, float, float, float, fl
     skew = params.coriolis_form == "skew"
     c_gain = r * r * params.mass_kg * params.com_offset_m / (2.0 * big_r) if skew else a / 2.0
     return (r / 2.0, r / (2.0 * big_r), a, b, a * a - b * b, c_gain, 1.0 if skew else 0.0)
-
-
-def derivative(params: BaseParams) -> Callable[[Sequence[float], Sequence[float]], State]:
-    """``x' = f(x, u)`` for fixed ``params``."""
-    k = constants(params)
-    return lambda x, u: _derivative(k, tuple(map(float, x)), tuple(map(float, u)))
 
 
 def rk4_stepper(params: BaseParams) -> Callable[[Sequence[float], Sequence[float], float, int], State]:

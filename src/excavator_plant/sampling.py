@@ -48,14 +48,11 @@ class SampleClock:
         if not (math.isfinite(period_s) and period_s > 0.0):
             raise SamplingError(f"sample period must be finite and > 0, got {period_s!r}")
         self.period_ns = round(period_s * 1e9)
-        self.t0_ns = t0_ns
-        self.count = 0
         self.next_ns = t0_ns
-        """The next sample instant not yet taken (``t0 + count * period``, exact in integers)."""
+        """The next sample instant not yet taken (integers: ``t0 + k * period`` exactly)."""
 
     def take(self) -> int:
         """Consume and return the next sample instant."""
         t = self.next_ns
-        self.count += 1
-        self.next_ns = self.t0_ns + self.count * self.period_ns
+        self.next_ns = t + self.period_ns
         return t
