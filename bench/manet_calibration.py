@@ -1,6 +1,7 @@
 """The fast MANET model against ns-3, scenario by scenario: the calibration criteria.
 
     .venv/bin/python bench/manet_calibration.py [--seeds 1-5] [--rates 1,11] [--fast-seeds 1-5] [--by-distance]
+        [--same-movements]
 
 For each scenario (mobile with fading, mobile without fading, fixed 30 m with fading, fixed
 110 m with fading, where relays carry every packet) and rate, runs the reference protocol (2400
@@ -13,7 +14,10 @@ for byte: bench/ns3_reference.py), and the engine itself for fixed 110 m (``pip 
 
 The reference's distances come from ten node pairs (five seeds, two mobility draws), too few to
 tell two random way-point implementations apart; ``--mobility`` compares the fast model's random
-way-point with ns-3's ``RandomWaypointMobilityModel`` over 500 node pairs each instead.
+way-point with ns-3's ``RandomWaypointMobilityModel`` over 500 node pairs each instead. With
+``--same-movements`` the fast model's nodes replay ns-3's own movements of each seed (recorded
+from the engine once and kept in ``reports/ns3-movements``), so that the two models are compared
+on the same geometry, packet for packet in time, and what remains is the protocols'.
 """
 
 from __future__ import annotations
@@ -21,19 +25,33 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import random
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
-from network_emulator.manet import CONTROLLER, MACHINE, ManetChannel, ManetNetwork, ManetParams, RandomWaypoint
-from network_emulator.ns3_engine import Ns3Params, simulate_seeds
+from network_emulator.manet import (
+    CONTROLLER,
+    MACHINE,
+    ManetChannel,
+    ManetNetwork,
+    ManetParams,
+    Movements,
+    RandomWaypoint,
+    read_movements,
+    write_movements,
+)
+from network_emulator.ns3_engine import Ns3Params, simulate_movements, simulate_seeds
 from network_emulator.traces import PacketTrace, TraceRecord, load_trace, record_trace, trace_figures
 
 REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ns3-traces"
+MOVEMENTS = Path(__file__).resolve().parents[1] / "reports" / "ns3-movements"
+TEST_MOVEMENTS = Path(__file__).resolve().parents[1] / "tests" / "data" / "ns3-movements"   # the tests' seeds
 SCENARIOS = {"mobile-fading": ("mobile_ray", {"scenario": "mobile", "fading": "rayleigh"}),
              "mobile": ("mobile_ld", {"scenario": "mobile", "fading": "none"}),
              "fixed30-fading": ("fixed30_ray", {"scenario": "fixed", "fixed_distance_m": 30.0, "fading": "rayleigh"}),
@@ -46,10 +64,33 @@ def seeds_of(text: str) -> list[int]:
     return list(range(int(first), int(last or first) + 1)) if "," not in text else [int(s) for s in text.split(",")]
 
 
-def fast_traces(settings: dict[str, object], rate: float, seeds: list[int]) -> list[PacketTrace]:
+def movements_file(settings: dict[str, object], seed: int) -> str:
+    """The file name of one scenario's and seed's ns-3 movements (tests/data keeps the tests' ones)."""
+    return "_".join(f"{k}-{v}" for k, v in sorted(settings.items())) + f"_s{seed}.json"
+
+
+def ns3_movements(settings: dict[str, object], seeds: list[int]) -> list[Movements]:
+    """ns-3's node movements of each seed (they do not depend on the data rate), from the cache or
+    recorded by the engine (in parallel, one child process per seed)."""
+    def one(seed: int) -> Movements:
+        params = Ns3Params(seed=seed, **settings)  # type: ignore[arg-type]
+        name = movements_file(settings, seed)
+        for kept in (TEST_MOVEMENTS / name, MOVEMENTS / name):
+            if kept.exists():
+                return read_movements(kept)
+        movements = simulate_movements(params, until_s=1.0 + 2400 * 0.05 + 10.0)
+        write_movements(movements, MOVEMENTS / name)
+        return movements
+    with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        return list(pool.map(one, seeds))
+
+
+def fast_traces(settings: dict[str, object], rate: float, seeds: list[int],
+                movements: list[Movements] | None = None) -> list[PacketTrace]:
     traces = []
-    for seed in seeds:
-        network = ManetNetwork(ManetParams(data_rate_mbps=rate, seed=seed, **settings))  # type: ignore[arg-type]
+    for k, seed in enumerate(seeds):
+        network = ManetNetwork(ManetParams(data_rate_mbps=rate, seed=seed, **settings),  # type: ignore[arg-type]
+                               movements[k] if movements else None)
         traces.append(record_trace(ManetChannel(network, MACHINE, CONTROLLER), ManetChannel(network, CONTROLLER, MACHINE),
                                    packets=2400))
     return traces
@@ -181,6 +222,8 @@ def main() -> None:
     parser.add_argument("--mobility", action="store_true", help="only the random way-point check against ns-3")
     parser.add_argument("--by-distance", action="store_true",
                         help="also the round-trip loss by machine-controller distance, fast model and ns-3")
+    parser.add_argument("--same-movements", action="store_true",
+                        help="the fast model replays ns-3's node movements of each seed (needs the ns3 extra)")
     parser.add_argument("--mobility-child", action="store_true", help=argparse.SUPPRESS)
     options = parser.parse_args()
     if options.mobility_child:
@@ -197,7 +240,8 @@ def main() -> None:
     for label in options.scenarios.split(","):
         stem, settings = SCENARIOS[label]
         for rate in (float(r) for r in options.rates.split(",")):
-            fast, ns3 = fast_traces(settings, rate, fast_seeds), ns3_traces(stem, settings, rate, seeds)
+            movements = ns3_movements(settings, fast_seeds) if options.same_movements else None
+            fast, ns3 = fast_traces(settings, rate, fast_seeds, movements), ns3_traces(stem, settings, rate, seeds)
             f, n = trace_figures(fast), trace_figures(ns3)
             ok_median = abs(f.state_ms[1] / n.state_ms[1] - 1) <= 0.15
             ok_p95 = abs(f.state_ms[2] / n.state_ms[2] - 1) <= 0.30

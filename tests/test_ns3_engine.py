@@ -136,3 +136,14 @@ def test_an_ns3_engine_that_cannot_start_is_refused_with_its_reason(monkeypatch)
     monkeypatch.setattr(ns3_live.sys, "executable", "/bin/false")
     with pytest.raises(ns3_engine.Ns3Error, match=r"did not start \(exit 1\)"):
         ns3_live.Ns3RealTime(ns3_engine.Ns3Params())
+
+
+@needs_ns3
+def test_the_recorded_movements_are_the_engines():
+    """tests/data keeps ns-3's node movements of the reference runs for the fast model's tests;
+    the engine records them again, identical (mobility draws from streams of its own)."""
+    from network_emulator.manet import read_movements
+    kept = read_movements(Path(__file__).with_name("data") / "ns3-movements" / "fading-rayleigh_scenario-mobile_s2.json")
+    params = ns3_engine.Ns3Params(fading="rayleigh", seed=2)
+    assert [list(course) for course in ns3_engine.simulate_movements(params, until_s=131.0)] == \
+        [list(course) for course in kept]

@@ -20,11 +20,12 @@ model of that network:
   control flows (and relays forwarding them) defer to each other; the reply to a state packet
   waits for the ACK the controller's radio is still sending.
 * **DSR.** Source routes from route discovery: a route request flooded at the broadcast rate
-  (each node rebroadcasts once after a random jitter), answered by the destination for every
-  copy that reaches it with a route reply unicast back along the reversed path; a
-  non-propagating request to the neighbours first. As ns-3's default link cache, every node
-  keeps the links of the routes it learned (the source from the replies, the destination from
-  the requests) and routes over the fewest-hop path of the links it knows. A packet without a
+  (each node rebroadcasts once after a random jitter), answered by the destination for the
+  first copy that reaches it (later copies are duplicates, as in ns-3's DSR) with a route reply
+  unicast back along the reversed path; a non-propagating request to the neighbours first. As
+  ns-3's default link cache, every node keeps the links of the routes it learned (the source
+  from the replies, the destination from the requests) and routes over the fewest-hop path of
+  the links it knows. A packet without a
   route waits in the send buffer while discovery retries (request period doubling up to a
   maximum). Discovery is one schedule per destination, which every packet without a route
   joins; its retries carry the first request's id, so the nodes that forwarded that one drop
@@ -57,9 +58,12 @@ from __future__ import annotations
 
 import bisect
 import heapq
+import json
 import math
 import random
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from network_emulator.channels import ChannelConfigError
 
@@ -205,6 +209,47 @@ class RandomWaypoint:
         return x0 + f * (x1 - x0), y0 + f * (y1 - y0)
 
 
+Course = Sequence[tuple[float, float, float, float, float]]
+Movements = Sequence[Course]
+
+
+class Track:
+    """A node moving as recorded: (t, x, y, vx, vy) at the start and at every course change
+    [s, m, m/s], in time order; between two changes the node moves in a straight line (the
+    course changes of ns-3's mobility models, ``ns3_engine.simulate_movements``)."""
+
+    def __init__(self, course: Course) -> None:
+        if not course or course[0][0] > 0.0 or any(b[0] < a[0] for a, b in zip(course, course[1:])):
+            raise ChannelConfigError("manet movements: every node needs a course starting at t <= 0 in time order")
+        self._times = [change[0] for change in course]
+        self._course = list(course)
+
+    def position(self, t: float) -> tuple[float, float]:
+        t0, x, y, vx, vy = self._course[max(bisect.bisect_right(self._times, t) - 1, 0)]
+        return x + vx * (t - t0), y + vy * (t - t0)
+
+
+def read_movements(path: Path) -> Movements:
+    """Node movements from a JSON file: a list of courses, one per node, each a list of
+    [t, x, y, vx, vy] rows (as ``ns3_engine.simulate_movements`` gives them)."""
+    try:
+        courses = json.loads(path.read_text())
+        movements = [[(float(t), float(x), float(y), float(vx), float(vy)) for t, x, y, vx, vy in course]
+                     for course in courses]
+    except (OSError, ValueError, TypeError) as exc:
+        raise ChannelConfigError(f"manet movements {path}: not a list of courses of [t, x, y, vx, vy] rows "
+                                 f"({exc})") from exc
+    for course in movements:
+        Track(course)            # the same checks as when a network is built from them
+    return movements
+
+
+def write_movements(movements: Movements, path: Path) -> None:
+    """Write node movements as :func:`read_movements` reads them."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps([[list(change) for change in course] for course in movements]))
+
+
 @dataclass
 class _Search:
     """A route discovery under way: when its next request goes (once ``abandoned``, when it
@@ -256,20 +301,29 @@ class _Route:
 class ManetNetwork:
     """The whole network; :meth:`send` gives one packet's delivery time or ``None`` (lost).
 
+    The nodes follow their random way-points, or the recorded ``movements`` (one course per node,
+    see :class:`Track`), e.g. ns-3's, so that both models see the same geometry.
+
     Deterministic for a given seed and sequence of calls. Calls need not be in time order (the
     control packet answering a state packet is computed after the next state packet was sent),
     but air time is granted in call order: a packet defers to every exchange computed before it.
     """
 
-    def __init__(self, params: ManetParams) -> None:
+    def __init__(self, params: ManetParams, movements: Movements | None = None) -> None:
         self.params = params
         p = params
         self._rng = random.Random(f"manet-{p.seed}")
         centre = p.area_m / 2.0
         fixed = {MACHINE: (centre - p.fixed_distance_m / 2.0, centre),
                  CONTROLLER: (centre + p.fixed_distance_m / 2.0, centre)} if p.scenario == "fixed" else {}
-        self._mobility = [RandomWaypoint(p, random.Random(f"mobility-{p.seed}-{n}"), fixed.get(n))
-                          for n in range(p.nodes)]
+        self._mobility: list[RandomWaypoint | Track]
+        if movements is None:
+            self._mobility = [RandomWaypoint(p, random.Random(f"mobility-{p.seed}-{n}"), fixed.get(n))
+                              for n in range(p.nodes)]
+        elif len(movements) != p.nodes:
+            raise ChannelConfigError(f"manet movements: {len(movements)} courses for {p.nodes} nodes")
+        else:
+            self._mobility = [Track(course) for course in movements]
         self._medium = _Medium()
         self._links: dict[int, dict[tuple[int, int], tuple[float, float]]] = {}   # link -> (learned, broken)
         self._versions: dict[int, int] = {}       # changes of each node's link cache
@@ -329,9 +383,12 @@ class ManetNetwork:
     # -- DSR ----------------------------------------------------------------------------------
     def _flood(self, src: int, dst: int, t: float, propagate: bool,
                heard: set[int]) -> list[tuple[tuple[int, ...], float]]:
-        """A route request from ``src`` at ``t``: (path, arrival at ``dst``) of every copy that
-        reaches it, earliest first. Every other node rebroadcasts the first copy it hears once,
-        after a random jitter; the destination answers each copy (DSR's target replies to all)."""
+        """A route request from ``src`` at ``t``: (path, arrival at ``dst``) of the copies the
+        destination answers. Every other node rebroadcasts the first copy it hears once, after a
+        random jitter. As ns-3's DSR, the destination of a propagating request answers its first
+        copy only: it records the request's id (in ``heard``, with the nodes that forwarded it)
+        and drops later copies and the discovery's retries as duplicates; a non-propagating
+        request (TTL 0) is never recorded, so every one that reaches the destination is answered."""
         p = self.params
         rate_bps = p.broadcast_rate_mbps * 1e6
         heard.add(src)
@@ -343,7 +400,7 @@ class ManetNetwork:
                                          + ADDRESS_BYTES * len(path)) * 8 / rate_bps
             arrival = when + airtime
             for other in range(p.nodes):
-                if (other in heard and other != dst) or not self._received(node, other, when):
+                if (other in heard and (propagate or other != dst)) or not self._received(node, other, when):
                     continue
                 route = path + (other,)
                 if other == dst:
@@ -352,7 +409,11 @@ class ManetNetwork:
                 heard.add(other)
                 if propagate:
                     heapq.heappush(queue, (arrival + self._rng.uniform(0.0, p.broadcast_jitter_s), other, route))
-        return sorted(copies, key=lambda copy: copy[1])
+        copies.sort(key=lambda copy: copy[1])
+        if propagate and copies:
+            heard.add(dst)
+            return copies[:1]
+        return copies
 
     def _reply(self, route: tuple[int, ...], t: float) -> float | None:
         """The route reply from the route's destination back to its source; arrival or None."""

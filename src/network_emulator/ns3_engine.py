@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from network_emulator.channels import ChannelConfigError
-from network_emulator.manet import ManetParams
+from network_emulator.manet import ManetParams, Movements
 from network_emulator.traces import PacketTrace, TraceRecord, load_trace, write_trace
 
 SCENARIO_SOURCE = Path(__file__).with_name("ns3_scenario.cc")
@@ -160,6 +160,29 @@ def simulate(params: Ns3Params, *, packets: int = 2400, period_s: float = 0.05, 
             raise Ns3Error(f"the ns-3 simulation failed (exit {done.returncode}): " + " | ".join(tail))
         timing = json.loads(done.stdout.strip().splitlines()[-1])
         return Ns3Run(load_trace(out), float(timing["setup_s"]), float(timing["run_s"]))
+
+
+def simulate_movements(params: Ns3Params, until_s: float, *, timeout_s: float = 900.0) -> Movements:
+    """Every node's course in ns-3's scenario up to ``until_s`` [s], in a child process: per node
+    the (t, x, y, vx, vy) at time 0 and at every course change [s, m, m/s]. The movements of
+    :func:`simulate` with the same parameters (mobility draws from random streams of its own), for
+    the fast model to replay (``ManetNetwork(..., movements=...)``)."""
+    require_ns3()
+    spec = json.dumps({"params": dataclasses.asdict(params), "until_s": until_s})
+    try:
+        done = subprocess.run([sys.executable, "-m", "network_emulator.ns3_engine", "--movements", spec],
+                              capture_output=True, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired as exc:
+        raise Ns3Error(f"the ns-3 mobility run did not finish within {timeout_s:.0f} s") from exc
+    if done.returncode != 0:
+        tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
+        raise Ns3Error(f"the ns-3 mobility run failed (exit {done.returncode}): " + " | ".join(tail))
+    flat = json.loads(done.stdout.strip().splitlines()[-1])
+    courses: list[list[tuple[float, float, float, float, float]]] = [[] for _ in range(params.nodes)]
+    for k in range(0, len(flat), 6):
+        node, t, x, y, vx, vy = flat[k:k + 6]
+        courses[int(node)].append((t, x, y, vx, vy))
+    return tuple(tuple(course) for course in courses)
 
 
 def simulate_seeds(params: Ns3Params, seeds: Sequence[int], *, packets: int = 2400,
@@ -329,18 +352,24 @@ def _serve(params: Ns3Params) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """The child process of :func:`simulate` (one run, its trace written as a reference CSV) or
-    of :class:`Ns3CoSimulation` (``--serve``)."""
+    """The child process of :func:`simulate` (one run, its trace written as a reference CSV), of
+    :class:`Ns3CoSimulation` (``--serve``) or of :func:`simulate_movements` (``--movements``)."""
     parser = argparse.ArgumentParser(prog="python -m network_emulator.ns3_engine", description=main.__doc__)
     parser.add_argument("--spec", help="JSON: params, packets, period_s, start_s")
     parser.add_argument("--serve", help="JSON: params; co-simulate over stdin/stdout")
+    parser.add_argument("--movements", help="JSON: params, until_s; print the node movements as JSON")
     parser.add_argument("-o", "--output", type=Path)
     options = parser.parse_args(argv)
-    if not options.serve and (not options.spec or options.output is None):
-        parser.error("--spec and -o, or --serve")
+    if not options.serve and not options.movements and (not options.spec or options.output is None):
+        parser.error("--spec and -o, --serve or --movements")
     try:
         if options.serve:
             return _serve(Ns3Params(**json.loads(options.serve)["params"]))
+        if options.movements:
+            wanted = json.loads(options.movements)
+            code, scenario = scenario_in_this_process(Ns3Params(**wanted["params"]))
+            print(json.dumps(list(code.Movements(scenario, float(wanted["until_s"])))))
+            return 0
         spec: dict[str, Any] = json.loads(options.spec)
         run = _run_in_this_process(Ns3Params(**spec["params"]), int(spec["packets"]), float(spec["period_s"]),
                                    float(spec["start_s"]), str(spec.get("config_defaults", "")))

@@ -269,6 +269,58 @@ Run(const Scenario& s)
     }
     return flat;
 }
+// -- node movements: every node's course, for another model to replay ns-3's mobility ------------
+static std::vector<double>* g_movements = nullptr;   // (node, t, x, y, vx, vy) per course change
+
+static void
+Record(uint32_t node, Ptr<const MobilityModel> model)
+{
+    Vector position = model->GetPosition();
+    Vector velocity = model->GetVelocity();
+    for (double value : {double(node), Simulator::Now().GetSeconds(), position.x, position.y, velocity.x, velocity.y})
+    {
+        g_movements->push_back(value);
+    }
+}
+
+static void
+CourseChanged(std::string context, Ptr<const MobilityModel> model)
+{
+    std::string::size_type first = context.find("/NodeList/") + 10;
+    Record(std::stoul(context.substr(first, context.find('/', first) - first)), model);
+}
+
+static void
+WatchMovements()
+{
+    for (uint32_t node = 0; node < NodeList::GetNNodes(); ++node)
+    {
+        Record(node, NodeList::GetNode(node)->GetObject<MobilityModel>());
+    }
+    Config::Connect("/NodeList/*/$ns3::MobilityModel/CourseChange", MakeCallback(&CourseChanged));
+}
+
+// The scenario's node movements up to until_s [s] without traffic (mobility draws from streams
+// of its own, so they are the movements of a run with traffic): the state at time 0 and at every
+// course change, as (node, t, x, y, vx, vy) one after the other.
+std::vector<double>
+Movements(const Scenario& s, double until_s)
+{
+    std::vector<double> movements;
+    g_movements = &movements;
+    Build(s, MakeCallback(&MachineReceives), MakeCallback(&RemoteReceives));
+    Simulator::Schedule(Seconds(0.0), &WatchMovements);
+    Simulator::Stop(Seconds(until_s));
+    Simulator::Run();
+    Simulator::Destroy();
+    g_machine = nullptr;
+    g_remote = nullptr;
+    g_machine_pos = nullptr;
+    g_remote_pos = nullptr;
+    g_movements = nullptr;
+    return movements;
+}
+
 // -- co-simulation: packets of any size sent at any time, the simulator advanced step by step ---
 static std::vector<double> g_arrivals;      // (packet id, arrival time [s]) pairs since the last Take
 
