@@ -44,14 +44,14 @@ model of that network:
 Packets delivered later than ``lost_after_s`` count as lost, as in the reference figures.
 
 Where the model departs from the packet-level reference: route request floods do not occupy the
-medium or collide with each other; there are no collisions between data frames (a transmission
-defers to every exchange already scheduled); relays never salvage; a route is repaired at
-the first request after the network is connected again (the reference has runs where DSR does
-not recover for a minute and more, even at one hop's distance); the
-machine's position is its own random way-point, not the simulated base's. Against the reference
-(tests/test_manet.py) the per-hop floors, the one-hop figures and the no-fading medians, p95 and
-loss agree; with fading the model loses far less (0.4-1.3 % against 23-29 % round trip, mobile,
-5 seeds; bench/manet_calibration.py and the README say why as far as measured).
+medium or collide with each other; there are no collisions or interference between data frames
+(a transmission defers to every exchange already scheduled); relays never salvage; the
+machine's position is its own random way-point (or the recorded movements), not the simulated
+base's. On the reference runs' own node movements (tests/test_manet.py) the per-hop floors, the
+one-hop figures and the no-fading medians, p95 and loss agree, and the round-trip loss with
+fading is within a factor of two at 1, 5.5 and 11 Mbps (2 Mbps: 49 % against 9.9 %); with fading
+its p95 is shorter and its losses come in long outages where the reference also loses single
+packets (bench/manet_calibration.py and the README say why as far as measured).
 """
 
 from __future__ import annotations
