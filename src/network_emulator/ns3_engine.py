@@ -150,16 +150,21 @@ def simulate(params: Ns3Params, *, packets: int = 2400, period_s: float = 0.05, 
                        "start_s": start_s, "config_defaults": config_defaults})
     with tempfile.TemporaryDirectory(prefix="excavator-ns3-") as tmp:
         out = Path(tmp) / "trace.csv"
-        try:
-            done = subprocess.run([sys.executable, "-m", "network_emulator.ns3_engine", "--spec", spec, "-o",
-                                   str(out)], capture_output=True, text=True, timeout=timeout_s)
-        except subprocess.TimeoutExpired as exc:
-            raise Ns3Error(f"the ns-3 simulation did not finish within {timeout_s:.0f} s") from exc
-        if done.returncode != 0:
-            tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
-            raise Ns3Error(f"the ns-3 simulation failed (exit {done.returncode}): " + " | ".join(tail))
-        timing = json.loads(done.stdout.strip().splitlines()[-1])
+        timing = _child("simulation", ["--spec", spec, "-o", str(out)], timeout_s)
         return Ns3Run(load_trace(out), float(timing["setup_s"]), float(timing["run_s"]))
+
+
+def _child(what: str, arguments: list[str], timeout_s: float) -> Any:
+    """Run this module as a child process with ``arguments``; its last line of output, as JSON."""
+    try:
+        done = subprocess.run([sys.executable, "-m", "network_emulator.ns3_engine", *arguments],
+                              capture_output=True, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired as exc:
+        raise Ns3Error(f"the ns-3 {what} did not finish within {timeout_s:.0f} s") from exc
+    if done.returncode != 0:
+        tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
+        raise Ns3Error(f"the ns-3 {what} failed (exit {done.returncode}): " + " | ".join(tail))
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def simulate_movements(params: Ns3Params, until_s: float, *, timeout_s: float = 900.0) -> Movements:
@@ -169,15 +174,7 @@ def simulate_movements(params: Ns3Params, until_s: float, *, timeout_s: float = 
     the fast model to replay (``ManetNetwork(..., movements=...)``)."""
     require_ns3()
     spec = json.dumps({"params": dataclasses.asdict(params), "until_s": until_s})
-    try:
-        done = subprocess.run([sys.executable, "-m", "network_emulator.ns3_engine", "--movements", spec],
-                              capture_output=True, text=True, timeout=timeout_s)
-    except subprocess.TimeoutExpired as exc:
-        raise Ns3Error(f"the ns-3 mobility run did not finish within {timeout_s:.0f} s") from exc
-    if done.returncode != 0:
-        tail = (done.stderr or done.stdout).strip().splitlines()[-5:]
-        raise Ns3Error(f"the ns-3 mobility run failed (exit {done.returncode}): " + " | ".join(tail))
-    flat = json.loads(done.stdout.strip().splitlines()[-1])
+    flat = _child("mobility run", ["--movements", spec], timeout_s)
     courses: list[list[tuple[float, float, float, float, float]]] = [[] for _ in range(params.nodes)]
     for k in range(0, len(flat), 6):
         node, t, x, y, vx, vy = flat[k:k + 6]

@@ -233,6 +233,19 @@ Build(const Scenario& s, Callback<void, Ptr<Socket>> machineReceives, Callback<v
     g_remote->SetRecvCallback(remoteReceives);
 }
 
+// Run the simulation up to until_s [s], then destroy it and let go of the end nodes' objects.
+static void
+RunUntilAndDestroy(double until_s)
+{
+    Simulator::Stop(Seconds(until_s));
+    Simulator::Run();
+    Simulator::Destroy();
+    g_machine = nullptr;
+    g_remote = nullptr;
+    g_machine_pos = nullptr;
+    g_remote_pos = nullptr;
+}
+
 // Run the scenario with the reference protocol and return its records as one flat vector:
 // state_send, state_recv, ctrl_recv, dist_m for each packet in turn.
 std::vector<double>
@@ -249,13 +262,7 @@ Run(const Scenario& s)
     {
         Simulator::Schedule(Seconds(s.start_s + seq * s.period_s), &SendState, seq);
     }
-    Simulator::Stop(Seconds(s.start_s + s.packets * s.period_s + s.tail_s));
-    Simulator::Run();
-    Simulator::Destroy();
-    g_machine = nullptr;
-    g_remote = nullptr;
-    g_machine_pos = nullptr;
-    g_remote_pos = nullptr;
+    RunUntilAndDestroy(s.start_s + s.packets * s.period_s + s.tail_s);
     g_records = nullptr;
 
     std::vector<double> flat;
@@ -310,13 +317,7 @@ Movements(const Scenario& s, double until_s)
     g_movements = &movements;
     Build(s, MakeCallback(&MachineReceives), MakeCallback(&RemoteReceives));
     Simulator::Schedule(Seconds(0.0), &WatchMovements);
-    Simulator::Stop(Seconds(until_s));
-    Simulator::Run();
-    Simulator::Destroy();
-    g_machine = nullptr;
-    g_remote = nullptr;
-    g_machine_pos = nullptr;
-    g_remote_pos = nullptr;
+    RunUntilAndDestroy(until_s);
     g_movements = nullptr;
     return movements;
 }
