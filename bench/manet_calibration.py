@@ -73,12 +73,12 @@ def ns3_movements(settings: dict[str, object], seeds: list[int]) -> list[Movemen
     """ns-3's node movements of each seed (they do not depend on the data rate), from the cache or
     recorded by the engine (in parallel, one child process per seed)."""
     def one(seed: int) -> Movements:
-        params = Ns3Params(seed=seed, **settings)  # type: ignore[arg-type]
         name = movements_file(settings, seed)
         for kept in (TEST_MOVEMENTS / name, MOVEMENTS / name):
             if kept.exists():
                 return read_movements(kept)
-        movements = simulate_movements(params, until_s=1.0 + 2400 * 0.05 + 10.0)
+        movements = simulate_movements(Ns3Params(seed=seed, **settings),  # type: ignore[arg-type]
+                                       until_s=1.0 + 2400 * 0.05 + 10.0)
         write_movements(movements, MOVEMENTS / name)
         return movements
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
@@ -239,8 +239,8 @@ def main() -> None:
           "distance KS; fast model vs ns-3")
     for label in options.scenarios.split(","):
         stem, settings = SCENARIOS[label]
+        movements = ns3_movements(settings, fast_seeds) if options.same_movements else None   # any rate's
         for rate in (float(r) for r in options.rates.split(",")):
-            movements = ns3_movements(settings, fast_seeds) if options.same_movements else None
             fast, ns3 = fast_traces(settings, rate, fast_seeds, movements), ns3_traces(stem, settings, rate, seeds)
             f, n = trace_figures(fast), trace_figures(ns3)
             ok_median = abs(f.state_ms[1] / n.state_ms[1] - 1) <= 0.15

@@ -43,6 +43,7 @@ REFERENCE = {
     ("fixed", "rayleigh", 1.0): ((1.70, 1.70), 3.71, 0.0),
     ("fixed", "rayleigh", 11.0): ((0.38, 0.38), 0.96, 0.0),
 }
+REFERENCE_NO_FADING_P95 = {1.0: 5.91, 2.0: 3.52, 5.5: 2.00, 11.0: 1.57}   # state one-way p95 [ms], mobile
 
 
 MOVEMENTS = Path(__file__).with_name("data") / "ns3-movements"
@@ -108,10 +109,9 @@ def test_round_trip_loss_with_fading_within_a_factor_of_two(figures, rate):
 def test_without_fading_the_median_and_p95_match_the_reference(figures, rate):
     """On the reference runs' own node movements the routes are the reference's: the state
     one-way median and p95 within 2 % (the reference's p95 [ms] in the comment)."""
-    p95 = {1.0: 5.91, 2.0: 3.52, 5.5: 2.00, 11.0: 1.57}[rate]
     got = figures[("mobile", "none", rate)]
     assert got.state_ms[1] == pytest.approx(REFERENCE[("mobile", "none", rate)][0][1], rel=0.02)
-    assert got.state_ms[2] == pytest.approx(p95, rel=0.02)
+    assert got.state_ms[2] == pytest.approx(REFERENCE_NO_FADING_P95[rate], rel=0.02)
 
 
 def test_the_data_rate_sets_the_floor_but_barely_changes_loss(figures):
@@ -239,6 +239,20 @@ def test_data_rate_experiment_runs_the_mission_at_every_rate(repo):
 
 
 REFERENCE_TRACES = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ns3-traces"
+
+
+@pytest.mark.skipif(not REFERENCE_TRACES.is_dir(), reason="reference traces not found")
+def test_the_reference_figures_above_are_the_reference_traces():
+    stems = {("mobile", "rayleigh"): "mobile_ray", ("mobile", "none"): "mobile_ld", ("fixed", "rayleigh"): "fixed30_ray"}
+    for (scenario, fading, rate), ((state_min, median), round_trip_min, loss) in REFERENCE.items():
+        traces = [load_trace(REFERENCE_TRACES / f"{stems[scenario, fading]}_n3_arpstatic_r{rate:g}_s{seed}.csv")
+                  for seed in SEEDS]
+        got = trace_figures(traces)
+        assert (round(got.state_ms[0], 2), round(got.state_ms[1], 2)) == pytest.approx((state_min, median), abs=0.011)
+        assert got.round_trip_ms[0] == pytest.approx(round_trip_min, abs=0.011)
+        assert got.round_trip_loss_pct == pytest.approx(loss, abs=0.051)
+        if (scenario, fading) == ("mobile", "none"):
+            assert got.state_ms[2] == pytest.approx(REFERENCE_NO_FADING_P95[rate], abs=0.011)
 
 
 def test_a_track_moves_in_straight_lines_between_its_course_changes(tmp_path):

@@ -17,13 +17,14 @@ import struct
 from collections.abc import Sequence
 from functools import lru_cache
 
+from excavator_common.values import NS
+
 _ENCAPSULATION = b"\x00\x01\x00\x00"          # CDR little-endian, no options
 _ZEROS = bytes(8)
 _U32 = struct.Struct("<I")
 _I8 = struct.Struct("<b")
 _STAMP = struct.Struct("<iI")
 _COVARIANCE = bytes(36 * 8)                   # 36 zero float64
-_NS = 1_000_000_000
 
 
 class Unreadable(Exception):
@@ -53,7 +54,7 @@ class CdrWriter:
     def stamp(self, t_ns: int) -> None:
         """builtin_interfaces/Time (int32 sec, uint32 nanosec), 4-aligned."""
         self.align(4)
-        self.buf += _STAMP.pack(t_ns // _NS, t_ns % _NS)
+        self.buf += _STAMP.pack(t_ns // NS, t_ns % NS)
 
     def string(self, text: str) -> None:
         """A string (4-aligned length, then the text and its NUL)."""
@@ -186,7 +187,7 @@ class CdrReader:
         self._align(4)
         sec, nanosec = _STAMP.unpack_from(self.data, self.pos)
         self.pos += 8
-        return int(sec) * _NS + int(nanosec)
+        return int(sec) * NS + int(nanosec)
 
     def string(self) -> str:
         length = self.count()

@@ -253,9 +253,6 @@ class StringCodec(_Bounded[str]):
 
 # -- sensor_msgs/JointState ---------------------------------------------------------------------------
 
-_EMPTY = np.zeros(0)
-
-
 class JointStateCodec(_Bounded[V]):
     """JointState in a fixed joint order: a sample (positions and velocities, efforts optional), a
     torque command (efforts) or a jog request (velocities). Joints may come in any order and others
@@ -388,6 +385,7 @@ class PathCodec(_Bounded[PathValue]):
 
 _Trajectory, _TrajectoryPoint = _T[t.JOINT_TRAJECTORY], _T["trajectory_msgs/msg/JointTrajectoryPoint"]
 _Duration = _T["builtin_interfaces/msg/Duration"]
+_EMPTY = np.zeros(0)
 
 
 def _trajectory_points(data: bytes | memoryview) -> int:

@@ -19,23 +19,22 @@ model of that network:
   One shared medium: every exchange reserves the air time of data, SIFS and ACK, so the state and
   control flows (and relays forwarding them) defer to each other; the reply to a state packet
   waits for the ACK the controller's radio is still sending.
-* **DSR.** Source routes from route discovery: a route request flooded at the broadcast rate
-  (each node rebroadcasts once after a random jitter), answered by the destination for the
-  first copy that reaches it (later copies are duplicates, as in ns-3's DSR) with a route reply
-  unicast back along the reversed path; a non-propagating request to the neighbours first. As
-  ns-3's default link cache, every node keeps the links of the routes it learned (the source
-  from the replies, the destination from the requests) and routes over the fewest-hop path of
-  the links it knows. A packet without a
-  route waits in the send buffer while discovery retries (request period doubling up to a
-  maximum). Discovery is one schedule per destination, which every packet without a route
-  joins; its retries carry the first request's id, so the nodes that forwarded that one drop
-  them as duplicates, and after ``request_retries`` requests it ends and the next packet starts
-  a new one. Route maintenance: when the MAC gives up on a hop (no ACK after the retry limit),
-  the hop is retried after the maintenance timeout up to the maintenance retry count; then the
-  link is declared broken, a route error removes it from the source's link cache, and a packet
-  that never got across is dropped (as the reference simulator's losses in bursts of about
-  five packets per break show; relays do not salvage). A frame that waits longer than
-  ``mac_queue_max_delay_s`` for the medium is dropped from the MAC queue.
+* **DSR.** Source routes from route discovery: a route request flooded at the broadcast rate (each
+  node rebroadcasts once after a random jitter), answered by the destination for the first copy
+  that reaches it (later copies are duplicates, as in ns-3's DSR) with a route reply unicast back
+  along the reversed path; a non-propagating request to the neighbours first. As ns-3's default
+  link cache, every node keeps the links of the routes it learned (the source from the replies,
+  the destination from the requests) and routes over the fewest-hop path of the links it knows. A
+  packet without a route waits in the send buffer while discovery retries (request period doubling
+  up to a maximum). Discovery is one schedule per destination, which every packet without a route
+  joins; its retries carry the first request's id, so the nodes that forwarded that one drop them
+  as duplicates, and after ``request_retries`` requests it ends and the next packet starts a new
+  one. Route maintenance: when the MAC gives up on a hop (no ACK after the retry limit), the hop
+  is retried after the maintenance timeout up to the maintenance retry count; then the link is
+  declared broken, a route error removes it from the source's link cache, and a packet that never
+  got across is dropped (as the reference simulator's losses in bursts of about five packets per
+  break show; relays do not salvage). A frame that waits longer than ``mac_queue_max_delay_s`` for
+  the medium is dropped from the MAC queue.
 * **Mobility.** Random way-point (uniform start and destinations in the area, uniform speed,
   a pause at the start and after every leg, as ns-3's model), seeded per node so positions do
   not depend on the traffic; the ``fixed`` scenario keeps the machine

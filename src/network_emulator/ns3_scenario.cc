@@ -276,6 +276,7 @@ Run(const Scenario& s)
     }
     return flat;
 }
+
 // -- node movements: every node's course, for another model to replay ns-3's mobility ------------
 static std::vector<double>* g_movements = nullptr;   // (node, t, x, y, vx, vy) per course change
 
