@@ -12,7 +12,14 @@
 
      Discovery: processes that start together on a busy machine miss each other's first
      announcements; announcing every 100 ms for the first 5 s and every second afterwards (instead
-     of 5 x 100 ms, then every 3 s) bounds the discovery delay. -->
+     of 5 x 100 ms, then every 3 s) bounds the discovery delay.
+
+     Writers: a heartbeat every 100 ms instead of every 3 s while a reader has not acknowledged
+     every sample. A reliable sample lost on the way (a reader's socket buffer overflowing, e.g.
+     while a foreign 11 MB message is being resent to it) is repaired only after the writer's next
+     heartbeat, and the reader delivers nothing of that topic until then: with 3 s, a recorder
+     missed by one odometry datagram lagged up to 2.6 s; with 100 ms, under 0.3 s
+     (tests/test_command_path.py). Once everything is acknowledged no heartbeats are sent. -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>
     <transport_descriptor>
@@ -49,4 +56,9 @@
       </builtin>
     </rtps>
   </participant>
+  <data_writer profile_name="excavator_writer" is_default_profile="true">
+    <times>
+      <heartbeatPeriod><sec>0</sec><nanosec>100000000</nanosec></heartbeatPeriod>
+    </times>
+  </data_writer>
 </profiles>

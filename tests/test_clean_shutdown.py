@@ -1,6 +1,5 @@
-"""Ctrl-C (SIGINT) or SIGTERM to any launch script stops everything it started within 6 s, with
-the bag closed and readable (the demo's ordered stop takes about 4.1 s on an idle 2-core
-machine and once took 5.07 s under the test suite's load)."""
+"""Ctrl-C (SIGINT) or SIGTERM to any launch script stops everything it started within 5 s, with
+the bag closed and readable (the demo's ordered stop takes 1.3-1.5 s on an idle 2-core machine)."""
 
 from __future__ import annotations
 
@@ -15,7 +14,7 @@ from rosbags.rosbag2 import Reader
 from stack import REPO, Stack, alive, isolated_env, logged_pids
 
 pytestmark = pytest.mark.integration
-LIMIT_S = 6.0
+LIMIT_S = 5.0
 
 
 def _stop(proc: subprocess.Popen, sig: int, children: list[int] = ()) -> float:

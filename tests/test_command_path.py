@@ -66,6 +66,12 @@ def log_times(bag, topic):
     return np.array([t / NS for _, t, _ in read_messages(bag, {topic})])
 
 
+def sample_stamps(bag, topic):
+    """The header stamps [s] of ``topic``'s messages, the future-stamped ones of an injector left out."""
+    stamps = np.array([m.header.stamp.sec + m.header.stamp.nanosec / NS for _, _, m in read_messages(bag, {topic})])
+    return stamps[stamps < time.time()]
+
+
 def overlay(tmp_path, text: str):
     path = tmp_path / "overlay.yaml"
     path.write_text(text)
@@ -112,6 +118,7 @@ def test_every_intrusion_is_refused_and_nothing_disturbs_control(tmp_path):
             marks["oversized"] = time.time()
             pub.publish(serialize_message(Path(poses=[PoseStamped() for _ in range(200_000)])))
             time.sleep(2.0)
+        marks["intruder_left"] = time.time()
         with stack.probe("cmd_injector") as node:
             pub = node.create_publisher(TwistStamped, topics.remote(topics.CMD_VEL), qos.stream())
             wait_matched(node, pub, 2)
@@ -150,9 +157,12 @@ def test_every_intrusion_is_refused_and_nothing_disturbs_control(tmp_path):
     refusals = [v.get("last_refusal", "") for _, _, v in mission]
     assert any("['intruder'] not allowed" in r for r in refusals)
     assert any("200000 poses" in r for r in refusals)
-    answered = log_times(bag, topics.remote(topics.CMD_VEL))
-    window = answered[(answered > marks["oversized"] - 1.0) & (answered < marks["oversized"] + 2.0)]
-    print(f"longest gap in /remote/cmd_vel around the 200 000-pose mission: {np.diff(window).max() * 1e3:.0f} ms")
+    # Control went on: the machine received an answer to (nearly) every sample, by the samples the
+    # commands answer (their stamps), while the 11 MB mission was in the network.
+    answered = np.sort(sample_stamps(bag, topics.machine(topics.CMD_VEL)))
+    window = answered[(answered > marks["oversized"] - 1.0) & (answered < marks["intruder_left"] + 1.0)]
+    print(f"longest gap between the samples answered at the machine around the 200 000-pose mission: "
+          f"{np.diff(window).max() * 1e3:.0f} ms")
     assert np.diff(window).max() < 0.2, "the oversized mission disturbed control"
 
     states = [(t, v["state"]) for t, _, v in base]
@@ -167,13 +177,18 @@ def test_every_intrusion_is_refused_and_nothing_disturbs_control(tmp_path):
                      for _, t, m in read_messages(bag, {topics.machine(topics.ODOM)})])
     stamp_gaps, received_gaps = np.diff(odom[:, 1]), np.diff(odom[:, 0])
     flood = odom[(odom[:, 0] > marks["flood"] - 0.5) & (odom[:, 0] < marks["flood_end"] + 0.5), 0]
-    # The recorder itself stores the 11 MB mission; while it copies that to disk its own receive
-    # of odometry may lag (this is the recorder, not the machine: the stamps above stay steady).
-    big = (odom[1:, 0] > marks["oversized"] - 0.5) & (odom[1:, 0] < marks["oversized"] + 3.0)
+    # The 11 MB mission is in the network until the intruder leaves: its writer resends the fragments
+    # that overflow the readers' 4 MB socket buffers, and a reliable sample of another topic lost
+    # among them waits for its writer's next heartbeat (100 ms, config/fastdds.xml). So the
+    # recorder's receive of odometry may lag then (the recorder, not the machine: the stamps above
+    # stay steady).
+    big = (odom[1:, 0] > marks["oversized"] - 0.5) & (odom[1:, 0] < marks["intruder_left"] + 0.5)
     print(f"/machine/odom: sample interval {stamp_gaps.min() * 1e3:.1f}-{stamp_gaps.max() * 1e3:.1f} ms, "
           f"recorder delay up to {(odom[:, 0] - odom[:, 1]).max() * 1e3:.0f} ms, longest gap as recorded "
           f"{received_gaps[~big].max() * 1e3:.0f} ms ({np.diff(flood).max() * 1e3:.0f} ms around the e-stop "
-          f"flood, {received_gaps[big].max() * 1e3:.0f} ms while the recorder stored the 11 MB mission)")
+          f"flood, {received_gaps[big].max() * 1e3:.0f} ms while the 11 MB mission was in the network)")
+    worst = odom[1:, 0][~big][np.argmax(received_gaps[~big])]
+    print("the longest gap ended " + ", ".join(f"{worst - t:+.2f} s from {name}" for name, t in marks.items()))
     assert stamp_gaps.max() < 0.075 and stamp_gaps.min() > 0.025
     assert received_gaps[~big].max() < 0.2 and np.diff(flood).max() < 0.2
     assert received_gaps[big].max() < 1.0

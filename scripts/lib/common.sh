@@ -122,9 +122,10 @@ stop_all() {
 }
 # Stop the started processes in phases: each argument is a space-separated list of names stopped
 # together (SIGTERM, SIGKILL of the process group after 5 s); the next phase starts when they have
-# exited. Processes not named in any phase are stopped in the last one.
+# exited. Processes not named in any phase are stopped in the last one. Shared memory is cleaned
+# only after a process had to be killed (one that exits closes its own).
 stop_phases() {
-    local phase name i pid ticks targets named=" $* "
+    local phase name i pid ticks targets killed=0 named=" $* "
     local phases=("$@")
     for i in "${!NAMES[@]}"; do
         [[ "$named" == *" ${NAMES[$i]} "* ]] || phases[${#phases[@]}-1]+=" ${NAMES[$i]}"
@@ -142,12 +143,13 @@ stop_phases() {
             if kill -0 "$pid" 2>/dev/null; then
                 echo "[$(basename "$0")] ${NAMES[$i]} (pid $pid) ignored SIGTERM for 5 s; killing its process group" >&2
                 kill -KILL -- "-$pid" 2>/dev/null
+                killed=1
             fi
             wait "$pid" 2>/dev/null
         done
     done
     PIDS=(); NAMES=(); COMMANDS=(); RESTARTS=()
-    clean_shm
+    [ "$killed" = 0 ] || clean_shm
 }
 # Remove the shared-memory segments of Fast DDS participants that died without closing them.
 clean_shm() {

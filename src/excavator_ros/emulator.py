@@ -37,7 +37,16 @@ from excavator_common.guards import SETTLE_TIMEOUT_S, Refusals, Source
 from excavator_common.params import ParameterFileError
 from excavator_common.values import ERROR, OK, WARN, Entry, Status, entry, for_diagnostics
 from excavator_ros import qos
-from excavator_ros.runtime import StartupError, log_sink, message_class, now_ns, realtime_mode, realtime_thread, spin_node
+from excavator_ros.runtime import (
+    StartupError,
+    exit_process,
+    log_sink,
+    message_class,
+    now_ns,
+    realtime_mode,
+    realtime_thread,
+    spin_node,
+)
 from network_emulator.channels import ChannelConfigError
 from network_emulator.config import LinkSpec, link_specs, make_links
 from network_emulator.factory import DIRECTIONS, make_channels
@@ -301,7 +310,7 @@ def main(args: list[str] | None = None) -> int:
     sys.setswitchinterval(RELEASE_SWITCH_INTERVAL_S)
     # With EXCAVATOR_REALTIME=all every thread is real-time: one holding the interpreter lock is
     # then not preempted by the machine's other processes while the release thread waits for it.
-    return spin_node(NetworkEmulatorNode, args, priority=FORWARDING_PRIORITY)
+    return exit_process(spin_node(NetworkEmulatorNode, args, priority=FORWARDING_PRIORITY))
 
 
 if __name__ == "__main__":

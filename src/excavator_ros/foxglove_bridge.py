@@ -29,7 +29,7 @@ from excavator_common.cli import description
 from excavator_common.codec import STORE
 from excavator_common.params import ParameterFileError
 from excavator_ros import qos
-from excavator_ros.runtime import StartupError, message_class, spin_node
+from excavator_ros.runtime import StartupError, exit_process, message_class, spin_node
 
 LATCH_PERIOD_S = 2.0
 FORWARDED = tuple(sorted(t for t in topics.KNOWN_TYPES if t not in (topics.TF, topics.TF_STATIC)))
@@ -104,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     except ParameterFileError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    return spin_node(lambda: FoxgloveBridgeNode(scene, options.host, options.port), [argv[0], *ros_args])
+    return exit_process(spin_node(lambda: FoxgloveBridgeNode(scene, options.host, options.port), [argv[0], *ros_args]))
 
 
 if __name__ == "__main__":

@@ -13,7 +13,7 @@ from typing import TypeVar
 from excavator_common import names, topics
 from excavator_common.values import NS
 from excavator_plant import arm_model, base_model
-from excavator_ros.runtime import now_ns, restart_count, spin_node
+from excavator_ros.runtime import exit_process, now_ns, restart_count, spin_node
 from excavator_ros.stepper_node import StepperNode
 from excavator_sides.arm import ArmController, ArmControllerConfig
 from excavator_sides.machine import PlantConfig, PlantSide, VelocityLoop, VelocityLoopConfig
@@ -79,16 +79,16 @@ def arm_node() -> StepperNode[ArmControllerConfig]:
 
 
 def plant_main(args: list[str] | None = None) -> int:
-    return spin_node(PlantNode, args)
+    return exit_process(spin_node(PlantNode, args))
 
 
 def velocity_main(args: list[str] | None = None) -> int:
-    return spin_node(velocity_node, args)
+    return exit_process(spin_node(velocity_node, args))
 
 
 def position_main(args: list[str] | None = None) -> int:
-    return spin_node(position_node, args)
+    return exit_process(spin_node(position_node, args))
 
 
 def arm_main(args: list[str] | None = None) -> int:
-    return spin_node(arm_node, args)
+    return exit_process(spin_node(arm_node, args))

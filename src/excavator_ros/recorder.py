@@ -34,7 +34,7 @@ from excavator_common import names, topics
 from excavator_common.cli import description
 from excavator_common.params import ParameterFileError
 from excavator_ros.qos import LATCHED_STATE
-from excavator_ros.runtime import StartupError, message_class, spin_node
+from excavator_ros.runtime import StartupError, exit_process, message_class, spin_node
 
 # A deep reliable queue: a recorder starved of CPU for a few seconds still loses nothing. A
 # reliable reader does not match best-effort writers, so topics with one are read best-effort.
@@ -196,8 +196,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     with bag:   # closed (index, metadata.yaml) after the node has stopped, whatever stopped it
-        return spin_node(lambda: RecorderNode(bag, topic_list=options.topics, regex=options.regex,
+        code = spin_node(lambda: RecorderNode(bag, topic_list=options.topics, regex=options.regex,
                                               exclude=options.exclude), [argv[0], *ros_args])
+    return exit_process(code)
 
 
 if __name__ == "__main__":

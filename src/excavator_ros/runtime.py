@@ -12,7 +12,7 @@ import threading
 import time
 import typing
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
@@ -152,6 +152,16 @@ def realtime_thread(priority: int) -> str:
     except (OSError, AttributeError):        # not permitted, or not Linux
         return "SCHED_OTHER (SCHED_FIFO not permitted)"
     return f"SCHED_FIFO {priority}"
+
+
+def exit_process(code: int) -> NoReturn:
+    """End a node's process once it has shut down (its bag closed, its last messages acknowledged):
+    flush the standard streams and leave without the interpreter's teardown of every module and
+    the middleware's static destructors, which took 0.2-0.8 s a process and, over the stack's
+    ordered stop (controllers, plant, emulator, recorder, one after the other), about 2 s."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def spin_node(factory: Callable[[], Node], args: list[str] | None = None, priority: int | None = None) -> int:
