@@ -56,6 +56,22 @@ def test_a_good_message_parses_and_one_browser_has_control():
 
 # -- in Chromium, against the stack ------------------------------------------------------------------
 
+def _wait_for(page, stack: Stack, condition: str, timeout_ms: float = 30_000) -> None:
+    """``page.wait_for_function(condition)``; on a timeout, fail with what the page last showed and
+    the tails of the logs that decide it, so that a failure says why."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+    try:
+        page.wait_for_function(condition, timeout=timeout_ms)
+    except PlaywrightTimeout:
+        frame = page.evaluate("JSON.stringify({frame: window.excavator.state.frame, "
+                              "frames: window.excavator.metrics.frames})")
+        logs = {name: (stack.logs / f"{name}.log").read_text().splitlines()[-5:]
+                for name in ("web_console", "position_controller", "velocity_controller")
+                if (stack.logs / f"{name}.log").exists()}
+        raise AssertionError(f"{condition!r} did not hold within {timeout_ms / 1000:g} s; the page showed "
+                             f"{frame[:3000]}; logs: {json.dumps(logs, indent=1)}") from None
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -134,7 +150,7 @@ def test_the_operator_station_in_a_browser(tmp_path):
             browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
             page = browser.new_page(viewport={"width": 1240, "height": 1000})
             page.goto(f"http://127.0.0.1:{port}/")
-            page.wait_for_function("window.excavator.metrics.frames > 30 && window.excavator.state.frame.pose")
+            _wait_for(page, stack, "window.excavator.metrics.frames > 30 && window.excavator.state.frame.pose")
             metrics = page.evaluate("window.excavator.metrics")
             figures["first_frame_ms"] = metrics["firstFrameAt"] - metrics["loadedAt"]
             times = np.asarray(metrics["frameTimes"])
@@ -160,10 +176,10 @@ def test_the_operator_station_in_a_browser(tmp_path):
                 page.mouse.click(box["x"] + 380 + 40 * x, box["y"] + 280 - 40 * y)
             assert page.text_content("#pending") == "3 waypoint(s) placed"
             page.click("#send")
-            page.wait_for_function("window.excavator.state.frame.mission.state === 'running'", timeout=10_000)
+            _wait_for(page, stack, "window.excavator.state.frame.mission.state === 'running'", 10_000)
             start = page.evaluate("window.excavator.state.frame.pose")
             page.screenshot(path=str(tmp_path / "mission.png"))
-            page.wait_for_function("window.excavator.state.frame.mission.state === 'done'", timeout=60_000)
+            _wait_for(page, stack, "window.excavator.state.frame.mission.state === 'done'", 60_000)
             end = page.evaluate("window.excavator.state.frame.pose")
             assert np.hypot(end[0] - start[0], end[1] - start[1]) > 1.0, "the machine's marker did not move"
 
@@ -183,7 +199,7 @@ def test_the_operator_station_in_a_browser(tmp_path):
             # A second browser: the e-stop on the Space key.
             page = browser.new_page(viewport={"width": 1240, "height": 1000})
             page.goto(f"http://127.0.0.1:{port}/")
-            page.wait_for_function("window.excavator.metrics.frames > 5")
+            _wait_for(page, stack, "window.excavator.metrics.frames > 5")
             # Hold the boom key for 1 s: the boom rises; release: it holds.
             page.keyboard.down("KeyR")
             time.sleep(1.0)
@@ -191,7 +207,7 @@ def test_the_operator_station_in_a_browser(tmp_path):
             time.sleep(1.5)
             terminal = _drive_from_a_terminal(stack)
             page.keyboard.press("Space")
-            page.wait_for_function("window.excavator.state.frame.machine.state === 'estop'", timeout=10_000)
+            _wait_for(page, stack, "window.excavator.state.frame.machine.state === 'estop'", 10_000)
             page.screenshot(path=str(tmp_path / "estop.png"))
             browser.close()
     finally:

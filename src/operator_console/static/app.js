@@ -121,7 +121,11 @@ $("cancel").onclick = () => send({ op: "cancel" });
 $("clear").onclick = () => { state.pending = []; updatePending(); render(); };
 
 // -- e-stop, control, arm ----------------------------------------------------------------------------
-$("estop").onclick = () => send({ op: "estop" });
+// An e-stop that cannot be sent says so at once (the connection is down; the page reconnects).
+function sendEstop() {
+  if (!send({ op: "estop" })) $("notice").textContent = "E-STOP NOT SENT: not connected to the console server";
+}
+$("estop").onclick = sendEstop;
 $("release").onclick = () => { if (confirm("Release the e-stop? The machine may move again.")) send({ op: "release", confirm: true }); };
 $("take-control").onclick = () => send({ op: "take_control" });
 $("dig").onclick = () => send({ op: "dig" });
@@ -165,7 +169,7 @@ function driveTick() {
 }
 setInterval(driveTick, DRIVE.periodMs);
 document.addEventListener("keydown", (event) => {
-  if (event.code === "Space") { event.preventDefault(); if (!event.repeat) send({ op: "estop" }); return; }
+  if (event.code === "Space") { event.preventDefault(); if (!event.repeat) sendEstop(); return; }
   if (KEYS[event.code]) { event.preventDefault(); if (!state.keys.has(event.code)) { state.keys.add(event.code); driveTick(); } }
   if (JOG_KEYS[event.code] && !state.jogKeys.has(event.code)) { state.jogKeys.add(event.code); jogTick(); }
 });
