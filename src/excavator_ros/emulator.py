@@ -71,7 +71,10 @@ class Flow:
 
 
 class ReleaseScheduler(threading.Thread):
-    """Publishes queued packets at their release times (``time.monotonic`` seconds)."""
+    """Publishes queued packets at their release times (``time.monotonic`` seconds). A packet due
+    already when nothing is queued or being published ahead of it (an ``ideal`` channel, a delay
+    the emulator's own processing has used up) is published by the thread that forwards it,
+    without waking this one: the same order, one thread hand-off less."""
 
     def __init__(self, lock: threading.Lock) -> None:
         super().__init__(name="packet-release", daemon=True)
@@ -81,11 +84,25 @@ class ReleaseScheduler(threading.Thread):
         self._heap: list[tuple[float, int, Flow, bytes, float]] = []
         self._seq = itertools.count()
         self._running = True
+        self._publishing = False              # a popped packet is being published
 
-    def push(self, release_s: float, flow: Flow, data: bytes, received_s: float) -> None:
+    def push(self, release_s: float, flow: Flow, data: bytes, received_s: float) -> bool:
+        """Queue a packet; False (not queued) if it is due and the caller may publish it at once, in
+        order (:meth:`release_now`)."""
         with self._cv:
+            if self._running and not self._heap and not self._publishing and release_s <= time.monotonic():
+                return False
             heapq.heappush(self._heap, (release_s, next(self._seq), flow, data, received_s))
             self._cv.notify()
+            return True
+
+    @staticmethod
+    def release_now(release_s: float, flow: Flow, data: bytes, received_s: float) -> None:
+        """Publish a packet :meth:`push` left to its caller, who holds the statistics lock."""
+        late = time.monotonic() - release_s
+        assert flow.publisher is not None
+        flow.publisher.publish(data)
+        flow.link.delivered(flow.name, time.monotonic() - received_s, late)
 
     def stop(self) -> int:
         """Stop releasing; returns how many packets were still queued."""
@@ -104,11 +121,11 @@ class ReleaseScheduler(threading.Thread):
                 if not self._running:
                     return
                 release_s, _, flow, data, received_s = heapq.heappop(self._heap)
-            late = time.monotonic() - release_s
-            assert flow.publisher is not None
-            flow.publisher.publish(data)
+                self._publishing = True
             with self._stats_lock:
-                flow.link.delivered(flow.name, time.monotonic() - received_s, late)
+                self.release_now(release_s, flow, data, received_s)
+            with self._cv:
+                self._publishing = False
 
 
 class NetworkEmulatorNode(Node):
@@ -235,8 +252,9 @@ class NetworkEmulatorNode(Node):
     def _forward(self, flow: Flow, data: bytes, source: Source, urgent: bool = False) -> None:
         received = time.monotonic()
 
-        def release(arrival_s: float) -> None:
-            self._scheduler.push(self._t0 + arrival_s, flow, data, received)
+        def release(arrival_s: float) -> None:    # with the statistics lock held (here, or by the ns-3 pump)
+            if not self._scheduler.push(self._t0 + arrival_s, flow, data, received):
+                self._scheduler.release_now(self._t0 + arrival_s, flow, data, received)
 
         with self._lock:
             refused = flow.link.authorize(flow.name, source, urgent)

@@ -1,0 +1,54 @@
+"""The emulator's release thread: a packet already due with nothing queued or being published
+ahead of it is left to the forwarding thread (no hand-off); anything else waits its turn."""
+
+from __future__ import annotations
+
+import threading
+import time
+from types import SimpleNamespace
+
+from excavator_ros.emulator import Flow, ReleaseScheduler
+
+
+class Recorder:
+    def __init__(self, log: list) -> None:
+        self.log = log
+
+    def publish(self, data: bytes) -> None:
+        self.log.append(("published", data))
+
+    def delivered(self, flow: str, delay_s: float, late_s: float | None = None) -> None:
+        self.log.append(("delivered", flow, delay_s >= 0.0, late_s is not None and late_s >= 0.0))
+
+
+def flow(log: list) -> Flow:
+    sink = Recorder(log)
+    return Flow(SimpleNamespace(delivered=sink.delivered), "odom", "/machine/odom", "/remote/odom",  # type: ignore[arg-type]
+                publisher=SimpleNamespace(publish=sink.publish))  # type: ignore[arg-type]
+
+
+def test_a_due_packet_with_nothing_ahead_is_left_to_the_caller_and_counted():
+    log: list = []
+    scheduler, f = ReleaseScheduler(threading.Lock()), flow(log)
+    now = time.monotonic()
+    assert scheduler.push(now, f, b"a", now) is False
+    scheduler.release_now(now, f, b"a", now)
+    assert log == [("published", b"a"), ("delivered", "odom", True, True)]
+    assert scheduler.push(now + 60.0, f, b"later", now) is True      # not due: queued
+    assert scheduler.push(now, f, b"due", now) is True                # due, but behind a queued one
+    assert scheduler.stop() == 2
+    assert scheduler.push(now, f, b"after stop", now) is True         # a stopped emulator publishes nothing
+
+
+def test_a_due_packet_behind_queued_ones_waits_for_the_thread_which_releases_in_due_order():
+    log: list = []
+    scheduler, f = ReleaseScheduler(threading.Lock()), flow(log)
+    scheduler.start()
+    now = time.monotonic()
+    for k, delay in enumerate((0.03, 0.01, 0.02)):
+        assert scheduler.push(now + delay, f, bytes([k]), now)
+    time.sleep(0.005)
+    assert scheduler.push(time.monotonic(), f, b"due", now) is True   # three are queued ahead of it
+    time.sleep(0.1)
+    scheduler.stop()
+    assert [entry[1] for entry in log if entry[0] == "published"] == [b"due", b"\x01", b"\x02", b"\x00"]
