@@ -53,7 +53,7 @@ def recover(path: Path | str) -> RecoverReport:
             if msgtype in typestore().types:
                 writer.add_topic(topic, msgtype, profiles)
         for m in sorted(messages, key=lambda m: m.log_time_ns):
-            if m.topic in writer.counts:
+            if writer.has_topic(m.topic):
                 writer.write(m.topic, m.msgtype, m.log_time_ns, m.data)
             else:
                 skipped[m.topic] = skipped.get(m.topic, 0) + 1

@@ -90,6 +90,10 @@ class BagWriter:
         """Messages written per topic."""
         return {name: t.count for name, t in self._topics.items()}
 
+    def has_topic(self, name: str) -> bool:
+        """Whether ``name`` has a channel in the bag (it has been added or written to)."""
+        return name in self._topics
+
     @property
     def files(self) -> list[Path]:
         """The bag's MCAP files so far (the last one is still being written)."""

@@ -131,7 +131,7 @@ class RecorderNode(Node):
 
     def _write(self, topic: str, data: Any) -> None:
         t_ns = self.get_clock().now().nanoseconds
-        if topic not in self.bag.counts:
+        if not self.bag.has_topic(topic):
             profiles = [offered_qos(p.qos_profile) for p in self.get_publishers_info_by_topic(topic)]
             try:
                 self.bag.add_topic(topic, self._types[topic], profiles)
