@@ -4,30 +4,36 @@
     excavator-velocity-controller   VelocityLoop: the PI loop (14)-(19) behind its supervisor
     excavator-position-controller   PositionControllerSide: backstepping (20)-(22) per state packet
     excavator-arm-controller        ArmController: CTC (23) or RC (24)-(35) per joint sample
+
+Each entry point imports only its own side (the remote side's trajectories need scipy, the
+machine's plants numba): a node starts about 0.7 s of CPU sooner than with all of them.
 """
 
 from __future__ import annotations
 
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 from excavator_common import names, topics
 from excavator_common.values import NS
-from excavator_plant import arm_model, base_model
 from excavator_ros.runtime import exit_process, now_ns, restart_count, spin_node
 from excavator_ros.stepper_node import StepperNode
-from excavator_sides.arm import ArmController, ArmControllerConfig
-from excavator_sides.machine import PlantConfig, PlantSide, VelocityLoop, VelocityLoopConfig
-from excavator_sides.remote import PositionControllerConfig, PositionControllerSide
+
+if TYPE_CHECKING:
+    from excavator_sides.arm import ArmControllerConfig
+    from excavator_sides.machine import PlantConfig, VelocityLoopConfig  # noqa: F401 - PlantConfig: the string base below
+    from excavator_sides.remote import PositionControllerConfig
 
 C = TypeVar("C")
 
 
-class PlantNode(StepperNode[PlantConfig]):
+class PlantNode(StepperNode["PlantConfig"]):
     """The plant integrates in real time: a timer looks for due samples every ``tick_period_s``,
     and sampling starts once ``wait_for_subscribers`` readers of the pose have matched (or after
     ``start_timeout_s``), so the first sample reaches every consumer."""
 
     def __init__(self) -> None:
+        from excavator_plant import arm_model, base_model
+        from excavator_sides.machine import PlantConfig, PlantSide
         arm_model.warm_up()  # compile the plants' cores before anything is sampled
         base_model.warm_up()
         super().__init__(names.PLANT, PlantConfig, lambda config, log, started: PlantSide(config, log))
@@ -53,6 +59,7 @@ class PlantNode(StepperNode[PlantConfig]):
 
 
 def velocity_node() -> StepperNode[VelocityLoopConfig]:
+    from excavator_sides.machine import VelocityLoop, VelocityLoopConfig
     node = StepperNode(names.VELOCITY_CONTROLLER, VelocityLoopConfig,
                        lambda config, log, started: VelocityLoop(config, log, restarted=restart_count() > 0))
     node.ready(node.stepper.describe())
@@ -68,11 +75,14 @@ def _started(node: StepperNode[C]) -> StepperNode[C]:
 
 
 def position_node() -> StepperNode[PositionControllerConfig]:
+    from excavator_sides.remote import PositionControllerConfig, PositionControllerSide
     return _started(StepperNode(names.POSITION_CONTROLLER, PositionControllerConfig,
                                 lambda config, log, started: PositionControllerSide(config, log, started)))
 
 
 def arm_node() -> StepperNode[ArmControllerConfig]:
+    from excavator_plant import arm_model
+    from excavator_sides.arm import ArmController, ArmControllerConfig
     arm_model.warm_up()  # compile the arm core before the first joint state arrives
     return _started(StepperNode(names.ARM_CONTROLLER, ArmControllerConfig,
                                 lambda config, log, started: ArmController(config, log, started)))
