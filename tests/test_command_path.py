@@ -183,15 +183,19 @@ def test_every_intrusion_is_refused_and_nothing_disturbs_control(tmp_path):
     # recorder's receive of odometry may lag then (the recorder, not the machine: the stamps above
     # stay steady).
     big = (odom[1:, 0] > marks["oversized"] - 0.5) & (odom[1:, 0] < marks["intruder_left"] + 0.5)
+    # At the thaw the emulator releases its 2 s backlog at once and every node answers it; the
+    # recorder, an ordinary process, may lag then too (up to 288 ms seen on a loaded machine).
+    burst = big | ((odom[1:, 0] > marks["thaw"]) & (odom[1:, 0] < marks["thaw"] + 1.0))
     print(f"/machine/odom: sample interval {stamp_gaps.min() * 1e3:.1f}-{stamp_gaps.max() * 1e3:.1f} ms, "
           f"recorder delay up to {(odom[:, 0] - odom[:, 1]).max() * 1e3:.0f} ms, longest gap as recorded "
-          f"{received_gaps[~big].max() * 1e3:.0f} ms ({np.diff(flood).max() * 1e3:.0f} ms around the e-stop "
-          f"flood, {received_gaps[big].max() * 1e3:.0f} ms while the 11 MB mission was in the network)")
-    worst = odom[1:, 0][~big][np.argmax(received_gaps[~big])]
+          f"{received_gaps[~burst].max() * 1e3:.0f} ms ({np.diff(flood).max() * 1e3:.0f} ms around the e-stop "
+          f"flood, {received_gaps[burst].max() * 1e3:.0f} ms while the 11 MB mission was in the network or the "
+          f"backlog left at the thaw)")
+    worst = odom[1:, 0][~burst][np.argmax(received_gaps[~burst])]
     print("the longest gap ended " + ", ".join(f"{worst - t:+.2f} s from {name}" for name, t in marks.items()))
     assert stamp_gaps.max() < 0.075 and stamp_gaps.min() > 0.025
-    assert received_gaps[~big].max() < 0.2 and np.diff(flood).max() < 0.2
-    assert received_gaps[big].max() < 1.0
+    assert received_gaps[~burst].max() < 0.2 and np.diff(flood).max() < 0.2
+    assert received_gaps[burst].max() < 1.0
     assert any("outside the workspace" in msg for _, msg, _ in mission[-3:])
 
 
