@@ -114,18 +114,6 @@ def message_class(type_name: str) -> Any:
     return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
-def spin_once(executor: Executor, timeout_s: float) -> None:
-    """One turn of ``executor``. An event still queued for an entity the node has just destroyed
-    (the recorder replacing a reliable subscription by a best-effort one while the incompatible-QoS
-    event of the old one waits) raises InvalidHandle in the events executor; it belongs to nothing
-    any more and is dropped, instead of ending the node."""
-    try:
-        executor.spin_once(timeout_sec=timeout_s)
-    except _rclpy.InvalidHandle as exc:
-        if "destruction was requested" not in str(exc):
-            raise
-
-
 def _drain(node: Node, executor: Executor) -> None:
     """Handle what is already queued, for nodes that ask for it (``drain_s``, e.g. a recorder)."""
     drain_s = getattr(node, "drain_s", 0.0)
@@ -135,7 +123,7 @@ def _drain(node: Node, executor: Executor) -> None:
     idle_since = time.monotonic()
     while time.monotonic() < deadline and time.monotonic() - idle_since < 0.3:
         before = node.handled_messages  # type: ignore[attr-defined]
-        spin_once(executor, 0.05)
+        executor.spin_once(timeout_sec=0.05)
         if node.handled_messages != before:  # type: ignore[attr-defined]
             idle_since = time.monotonic()
 
@@ -210,7 +198,7 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None, priori
             node.get_logger().info(f"scheduling: {scheduling}")
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
-            spin_once(executor, 0.1)
+            executor.spin_once(timeout_sec=0.1)
     except (StartupError, LinkQosError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
