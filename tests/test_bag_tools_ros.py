@@ -42,12 +42,16 @@ def timing_bag(path):
 
 
 def play(node, env, bag, *args, topic="/play/joints", seconds=30.0, stop_when=None):
-    """Run the player while the probe records (receive time, message) on ``topic``.
+    """Run the player while the probe records (publish time [s], message) on ``topic``.
+
+    The publish time is the sample's source timestamp, taken by the player's middleware when it
+    wrote the sample: it measures the player's timing, not the probe's own scheduling.
 
     ``stop_when(got)`` returning true interrupts the player (SIGINT), as an operator would.
     """
     got: list[tuple[float, JointState]] = []
-    sub = node.create_subscription(JointState, topic, lambda msg: got.append((time.monotonic(), msg)), 100)
+    sub = node.create_subscription(JointState, topic,
+                                   lambda msg, info: got.append((info["source_timestamp"] / 1e9, msg)), 100)
     proc = subprocess.Popen([str(BIN / "excavator-bag"), "play", str(bag), "--wait-for-subscribers", "1", *args],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     started = time.monotonic()

@@ -21,7 +21,9 @@ from excavator_bags.format import BagError
 from excavator_bags.info import bag_info
 from excavator_bags.playback import NS, Selection, Timeline, due_messages, parse_remaps, wait_until
 from excavator_bags.reader import BagReader
-from excavator_ros.runtime import message_class
+from excavator_ros.runtime import StartupError, message_class, realtime_thread
+
+PLAYBACK_PRIORITY = 45    # SCHED_FIFO priority of the thread that publishes on time, where the process may
 
 
 class Player:
@@ -126,6 +128,15 @@ def main(options: Any) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     node = Node("bag_player")
+    try:
+        # This thread alone (the middleware's threads exist already): it sleeps until each message
+        # is due, so a busy machine delays it by a scheduler tick instead of a time slice.
+        scheduling = realtime_thread(PLAYBACK_PRIORITY)
+    except StartupError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return 2
     player: Player | None = None
     interactive = sys.stderr.isatty()
     try:
@@ -144,7 +155,7 @@ def main(options: Any) -> int:
         sent = player.play(rate=options.rate, start_offset_s=options.start_offset, duration_s=options.duration,
                            loop=options.loop)
         print(f"{chr(13) if interactive else ''}played {sent} messages on {len(player.publishers)} topics in "
-              f"{time.monotonic() - started:.2f} s", file=sys.stderr)
+              f"{time.monotonic() - started:.2f} s ({scheduling})", file=sys.stderr)
     except KeyboardInterrupt:
         print(f"\nstopped: {player.sent if player else 0} messages played", file=sys.stderr)
     finally:
