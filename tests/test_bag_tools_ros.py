@@ -191,3 +191,44 @@ def test_recorder_killed_mid_run_loses_at_most_about_a_second(ros, tmp_path):
     lost_s = (count - len(values)) * 4.0 / count                  # at the rate actually published
     print(f"sent {count}, recovered {result.messages}: lost the last {count - len(values)} (~{lost_s:.2f} s)")
     assert len(values) > 100 and lost_s <= 1.2
+
+
+def test_recorder_reads_a_known_topic_best_effort_once_a_best_effort_writer_appears(ros, tmp_path):
+    from excavator_common import topics as names
+    node, env = ros
+    watched = [names.machine(names.JOINT_STATES), names.remote(names.JOINT_STATES)]   # read reliable at start
+    reliable = [node.create_publisher(JointState, topic, SENSOR_STREAM) for topic in watched]
+    bag = tmp_path / "bag"
+    proc = record(env, bag, "--topics", *watched)
+    spin(node, 30.0, until=lambda: all(p.get_subscription_count() for p in reliable))
+    before, _ = publish_for(node, reliable, 1.0)
+    # Best-effort writers join (as the two-host set-up's wireless link QoS does); the recorder must
+    # switch each topic to a best-effort reader while it spins, and go on recording both writers.
+    late = [node.create_publisher(JointState, topic, QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+            for topic in watched]
+    count = before
+    end = time.monotonic() + 3.0
+    while time.monotonic() < end:
+        for pub in reliable:
+            pub.publish(joint_state(count * 10 * MS, ["a"], [float(count)], [0.0], [0.0]))
+        for pub in late:
+            pub.publish(joint_state(count * 10 * MS, ["b"], [float(count)], [0.0], [0.0]))
+        count += 1
+        spin(node, 0.01)
+    spin(node, 0.5)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=20)
+    assert proc.returncode == 0, out
+    assert out.count("recording it best-effort") == len(watched), out
+    with Reader(bag) as reader:
+        by_writer: dict[tuple[str, str], list[int]] = {}
+        for connection, _, raw in reader.messages([c for c in reader.connections if c.topic in watched]):
+            msg = typestore().deserialize_cdr(raw, connection.msgtype)
+            by_writer.setdefault((connection.topic, msg.name[0]), []).append(int(msg.position[0]))
+    for topic in watched:
+        first, second = by_writer[(topic, "a")], by_writer.get((topic, "b"), [])
+        print(f"{topic}: reliable writer {len(first)} of {count} recorded, best-effort writer {len(second)} of "
+              f"{count - before}")
+        assert first == sorted(set(first)), "a sample recorded twice or out of order"
+        assert first[:before] == list(range(before))                   # nothing lost before the switch
+        assert len(first) >= count - 50 and len(second) >= (count - before) - 50   # at most 0.5 s at the switch

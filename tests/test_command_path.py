@@ -147,7 +147,10 @@ def test_every_intrusion_is_refused_and_nothing_disturbs_control(tmp_path):
     bag = stack.bag
     base = statuses(bag, topics.BASE_STATUS)
     speeds = [abs(float(v["v_m_s"])) for _, _, v in base]
-    print(f"peak base speed {max(speeds):.3f} m/s; peak setpoint {max(float(v['v_ref_m_s']) for _, _, v in base):.3f}")
+    peak_t = base[int(np.argmax(speeds))][0]
+    print(f"peak base speed {max(speeds):.3f} m/s ("
+          + ", ".join(f"{peak_t - t:+.2f} s from {name}" for name, t in marks.items())
+          + f"); peak setpoint {max(float(v['v_ref_m_s']) for _, _, v in base):.3f}")
     assert max(speeds) <= SPEED_BOUND_M_S
     assert max(float(v["v_ref_m_s"]) for _, _, v in base) <= LIMIT_M_S     # no refused command was tracked
     final = base[-1][2]

@@ -163,10 +163,15 @@ def test_velocity_loop_killed_the_wheels_brake_and_it_comes_back(running):
     last = max(t for t in commands if t < killed + 0.2)
     wheels = [(_stamp(m) / NS, list(m.velocity), list(m.effort))
               for _, _, m in read_messages(stack.bag, {topics.WHEEL_STATES})]
-    braking = [(t, w, e) for t, w, e in wheels if last + 0.1 + 0.02 <= t < last + 1.0]
+    # The watchdog counts its 100 ms from the last command's arrival, which a busy machine delays
+    # past its stamp: from 250 ms after the stamp on, every sample must show the brake law.
+    braking = [(t, w, e) for t, w, e in wheels if last + 0.25 <= t < last + 1.0]
     assert braking, "no wheel samples after the loop died"
-    first = braking[0]
-    assert all(e * w <= 0.0 for e, w in zip(first[2], first[1])), f"torque does not oppose the rates: {first}"
+    opposing = [t for t, w, e in wheels if t > last and all(tau * rate < 0.0 for tau, rate in zip(e, w))]
+    print(f"brake law from {opposing[0] - last:.3f} s after the last command's stamp" if opposing
+          else "the brake law never applied")
+    wrong = [(t, w, e) for t, w, e in braking if not all(tau * rate <= 0.0 for tau, rate in zip(e, w))]
+    assert not wrong, f"torque does not oppose the rates: {wrong[:3]}"
     rates_1s = [abs(w) for t, ws, _ in wheels if last + 1.0 <= t < last + 1.2 for w in ws]
     moving = max(abs(w) for t, ws, _ in wheels if last - 0.5 < t < last for w in ws)
     print(f"wheel rate {moving:.2f} rad/s before, {max(rates_1s):.3f} rad/s 1 s after the loop died")

@@ -19,6 +19,7 @@ import argparse
 import re
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +53,13 @@ def offered_qos(profile: QoSProfile) -> Any:
                depth=int(profile.depth))
 
 
+@dataclass
+class _Reader:
+    """Whether one subscription's messages are recorded."""
+
+    active: bool = True
+
+
 class RecorderNode(Node):
     drain_s = 2.0  # at shutdown, keep writing what is already queued for up to this long
 
@@ -68,7 +76,7 @@ class RecorderNode(Node):
         statistics_period = self.declare_parameter("statistics_period_s", 10.0).value
         self.bag = bag
         self._subscribed: set[str] = set()
-        self._reliable: dict[str, Any] = {}   # topic -> its reliable subscription (None once read best-effort)
+        self._reliable: dict[str, _Reader] = {}   # topic -> its reliable reader (gone once read best-effort)
         self._types: dict[str, str] = {}
         self.lost: dict[str, int] = {}
         self._started = time.monotonic()
@@ -96,14 +104,19 @@ class RecorderNode(Node):
             self.get_logger().warning(f"not recording {topic}: its type {type_name} is not installed ({exc})")
             return
         self._types[topic] = type_name
+        reader = _Reader()
+
         def lost(info: Any) -> None:
-            self._on_lost(topic, info)
+            if reader.active:
+                self._on_lost(topic, info)
 
         def write(data: Any) -> None:
-            self._write(topic, data)
+            if reader.active:
+                self._write(topic, data)
         events = SubscriptionEventCallbacks(message_lost=lost)
-        subscription = self.create_subscription(cls, topic, write, profile, raw=True, event_callbacks=events)
-        self._reliable[topic] = subscription if not best_effort else None
+        self.create_subscription(cls, topic, write, profile, raw=True, event_callbacks=events)
+        if not best_effort:
+            self._reliable[topic] = reader
 
     def _on_lost(self, topic: str, info: Any) -> None:
         self.lost[topic] = self.lost.get(topic, 0) + int(info.total_count_change)
@@ -118,7 +131,11 @@ class RecorderNode(Node):
             if topic in self._subscribed and not (best_effort and reliable is not None):
                 continue
             if reliable is not None:          # a best-effort publisher appeared: read the topic best-effort
-                self.destroy_subscription(reliable)
+                # Its reliable subscription stays, muted, until the node is destroyed: destroying a
+                # subscription while the events executor may still hold one of its events (the
+                # incompatible-QoS event the best-effort writer just raised) crashes the executor.
+                reliable.active = False
+                del self._reliable[topic]
                 self.get_logger().info(f"{topic} has a best-effort publisher: recording it best-effort")
             latched = bool(publishers) and all(
                 p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL and
