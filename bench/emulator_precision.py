@@ -1,7 +1,7 @@
 """Network emulator release precision: achieved minus scheduled release time, and lost messages.
 
     .venv/bin/python bench/emulator_precision.py [--seconds 10] [--rates 20] [--with-stack]
-    EXCAVATOR_REALTIME=all .venv/bin/python bench/emulator_precision.py ...   # every emulator thread real-time
+    EXCAVATOR_REALTIME=off .venv/bin/python bench/emulator_precision.py ...   # every thread ordinary
 
 One probe process publishes streams on machine-side topics (by default 20 Hz, 100 Hz and 2000
 messages/s together; ``--rates 20`` for one alone; ``sensor_msgs/JointState``) through an emulator
@@ -14,7 +14,7 @@ release lateness per stream (p50/p99/max over the last 10 000 packets; goals p99
 < 3 ms), what the model dropped and what the emulator released; every message the model did not
 drop must arrive ("released" counts what the emulator published; "arrived" what the probe's own
 reader got: at 2000 msg/s the probe, an ordinary process with 4000 callbacks per second, can fall
-behind an all-real-time emulator, and its reliable reader then loses what the writer's 500-deep
+behind the real-time emulator, and its reliable reader then loses what the writer's 500-deep
 history no longer holds. Giving the probe real-time priority too was tried: the kernel's
 real-time throttling then stalled both for up to 40 ms).
 """

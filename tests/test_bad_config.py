@@ -68,4 +68,4 @@ def test_an_unknown_realtime_mode_is_refused_by_name(tmp_path):
     env = isolated_env(tmp_path) | {"EXCAVATOR_REALTIME": "always"}
     result = subprocess.run([str(BIN / "excavator-network-emulator")], env=env, capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
-    assert "EXCAVATOR_REALTIME must be one of ['on', 'all', 'off'], got 'always'" in result.stderr
+    assert "EXCAVATOR_REALTIME must be one of ['on', 'off'], got 'always'" in result.stderr

@@ -4,7 +4,7 @@ One run meets every intrusion in turn while the default mission runs: a foreign 
 200 000-pose mission, commands stamped an hour ahead through the emulator, the emulator frozen
 for 2 s, a 1 kHz e-stop toggle, and an out-of-workspace mission from a console. Another run
 freezes the emulator under the automatic resume policy of the MANET presets; a third kills the
-recorder six times while a second recorder watches the machine's pose stream.
+recorder six times while an observer watches the machine's pose stream.
 """
 
 from __future__ import annotations
@@ -219,14 +219,30 @@ def test_a_frozen_emulator_under_automatic_resume_never_makes_the_base_sprint(tm
     assert max(speeds) <= SPEED_BOUND_M_S
 
 
+def spin_until(executor, done) -> None:
+    while not done.is_set():
+        executor.spin_once(timeout_sec=0.05)
+
+
 def test_killing_the_recorder_never_stalls_the_machine(tmp_path):
-    with running(tmp_path, EXCAVATOR_MAX_RESTARTS="20") as stack:
-        watch = tmp_path / "watch"
-        second = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-record"), "-o", str(watch), "--topics",
-                                   topics.machine(topics.ODOM)], env=stack.env, stdout=subprocess.DEVNULL,
-                                  stderr=subprocess.STDOUT, start_new_session=True)
+    """A reader killed mid-stream must not stall the writers it was matched with: the plant's
+    odometry writer keeps writing on time, by the source timestamps (taken by the plant's
+    middleware as it writes each sample) an observer receives."""
+    import threading
+
+    from nav_msgs.msg import Odometry
+    from rclpy.executors import SingleThreadedExecutor
+    with running(tmp_path, EXCAVATOR_MAX_RESTARTS="20") as stack, stack.probe("odom_observer") as node:
+        samples: list[tuple[float, float]] = []        # (written, received) [s]
+        node.create_subscription(Odometry, topics.machine(topics.ODOM), lambda _, info: samples.append(
+            (info["source_timestamp"] / NS, info["received_timestamp"] / NS)), qos.stream())
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        done = threading.Event()
+        spinner = threading.Thread(target=spin_until, args=(executor, done))
+        spinner.start()
         try:
-            time.sleep(4.0)
+            time.sleep(3.0)
             kills = []
             for i in range(6):
                 os.kill(stack.node_pid("recorder"), signal.SIGKILL)
@@ -235,12 +251,15 @@ def test_killing_the_recorder_never_stalls_the_machine(tmp_path):
                 time.sleep(2.0)
             time.sleep(1.0)
         finally:
-            second.send_signal(signal.SIGINT)
-            second.wait(timeout=30)
+            done.set()
+            spinner.join()
+            executor.shutdown()
         stack.stop()
-    odom = log_times(watch, topics.machine(topics.ODOM))
-    gaps = np.diff(odom)
-    around = [gaps[(odom[1:] > k - 0.5) & (odom[1:] < k + 2.0)].max() for k in kills]
-    print(f"{len(kills)} recorder kills: longest /machine/odom gap around each {[round(g * 1e3) for g in around]} ms, "
-          f"{gaps.max() * 1e3:.0f} ms overall")
+    written, received = (np.array(column) for column in zip(*samples))
+    gaps, received_gaps = np.diff(written), np.diff(received)
+    around = [gaps[(written[1:] > k - 0.5) & (written[1:] < k + 2.0)].max() for k in kills]
+    print(f"{len(kills)} recorder kills: longest /machine/odom write gap around each "
+          f"{[round(g * 1e3) for g in around]} ms, {gaps.max() * 1e3:.0f} ms overall; the observer's longest "
+          f"receive gap {received_gaps.max() * 1e3:.0f} ms")
+    assert written[0] < kills[0] - 1.0 and written[-1] > kills[-1] + 2.0
     assert max(around) <= 0.1 and gaps.max() <= 0.1

@@ -34,8 +34,26 @@ def _stamps(bag, topic):
     return [(m.header.stamp.sec * NS + m.header.stamp.nanosec, t) for _, t, m in read_messages(bag, {topic})]
 
 
+def thread_priorities(pid: int) -> set[tuple[int, int]]:
+    """(scheduling policy, priority) of every thread of a process, as the kernel has them."""
+    return {(os.sched_getscheduler(int(tid)), os.sched_getparam(int(tid)).sched_priority)
+            for tid in os.listdir(f"/proc/{pid}/task")}
+
+
 def test_mission_through_the_launch_scripts(stack):
     stack.start()
+    # Every thread of the stack's nodes runs real-time where a process here may (the emulator's
+    # release thread above the rest), each node at its place in the order of runtime.py.
+    expected = {"plant": {45}, "velocity_controller": {44}, "position_controller": {40},
+                "network_emulator": {40, 50}, "recorder": {20}}
+    for node, priorities in expected.items():
+        stack.wait_for_log(node, "scheduling: ", 10.0)
+        threads = thread_priorities(stack.node_pid(node))
+        if may_run_real_time():
+            assert {policy for policy, _ in threads} == {os.SCHED_FIFO}, (node, threads)
+            assert {priority for _, priority in threads} == priorities, (node, threads)
+        else:
+            assert threads == {(os.SCHED_OTHER, 0)}, (node, threads)
     result = stack.console("mission", str(REPO / "config" / "missions" / "short.yaml"), "--wait", "--timeout", "90")
     assert result.returncode == 0, result.stdout + result.stderr
     assert "done" in result.stdout

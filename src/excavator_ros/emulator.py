@@ -38,6 +38,8 @@ from excavator_common.params import ParameterFileError
 from excavator_common.values import ERROR, OK, WARN, Entry, Status, entry, for_diagnostics
 from excavator_ros import qos
 from excavator_ros.runtime import (
+    PRIORITY_FORWARDING,
+    PRIORITY_RELEASE,
     StartupError,
     exit_process,
     log_sink,
@@ -55,8 +57,6 @@ from network_emulator.ns3_engine import EngineChannel
 from network_emulator.ns3_live import LAG_WARN_S, Ns3RealTime
 
 RELEASE_SWITCH_INTERVAL_S = 0.0002
-RELEASE_PRIORITY = 50          # SCHED_FIFO priority of the release thread, where the process may have it
-FORWARDING_PRIORITY = 40       # of every other thread with EXCAVATOR_REALTIME=all (executor, DDS receive)
 
 
 @dataclass
@@ -112,7 +112,7 @@ class ReleaseScheduler(threading.Thread):
             return len(self._heap)
 
     def run(self) -> None:
-        self.scheduling = realtime_thread(RELEASE_PRIORITY)
+        self.scheduling = realtime_thread(PRIORITY_RELEASE)
         while True:
             with self._cv:
                 while self._running and (not self._heap or self._heap[0][0] > time.monotonic()):
@@ -326,9 +326,9 @@ def main(args: list[str] | None = None) -> int:
     # The release thread must get the interpreter promptly when a packet is due, not after the
     # default 5 ms switch interval of a busy subscription thread.
     sys.setswitchinterval(RELEASE_SWITCH_INTERVAL_S)
-    # With EXCAVATOR_REALTIME=all every thread is real-time: one holding the interpreter lock is
-    # then not preempted by the machine's other processes while the release thread waits for it.
-    return exit_process(spin_node(NetworkEmulatorNode, args, priority=FORWARDING_PRIORITY))
+    # Every other thread is real-time too: one holding the interpreter lock is then not preempted
+    # by the machine's ordinary processes while the release thread waits for it.
+    return exit_process(spin_node(NetworkEmulatorNode, args, priority=PRIORITY_FORWARDING))
 
 
 if __name__ == "__main__":

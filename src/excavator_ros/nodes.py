@@ -15,7 +15,15 @@ from typing import TYPE_CHECKING, TypeVar
 
 from excavator_common import names, topics
 from excavator_common.values import NS
-from excavator_ros.runtime import exit_process, now_ns, restart_count, spin_node
+from excavator_ros.runtime import (
+    PRIORITY_MACHINE_LOOP,
+    PRIORITY_PLANNING,
+    PRIORITY_PLANT,
+    exit_process,
+    now_ns,
+    restart_count,
+    spin_node,
+)
 from excavator_ros.stepper_node import StepperNode
 
 if TYPE_CHECKING:
@@ -89,16 +97,16 @@ def arm_node() -> StepperNode[ArmControllerConfig]:
 
 
 def plant_main(args: list[str] | None = None) -> int:
-    return exit_process(spin_node(PlantNode, args))
+    return exit_process(spin_node(PlantNode, args, priority=PRIORITY_PLANT))
 
 
 def velocity_main(args: list[str] | None = None) -> int:
-    return exit_process(spin_node(velocity_node, args))
+    return exit_process(spin_node(velocity_node, args, priority=PRIORITY_MACHINE_LOOP))
 
 
 def position_main(args: list[str] | None = None) -> int:
-    return exit_process(spin_node(position_node, args))
+    return exit_process(spin_node(position_node, args, priority=PRIORITY_PLANNING))
 
 
 def arm_main(args: list[str] | None = None) -> int:
-    return exit_process(spin_node(arm_node, args))
+    return exit_process(spin_node(arm_node, args, priority=PRIORITY_MACHINE_LOOP))

@@ -21,9 +21,7 @@ from excavator_bags.format import BagError
 from excavator_bags.info import bag_info
 from excavator_bags.playback import NS, Selection, Timeline, due_messages, parse_remaps, wait_until
 from excavator_bags.reader import BagReader
-from excavator_ros.runtime import StartupError, message_class, realtime_thread
-
-PLAYBACK_PRIORITY = 45    # SCHED_FIFO priority of the thread that publishes on time, where the process may
+from excavator_ros.runtime import PRIORITY_PLAYBACK, StartupError, message_class, realtime_thread
 
 
 class Player:
@@ -131,7 +129,7 @@ def main(options: Any) -> int:
     try:
         # This thread alone (the middleware's threads exist already): it sleeps until each message
         # is due, so a busy machine delays it by a scheduler tick instead of a time slice.
-        scheduling = realtime_thread(PLAYBACK_PRIORITY)
+        scheduling = realtime_thread(PRIORITY_PLAYBACK)
     except StartupError as exc:
         print(f"error: {exc}", file=sys.stderr)
         node.destroy_node()

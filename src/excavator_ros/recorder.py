@@ -35,7 +35,7 @@ from excavator_common import names, topics
 from excavator_common.cli import description
 from excavator_common.params import ParameterFileError
 from excavator_ros.qos import LATCHED_STATE
-from excavator_ros.runtime import StartupError, exit_process, message_class, spin_node
+from excavator_ros.runtime import PRIORITY_RECORDING, StartupError, exit_process, message_class, spin_node
 
 # A deep reliable queue: a recorder starved of CPU for a few seconds still loses nothing. A
 # reliable reader does not match best-effort writers, so topics with one are read best-effort.
@@ -214,7 +214,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     with bag:   # closed (index, metadata.yaml) after the node has stopped, whatever stopped it
         code = spin_node(lambda: RecorderNode(bag, topic_list=options.topics, regex=options.regex,
-                                              exclude=options.exclude), [argv[0], *ros_args])
+                                              exclude=options.exclude), [argv[0], *ros_args],
+                          priority=PRIORITY_RECORDING)
     return exit_process(code)
 
 

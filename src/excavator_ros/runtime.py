@@ -128,13 +128,24 @@ def _drain(node: Node, executor: Executor) -> None:
             idle_since = time.monotonic()
 
 
-REALTIME_MODES = ("on", "all", "off")
+REALTIME_MODES = ("on", "off")
+
+# SCHED_FIFO priorities (1-99; a higher one preempts a lower one) with EXCAVATOR_REALTIME=on: what
+# keeps time first, then the machine's loops, then what forwards and plans, then playback and
+# recording; every ordinary process (a build, a browser, a test runner) comes after all of them.
+PRIORITY_RELEASE = 50        # the emulator's release thread: a packet leaves when it is due
+PRIORITY_PLANT = 45          # the plant's sampling clock, command checks and watchdogs
+PRIORITY_MACHINE_LOOP = 44   # the velocity loop and the arm controller (100 Hz)
+PRIORITY_FORWARDING = 40     # the emulator's executor, DDS receive and ns-3 threads
+PRIORITY_PLANNING = 40       # the position controller (20 Hz)
+PRIORITY_PLAYBACK = 30       # the bag player's publishing thread
+PRIORITY_RECORDING = 20      # the recorder: ahead of ordinary load, behind every control thread
 
 
 def realtime_mode() -> str:
-    """``EXCAVATOR_REALTIME``: ``on`` (default: the threads that keep time, such as the emulator's
-    release thread, run real-time), ``all`` (every thread of the nodes that offer it too) or
-    ``off``; another value is a :class:`StartupError`."""
+    """``EXCAVATOR_REALTIME``: ``on`` (default: the stack's nodes run their threads real-time, each
+    at its priority above) or ``off`` (every thread ordinary); another value is a
+    :class:`StartupError`."""
     mode = os.environ.get("EXCAVATOR_REALTIME", "on")
     if mode not in REALTIME_MODES:
         raise StartupError(f"EXCAVATOR_REALTIME must be one of {list(REALTIME_MODES)}, got {mode!r}")
@@ -154,6 +165,23 @@ def realtime_thread(priority: int) -> str:
     return f"SCHED_FIFO {priority}"
 
 
+def realtime_process(priority: int) -> str:
+    """Put every ordinary thread of this process (the interpreter's, the executor's, DDS's) and
+    those they start later under SCHED_FIFO at ``priority``, as :func:`realtime_thread` does for
+    one; threads already real-time (the emulator's release thread) keep their priority. Linux only
+    (``/proc/self/task``); returns the scheduling, in words."""
+    if realtime_mode() == "off":
+        return "SCHED_OTHER (EXCAVATOR_REALTIME=off)"
+    try:
+        for task in os.listdir("/proc/self/task"):
+            tid = int(task)
+            if os.sched_getscheduler(tid) == os.SCHED_OTHER:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError):        # not permitted (or a thread just ended), or not Linux
+        return "SCHED_OTHER (SCHED_FIFO not permitted)"
+    return f"SCHED_FIFO {priority}"
+
+
 def exit_process(code: int) -> NoReturn:
     """End a node's process once it has shut down (its bag closed, its last messages acknowledged):
     flush the standard streams and leave without the interpreter's teardown of every module and
@@ -169,12 +197,13 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None, priori
 
     SIGINT and SIGTERM end the spin loop while the ROS context is still valid, so that a node's
     ``close()`` can still publish (final statistics) and flush (a bag) before shutdown. With
-    ``priority`` and ``EXCAVATOR_REALTIME=all``, every thread of the node (the executor's and
-    DDS's, started later) runs under SCHED_FIFO at that priority where the process may
-    (:func:`realtime_thread`); the node logs which.
+    ``priority``, once the node is built (its compiled cores warmed up at ordinary priority, so
+    that a start-up never takes a core from a running stack), every thread of its process runs
+    under SCHED_FIFO at that priority where the process may (:func:`realtime_process`); the node
+    logs which.
     """
     try:
-        scheduling = realtime_thread(priority) if priority is not None and realtime_mode() == "all" else None
+        realtime_mode()
     except StartupError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -194,8 +223,8 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None, priori
     executor = EventsExecutor()
     try:
         node = factory()
-        if scheduling is not None:
-            node.get_logger().info(f"scheduling: {scheduling}")
+        if priority is not None:
+            node.get_logger().info(f"scheduling: {realtime_process(priority)}")
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
