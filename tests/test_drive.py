@@ -176,3 +176,24 @@ def test_a_jog_ends_a_goal_and_checks_its_sender():
     assert arm.refusals.counts == {"unauthorized": 1, "malformed": 1} and arm.tracking.status.state.value == "running"
     arm.on_jog(T0 + 2, ArmJog(T0 + 2, (0.0, 0.1, 0.0)), WEB)
     assert arm.tracking.jogging and "jogging" in arm.tracking.status.message
+
+
+def test_the_arm_status_repeats_in_every_state_so_a_lost_done_is_repaired():
+    from excavator_common.values import ArmGoal, JointSample
+    arm = _arm()
+    ms = NS // 1000
+    pose = (0.3, -1.2, -0.8)
+    _arm_reference(arm, T0, pose)
+    arm.on_goal(T0, ArmGoal(T0, ((0.5, pose),)), WEB)        # half a second, to where the arm is
+    statuses = []
+    for k in range(1, 301):                                   # 3 s of 100 Hz joint samples
+        t = T0 + 10 * k * ms
+        arm.on_joint_sample(t, JointSample(t, pose, (0.0, 0.0, 0.0), ()), EMULATOR)
+        statuses += [(t, v.values("arm")["state"]) for topic, v in arm.take_outputs()
+                     if topic == topics.remote(topics.ARM_STATUS)]
+    done = [t for t, state in statuses if state == "done"]
+    assert [state for _, state in statuses if state != "done"] and done[0] < T0 + 2 * NS
+    # After the goal: one status every 0.5 s, all "done", until the end (a lost one is repeated).
+    assert all(state == "done" for t, state in statuses if t >= done[0])
+    gaps = [b - a for a, b in zip(done, done[1:])]
+    assert len(done) >= 4 and max(gaps) <= NS // 2 + 10 * ms

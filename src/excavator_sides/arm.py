@@ -173,11 +173,14 @@ class ArmController(Stepper):
         self.emit(self.cmd_topic, TorqueCommand(sample.stamp_ns, tuple(float(x) for x in tau)))
         self.emit(self.ref_topic, JointSample(sample.stamp_ns, ref.q, ref.dq, ()))
         state = self.tracking.status.state
-        if (state, self.tracking.jogging) != before or (state is GoalState.RUNNING and now_ns >= self._next_status_ns):
+        changed = (state, self.tracking.jogging) != before
+        # Every 0.5 s in every state, not only on a change: a status lost on the way (the link
+        # drops packets) is repaired by the next one, so a console never waits for a lost "done".
+        if changed or now_ns >= self._next_status_ns:
             self._next_status_ns = now_ns + NS // 2
             self.emit(self.status_topic, self.status(now_ns))
-            if state is GoalState.DONE:
-                self.info(f"arm goal {self.tracking.status.goal_id} done")
+        if changed and state is GoalState.DONE:
+            self.info(f"arm goal {self.tracking.status.goal_id} done")
 
     def describe(self) -> str:
         c = self.config
