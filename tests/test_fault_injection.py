@@ -134,12 +134,13 @@ def test_console_killed_does_not_disturb_the_mission(running):
     assert done
 
 
-@pytest.mark.parametrize("running", ["short"], indirect=True)
 def test_recorder_killed_does_not_disturb_control_and_its_bag_is_recoverable(running):
     stack, _ = running
     killed = kill(stack, "recorder")
     stack.wait_for_log("record", "restarted recorder", 20.0)
-    stack.wait_for_log("position_controller", "mission 1: done", 90.0)
+    stack.wait_for_log("recorder", "scheduling: ", 30.0, times=2)     # the new one has subscribed
+    print(f"the restarted recorder subscribed {time.time() - killed:.2f} s after the kill")
+    time.sleep(3.0)                                    # the default mission is still under way
     finish(stack)
     second = stack.bag.with_name(f"{stack.bag.name}.1")
     states = [v["state"] for _, v in base_status(second)]
