@@ -73,10 +73,13 @@ def test_mission_through_the_launch_scripts(stack):
     odom = _stamps(stack.bag, topics.machine(topics.ODOM))
     stamp_steps = np.diff([s for s, _ in odom])
     assert set(stamp_steps.tolist()) == {50_000_000}
-    # Receive times of the recorder also show its own lag: skip its first 2 s of catching up.
+    # Receive times of the recorder also show its own lag: skip its first 2 s of catching up. The
+    # recorder is the last of the stack's real-time threads: it receives a sample once the plant
+    # and the emulator have done their work on it (median 4-5.3 ms here against 2.9-4 ms with
+    # every thread ordinary, while the plant writes its samples sooner: bench/stack_realtime.py).
     latency_ms = np.array([(t - s) / 1e6 for s, t in odom if s >= odom[0][0] + 2 * NS])
     print(f"sample-to-record latency: median {np.median(latency_ms):.2f} ms, p99 {np.percentile(latency_ms, 99):.2f} ms")
-    assert np.median(latency_ms) < 5.0 and np.percentile(latency_ms, 99) < 30.0
+    assert np.median(latency_ms) < 8.0 and np.percentile(latency_ms, 99) < 30.0
 
     err = summary["position_error_m"]
     print(f"distributed short mission: mean error {err['mean'] * 1000:.2f} mm, max {err['max'] * 1000:.2f} mm")
