@@ -136,6 +136,14 @@ def test_mission_over_ns3_in_real_time(tmp_path):
     stack = Stack(tmp_path, overlay)
     try:
         stack.start()
+        # ns-3 lags the wall clock in its first second of real time (27-105 ms seen) and once held
+        # the commands back long enough for the machine's watchdog (0.5 s): the machine then waits
+        # for the operator's release, as it must, and the operator gives it before the mission.
+        stack.wait_for_log("velocity_controller", "following remote commands", 30.0)
+        time.sleep(2.0)
+        if "no accepted control packet" in (stack.logs / "velocity_controller.log").read_text():
+            print("the machine stopped during ns-3's start; released before the mission")
+            assert stack.console("release").returncode == 0
         result = stack.console("mission", str(REPO / "config" / "missions" / "short.yaml"), "--wait", "--timeout", "90")
         assert result.returncode == 0 and "done" in result.stdout, result.stdout + result.stderr
         stack.stop()
