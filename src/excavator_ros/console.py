@@ -44,15 +44,7 @@ from excavator_common.cli import subcommand
 from excavator_common.values import ArmGoal, ArmJog, Drive, PathValue, Status
 from excavator_plant.arm_model import ArmParams
 from excavator_ros import qos
-from excavator_ros.runtime import (
-    PRIORITY_PLANNING,
-    StartupError,
-    declare_config,
-    exit_process,
-    message_class,
-    now_ns,
-    spin_node,
-)
+from excavator_ros.runtime import StartupError, declare_config, exit_process, message_class, now_ns, spin_node
 from excavator_ros.web_console import WebConsoleNode
 from operator_console.keyboard import HELP as KEYBOARD_HELP
 from operator_console.keyboard import KeyboardTeleop
@@ -338,10 +330,7 @@ def main(argv: list[str] | None = None) -> int:
         if not 0 < options.port < 65536:
             print(f"error: --port must be in 1..65535, got {options.port}", file=sys.stderr)
             return EXIT_BAD_INPUT
-        # The operator's drive and e-stop path: at the remote side's priority (its web server thread
-        # too); the browser itself is an ordinary process.
-        return exit_process(spin_node(lambda: WebConsoleNode(options.host, options.port), [argv[0], *ros_args],
-                                      priority=PRIORITY_PLANNING))
+        return exit_process(spin_node(lambda: WebConsoleNode(options.host, options.port), [argv[0], *ros_args]))
     rclpy.init(args=[argv[0], *ros_args])
     operator: Operator | None = None
     try:
