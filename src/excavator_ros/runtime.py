@@ -130,16 +130,13 @@ def _drain(node: Node, executor: Executor) -> None:
 
 REALTIME_MODES = ("on", "off")
 
-# SCHED_FIFO priorities (1-99; a higher one preempts a lower one) with EXCAVATOR_REALTIME=on. The
-# emulator first: it stands for the radio network, which takes no CPU from the machine; below its
-# release thread, a thread of its own holding the interpreter lock would delay every release
-# (p99 1.4-2.1 ms beside the stack with its other threads at 40, 0.4-0.5 ms at 47). Then the
-# plant, the machine's loops, the remote side, playback and recording; every ordinary process (a
-# build, a browser, a test runner) comes after all of them.
+# SCHED_FIFO priorities (1-99; a higher one preempts a lower one) with EXCAVATOR_REALTIME=on: what
+# keeps time first, then the machine's loops, then what forwards and plans, then playback and
+# recording; every ordinary process (a build, a browser, a test runner) comes after all of them.
 PRIORITY_RELEASE = 50        # the emulator's release thread: a packet leaves when it is due
-PRIORITY_FORWARDING = 47     # the emulator's executor, DDS receive and ns-3 threads
 PRIORITY_PLANT = 45          # the plant's sampling clock, command checks and watchdogs
 PRIORITY_MACHINE_LOOP = 44   # the velocity loop and the arm controller (100 Hz)
+PRIORITY_FORWARDING = 40     # the emulator's executor, DDS receive and ns-3 threads
 PRIORITY_PLANNING = 40       # the position controller (20 Hz)
 PRIORITY_PLAYBACK = 30       # the bag player's publishing thread
 PRIORITY_RECORDING = 20      # the recorder: ahead of ordinary load, behind every control thread
