@@ -291,3 +291,14 @@ def test_player_cli_refuses_bad_options(tmp_path, capsys):
     assert bag_cli(["play", str(bag), "--remap", "nonsense"]) == 2
     assert "bad remap" in capsys.readouterr().err
     assert bag_cli(["play", str(bag), "--regex", "("]) == 2
+
+
+def test_player_refuses_an_unknown_realtime_mode_before_it_joins_the_graph(tmp_path, capsys, monkeypatch):
+    import excavator_ros.player as player
+    bag = write_sample_bag(tmp_path / "bag")
+    started: list[object] = []
+    monkeypatch.setattr(player.rclpy, "init", lambda **kwargs: started.append(kwargs))
+    monkeypatch.setenv("EXCAVATOR_REALTIME", "always")
+    assert bag_cli(["play", str(bag)]) == 2
+    assert "EXCAVATOR_REALTIME must be one of ['on', 'off'], got 'always'" in capsys.readouterr().err
+    assert started == []                   # refused before rclpy.init: no node was made

@@ -21,7 +21,7 @@ from excavator_bags.format import BagError
 from excavator_bags.info import bag_info
 from excavator_bags.playback import NS, Selection, Timeline, due_messages, parse_remaps, wait_until
 from excavator_bags.reader import BagReader
-from excavator_ros.runtime import PRIORITY_PLAYBACK, StartupError, message_class, realtime_thread
+from excavator_ros.runtime import PRIORITY_PLAYBACK, StartupError, message_class, realtime_mode, realtime_thread
 
 
 class Player:
@@ -121,20 +121,19 @@ def main(options: Any) -> int:
     """``excavator-bag play`` (arguments parsed in :mod:`excavator_ros.bag_cli`)."""
     reader = BagReader(options.bag)
     selection = Selection(frozenset(options.topics), options.regex, options.exclude, parse_remaps(options.remap))
+    try:
+        realtime_mode()
+    except StartupError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     # Ctrl-C and SIGTERM raise KeyboardInterrupt here, with the context still valid for a clean stop.
     rclpy.init(args=None, signal_handler_options=SignalHandlerOptions.NO)
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     node = Node("bag_player")
-    try:
-        # This thread alone (the middleware's threads exist already): it sleeps until each message
-        # is due, so a busy machine delays it by a scheduler tick instead of a time slice.
-        scheduling = realtime_thread(PRIORITY_PLAYBACK)
-    except StartupError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        node.destroy_node()
-        rclpy.try_shutdown()
-        return 2
+    # This thread alone (the middleware's threads exist already): it sleeps until each message is
+    # due, so a busy machine delays it by a scheduler tick instead of a time slice.
+    scheduling = realtime_thread(PRIORITY_PLAYBACK)
     player: Player | None = None
     interactive = sys.stderr.isatty()
     try:

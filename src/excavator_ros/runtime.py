@@ -156,13 +156,7 @@ def realtime_thread(priority: int) -> str:
     """Run the calling thread (and the threads it starts later, which inherit it) under SCHED_FIFO
     at ``priority``, unless ``EXCAVATOR_REALTIME=off``; without the permission (CAP_SYS_NICE or
     RLIMIT_RTPRIO), stay as it is. Returns the scheduling it runs under, in words."""
-    if realtime_mode() == "off":
-        return "SCHED_OTHER (EXCAVATOR_REALTIME=off)"
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, AttributeError):        # not permitted, or not Linux
-        return "SCHED_OTHER (SCHED_FIFO not permitted)"
-    return f"SCHED_FIFO {priority}"
+    return _run_fifo(priority, lambda: [0])
 
 
 def realtime_process(priority: int) -> str:
@@ -170,13 +164,17 @@ def realtime_process(priority: int) -> str:
     those they start later under SCHED_FIFO at ``priority``, as :func:`realtime_thread` does for
     one; threads already real-time (the emulator's release thread) keep their priority. Linux only
     (``/proc/self/task``); returns the scheduling, in words."""
+    return _run_fifo(priority, lambda: [tid for tid in map(int, os.listdir("/proc/self/task"))
+                                        if os.sched_getscheduler(tid) == os.SCHED_OTHER])
+
+
+def _run_fifo(priority: int, threads: Callable[[], list[int]]) -> str:
+    """SCHED_FIFO at ``priority`` for the ``threads`` (ids; 0 is the caller) where permitted."""
     if realtime_mode() == "off":
         return "SCHED_OTHER (EXCAVATOR_REALTIME=off)"
     try:
-        for task in os.listdir("/proc/self/task"):
-            tid = int(task)
-            if os.sched_getscheduler(tid) == os.SCHED_OTHER:
-                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+        for tid in threads():
+            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
     except (OSError, AttributeError):        # not permitted (or a thread just ended), or not Linux
         return "SCHED_OTHER (SCHED_FIFO not permitted)"
     return f"SCHED_FIFO {priority}"
