@@ -182,6 +182,8 @@ class RandomWaypoint:
         self._ends = [params.pause_s]      # leg end times; leg i runs from _ends[i-1] (or 0)
         self._legs: list[tuple[float, float, float, float, float]] = [(0.0, *x0, *x0)]  # (t0, x0, y0, x1, y1)
         self._static = start is not None
+        self._leg = 0                      # the leg of the last query (most queries fall in it)
+        self._last: tuple[float, tuple[float, float]] = (-1.0, x0)   # (t, position) of the last query
 
     def _extend(self) -> None:
         t0, _, _, x, y = self._legs[-1]
@@ -197,15 +199,21 @@ class RandomWaypoint:
         self._ends.append(t + max(math.hypot(nx - x, ny - y) / speed, 1e-9))
 
     def position(self, t: float) -> tuple[float, float]:
-        if self._static:
-            return self._legs[0][1], self._legs[0][2]
-        while self._ends[-1] < t:
+        last_t, last = self._last
+        if self._static or t == last_t:
+            return last
+        ends = self._ends
+        while ends[-1] < t:
             self._extend()
-        i = bisect.bisect_left(self._ends, t)
+        i = self._leg
+        if not (ends[i] >= t and (i == 0 or ends[i - 1] < t)):    # the leg bisect_left would find
+            i = self._leg = bisect.bisect_left(ends, t)
         t0, x0, y0, x1, y1 = self._legs[i]
-        span = self._ends[i] - t0
+        span = ends[i] - t0
         f = 0.0 if span <= 0.0 else min(max((t - t0) / span, 0.0), 1.0)
-        return x0 + f * (x1 - x0), y0 + f * (y1 - y0)
+        position = x0 + f * (x1 - x0), y0 + f * (y1 - y0)
+        self._last = (t, position)
+        return position
 
 
 Course = Sequence[tuple[float, float, float, float, float]]
@@ -331,26 +339,26 @@ class ManetNetwork:
         self._data_bps = p.data_rate_mbps * 1e6
         self._ack_s = PLCP_S + ACK_BYTES * 8 / ((p.ack_rate_mbps or p.data_rate_mbps) * 1e6)
         self._ack_timeout_s = SIFS_S + SLOT_S + self._ack_s
+        self._budget_dbm = p.tx_power_dbm - p.reference_loss_db     # mean received power at 1 m
+        self._loss_per_decade_db = 10.0 * p.path_loss_exponent
+        self._random = self._rng.random
 
     # -- radio --------------------------------------------------------------------------------
     def distance(self, a: int, b: int, t: float) -> float:
         (xa, ya), (xb, yb) = self._mobility[a].position(t), self._mobility[b].position(t)
         return math.hypot(xa - xb, ya - yb)
 
-    def _mean_rx_dbm(self, d: float) -> float:
-        p = self.params
-        return p.tx_power_dbm - p.reference_loss_db - 10.0 * p.path_loss_exponent * math.log10(max(d, 1.0))
-
     def _received(self, a: int, b: int, t: float) -> bool:
         """Whether one frame from ``a`` reaches ``b`` at time ``t`` (fading drawn per frame)."""
         p = self.params
-        mean_dbm = self._mean_rx_dbm(self.distance(a, b, t))
+        (xa, ya), (xb, yb) = self._mobility[a].position(t), self._mobility[b].position(t)
+        mean_dbm = self._budget_dbm - self._loss_per_decade_db * math.log10(max(math.hypot(xa - xb, ya - yb), 1.0))
         if p.fading == "none":
             return mean_dbm >= p.sensitivity_dbm
         ratio = 10.0 ** ((p.sensitivity_dbm - mean_dbm) / 10.0)   # needed power / mean power
-        gain = self._rng.expovariate(1.0) if p.fading == "rayleigh" else \
-            self._rng.gammavariate(p.nakagami_m, 1.0 / p.nakagami_m)
-        return bool(gain >= ratio)
+        if p.fading == "rayleigh":        # an exponential power gain (random.expovariate(1.0), inlined)
+            return -math.log(1.0 - self._random()) >= ratio
+        return bool(self._rng.gammavariate(p.nakagami_m, 1.0 / p.nakagami_m) >= ratio)
 
     # -- MAC ----------------------------------------------------------------------------------
     def _unicast(self, a: int, b: int, t: float, frame_bytes: int) -> tuple[float | None, bool, float]:
