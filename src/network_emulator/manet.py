@@ -357,7 +357,7 @@ class ManetNetwork:
             return mean_dbm >= p.sensitivity_dbm
         ratio = 10.0 ** ((p.sensitivity_dbm - mean_dbm) / 10.0)   # needed power / mean power
         if p.fading == "rayleigh":        # an exponential power gain (random.expovariate(1.0), inlined)
-            return -math.log(1.0 - self._random()) >= ratio
+            return bool(-math.log(1.0 - self._random()) >= ratio)
         return bool(self._rng.gammavariate(p.nakagami_m, 1.0 / p.nakagami_m) >= ratio)
 
     # -- MAC ----------------------------------------------------------------------------------
