@@ -8,6 +8,7 @@ import contextlib
 import json
 import math
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -15,6 +16,7 @@ import subprocess
 import tempfile
 import textwrap
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -55,8 +57,8 @@ SMALL = """\
     """
 
 
-def run(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([*SWEEP, *args], capture_output=True, text=True, timeout=timeout, cwd=REPO)
+def run(*args: str, timeout: float = 300, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([*SWEEP, *args], capture_output=True, text=True, timeout=timeout, cwd=REPO, env=env)
 
 
 # -- the sweep file ----------------------------------------------------------------------------------
@@ -179,14 +181,28 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+@dataclass(frozen=True)
+class RayHead:
+    address: str
+    client_env: dict[str, str]          # what a driver needs to join: the cluster's token
+
+
 @pytest.fixture(scope="module")
 def ray_head():
-    """A Ray cluster of this machine (a head node with 2 CPUs), stopped with its processes."""
+    """A Ray cluster of this machine (a head node with 2 CPUs) with token authentication (Ray's
+    default) and a token of its own, not the user's ``~/.ray/auth_token``; stopped with its
+    processes."""
     port = _free_port()
     temp = tempfile.mkdtemp(prefix="ray", dir="/tmp")          # short: Ray's socket paths must fit 107 bytes
+    token = Path(temp) / "auth_token"
+    token.write_text(secrets.token_hex(32))
+    token.chmod(0o600)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_AUTH")} | \
+        {"RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN_PATH": str(token)}
     head = subprocess.Popen([str(RAY), "start", "--head", "--block", "--port", str(port), "--num-cpus", "2",
                              "--include-dashboard", "false", "--disable-usage-stats", "--temp-dir", temp],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                            env=env)
     try:
         lines = []
         deadline = time.monotonic() + 90
@@ -196,9 +212,10 @@ def ray_head():
             if "will now block" in line or head.poll() is not None:
                 break
         assert head.poll() is None, "".join(lines)
-        yield f"127.0.0.1:{port}"
+        yield RayHead(f"127.0.0.1:{port}", env)
     finally:
-        os.killpg(head.pid, signal.SIGTERM)
+        with contextlib.suppress(ProcessLookupError):   # it may have ended by itself (a refused start)
+            os.killpg(head.pid, signal.SIGTERM)
         try:
             head.wait(2)
         except subprocess.TimeoutExpired:
@@ -210,11 +227,22 @@ def ray_head():
 
 
 def test_ray_cluster_gives_the_same_table(tmp_path, local_results, ray_head):
-    result = run(str(sweep_file(tmp_path, SMALL)), "--out", str(tmp_path / "out"), "--ray", ray_head)
+    result = run(str(sweep_file(tmp_path, SMALL)), "--out", str(tmp_path / "out"), "--ray", ray_head.address,
+                 env=ray_head.client_env)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert f"on the Ray cluster {ray_head}, 2 CPUs" in result.stdout
+    assert f"on the Ray cluster {ray_head.address}, 2 CPUs" in result.stdout
     assert (tmp_path / "out" / "results.csv").read_bytes() == (local_results / "results.csv").read_bytes()
     assert json.dumps(_rows(tmp_path / "out")) == json.dumps(_rows(local_results))     # NaN-aware
+
+
+def test_a_driver_without_the_clusters_token_is_refused_and_runs_nothing(tmp_path, ray_head):
+    wrong = tmp_path / "wrong_token"
+    wrong.write_text(secrets.token_hex(32))
+    result = run(str(sweep_file(tmp_path, SMALL)), "--out", str(tmp_path / "out"), "--ray", ray_head.address,
+                 env=ray_head.client_env | {"RAY_AUTH_TOKEN_PATH": str(wrong)})
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert "Authentication token is missing or incorrect" in result.stderr and "Traceback" not in result.stderr
+    assert not (tmp_path / "out" / "runs.jsonl").exists()
 
 
 def test_killed_sweep_resumes_with_only_the_missing_runs(tmp_path, local_results):
