@@ -52,3 +52,21 @@ def test_a_due_packet_behind_queued_ones_waits_for_the_thread_which_releases_in_
     time.sleep(0.1)
     scheduler.stop()
     assert [entry[1] for entry in log if entry[0] == "published"] == [b"due", b"\x01", b"\x02", b"\x00"]
+
+
+def test_a_packet_is_released_on_time_while_the_statistics_are_being_read():
+    """The statistics lock guards the counters only: a reader holding it (the emulator's statistics,
+    about 2 ms a flow of 10 000 deliveries) delays the count of a release, never the release."""
+    log: list = []
+    lock = threading.Lock()
+    scheduler, f = ReleaseScheduler(lock), flow(log)
+    scheduler.start()
+    now = time.monotonic()
+    with lock:
+        assert scheduler.push(now + 0.01, f, b"a", now)
+        time.sleep(0.3)
+        published = list(log)
+    time.sleep(0.05)
+    scheduler.stop()
+    assert published == [("published", b"a")]                          # out on time, not yet counted
+    assert log == [("published", b"a"), ("delivered", "odom", True, True)]

@@ -55,6 +55,7 @@ from network_emulator.factory import DIRECTIONS, make_channels
 from network_emulator.link import URGENT, Link, is_urgent
 from network_emulator.ns3_engine import EngineChannel
 from network_emulator.ns3_live import LAG_WARN_S, Ns3RealTime
+from network_emulator.statistics import flow_entries
 
 RELEASE_SWITCH_INTERVAL_S = 0.0002
 
@@ -97,12 +98,17 @@ class ReleaseScheduler(threading.Thread):
             return True
 
     @staticmethod
-    def release_now(release_s: float, flow: Flow, data: bytes, received_s: float) -> None:
-        """Publish a packet :meth:`push` left to its caller, who holds the statistics lock."""
+    def publish(release_s: float, flow: Flow, data: bytes, received_s: float) -> tuple[float, float]:
+        """Publish a packet; returns its delay since it was received and its lateness [s]."""
         late = time.monotonic() - release_s
         assert flow.publisher is not None
         flow.publisher.publish(data)
-        flow.link.delivered(flow.name, time.monotonic() - received_s, late)
+        return time.monotonic() - received_s, late
+
+    @classmethod
+    def release_now(cls, release_s: float, flow: Flow, data: bytes, received_s: float) -> None:
+        """Publish a packet :meth:`push` left to its caller, who holds the statistics lock."""
+        flow.link.delivered(flow.name, *cls.publish(release_s, flow, data, received_s))
 
     def stop(self) -> int:
         """Stop releasing; returns how many packets were still queued."""
@@ -122,8 +128,11 @@ class ReleaseScheduler(threading.Thread):
                     return
                 release_s, _, flow, data, received_s = heapq.heappop(self._heap)
                 self._publishing = True
+            # Published first, counted after: the lock is the statistics', not the publisher's
+            # (while this thread publishes, ``_publishing`` keeps every other release waiting).
+            delay_s, late_s = self.publish(release_s, flow, data, received_s)
             with self._stats_lock:
-                self.release_now(release_s, flow, data, received_s)
+                flow.link.delivered(flow.name, delay_s, late_s)
             with self._cv:
                 self._publishing = False
 
@@ -300,10 +309,12 @@ class NetworkEmulatorNode(Node):
                 self._forward(flow, data, source)
 
     def _publish_statistics(self) -> None:
+        # A copy under the lock (about 0.2 ms a flow); the percentiles outside it (about 2 ms a
+        # flow of 10 000 deliveries), where they hold up no packet's release or forwarding.
         with self._lock:
-            entries = tuple(self.links["uplink"].entries() + self.links["downlink"].entries())
-            if self.engine is not None:
-                entries += (self._engine_entry(self.engine),)
+            copies = [(link.direction, link.statistics()) for link in (self.links["uplink"], self.links["downlink"])]
+            engine = (self._engine_entry(self.engine),) if self.engine is not None else ()
+        entries = tuple(e for direction, flows in copies for e in flow_entries(direction, flows)) + engine
         entries += (entry("release thread", OK, self._scheduler.scheduling, {
             "scheduling": self._scheduler.scheduling, "realtime_mode": self._realtime_mode,
             "switch_interval_ms": f"{sys.getswitchinterval() * 1e3:g}"}),)

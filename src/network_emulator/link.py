@@ -18,7 +18,7 @@ from excavator_common.guards import Authority, Source, TokenBucket
 from excavator_common.values import Entry
 from network_emulator.channels import ChannelModel, deliveries
 from network_emulator.ns3_engine import EngineChannel
-from network_emulator.statistics import FlowStatistics, flow_status_entry
+from network_emulator.statistics import FlowStatistics, flow_entries
 
 CONSOLES = (names.OPERATOR_CONSOLE, names.WEB_CONSOLE)
 DEFAULT_SENDERS: dict[str, tuple[str, ...]] = {
@@ -120,4 +120,8 @@ class Link:
 
     def entries(self) -> list[Entry]:
         """Status lines, one per flow, for /network/statistics."""
-        return [flow_status_entry(flow, self.direction, stats) for flow, stats in self.flows.items()]
+        return flow_entries(self.direction, self.flows)
+
+    def statistics(self) -> dict[str, FlowStatistics]:
+        """A copy of every flow's statistics, for :func:`flow_entries` away from a lock."""
+        return {flow: stats.copy() for flow, stats in self.flows.items()}

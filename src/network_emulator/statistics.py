@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -52,6 +53,10 @@ class FlowStatistics:
         if len(self._late_s) > self.window:
             self._late_s.popleft()
 
+    def copy(self) -> FlowStatistics:
+        """An independent copy (counters and delay windows)."""
+        return replace(self, _delays_s=self._delays_s.copy(), _late_s=self._late_s.copy())
+
     def delays_s(self) -> list[float]:
         """One-way delays [s] of the last ``window`` delivered packets, oldest first."""
         return list(self._delays_s)
@@ -78,3 +83,8 @@ class FlowStatistics:
 def flow_status_entry(topic: str, direction: str, flow: FlowStatistics) -> Entry:
     """One status line for a forwarded topic."""
     return entry(f"link {topic}", OK, direction, flow.summary())
+
+
+def flow_entries(direction: str, flows: Mapping[str, FlowStatistics]) -> list[Entry]:
+    """Status lines, one per flow of a link, for /network/statistics."""
+    return [flow_status_entry(topic, direction, stats) for topic, stats in flows.items()]
