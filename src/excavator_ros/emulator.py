@@ -110,11 +110,13 @@ class ReleaseScheduler(threading.Thread):
         """Publish a packet :meth:`push` left to its caller, who holds the statistics lock."""
         flow.link.delivered(flow.name, *cls.publish(release_s, flow, data, received_s))
 
-    def stop(self) -> int:
-        """Stop releasing; returns how many packets were still queued."""
+    def stop(self, timeout_s: float = 1.0) -> int:
+        """Stop releasing; returns how many packets were still queued. A packet being published
+        is counted before this returns (within ``timeout_s``), so final statistics include it."""
         with self._cv:
             self._running = False
-            self._cv.notify()
+            self._cv.notify_all()
+            self._cv.wait_for(lambda: not self._publishing, timeout_s)
             return len(self._heap)
 
     def run(self) -> None:
@@ -135,6 +137,7 @@ class ReleaseScheduler(threading.Thread):
                 flow.link.delivered(flow.name, delay_s, late_s)
             with self._cv:
                 self._publishing = False
+                self._cv.notify_all()
 
 
 class NetworkEmulatorNode(Node):
