@@ -26,6 +26,7 @@ from excavator_bags.report import FIGURES, write_report
 from excavator_bags.writer import BagWriter
 from excavator_batch.runner import BatchRun
 from excavator_common import codec
+from excavator_ros import player
 from excavator_ros.bag_cli import main as bag_cli
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -294,7 +295,6 @@ def test_player_cli_refuses_bad_options(tmp_path, capsys):
 
 
 def test_player_refuses_an_unknown_realtime_mode_before_it_joins_the_graph(tmp_path, capsys, monkeypatch):
-    import excavator_ros.player as player
     bag = write_sample_bag(tmp_path / "bag")
     started: list[object] = []
     monkeypatch.setattr(player.rclpy, "init", lambda **kwargs: started.append(kwargs))

@@ -66,8 +66,7 @@ def test_a_packet_is_released_on_time_while_the_statistics_are_being_read():
         assert scheduler.push(now + 0.01, f, b"a", now)
         time.sleep(0.3)
         published = list(log)
-    time.sleep(0.05)
-    scheduler.stop()
+    scheduler.stop()                                   # returns once the release is counted
     assert published == [("published", b"a")]                          # out on time, not yet counted
     assert log == [("published", b"a"), ("delivered", "odom", True, True)]
 
@@ -75,11 +74,11 @@ def test_a_packet_is_released_on_time_while_the_statistics_are_being_read():
 def test_stopping_waits_for_the_packet_being_published_to_be_counted():
     log: list = []
     scheduler, f = ReleaseScheduler(threading.Lock()), flow(log)
-    publish = f.publisher.publish
-    f.publisher.publish = lambda data: (time.sleep(0.2), publish(data))   # type: ignore[union-attr]
+    publish, inside = f.publisher.publish, threading.Event()
+    f.publisher.publish = lambda data: (inside.set(), time.sleep(0.2), publish(data))   # type: ignore[union-attr]
     scheduler.start()
     assert scheduler.push(time.monotonic() + 0.01, f, b"slow", time.monotonic())
-    time.sleep(0.06)                                  # the release thread is inside publish now
+    assert inside.wait(5.0)                           # the release thread is inside publish now
     assert log == []
     assert scheduler.stop() == 0
     assert log == [("published", b"slow"), ("delivered", "odom", True, True)]

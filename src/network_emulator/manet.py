@@ -351,8 +351,7 @@ class ManetNetwork:
     def _received(self, a: int, b: int, t: float) -> bool:
         """Whether one frame from ``a`` reaches ``b`` at time ``t`` (fading drawn per frame)."""
         p = self.params
-        (xa, ya), (xb, yb) = self._mobility[a].position(t), self._mobility[b].position(t)
-        mean_dbm = self._budget_dbm - self._loss_per_decade_db * math.log10(max(math.hypot(xa - xb, ya - yb), 1.0))
+        mean_dbm = self._budget_dbm - self._loss_per_decade_db * math.log10(max(self.distance(a, b, t), 1.0))
         if p.fading == "none":
             return mean_dbm >= p.sensitivity_dbm
         ratio = 10.0 ** ((p.sensitivity_dbm - mean_dbm) / 10.0)   # needed power / mean power
