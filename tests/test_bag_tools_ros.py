@@ -78,12 +78,12 @@ def test_playback_keeps_the_recorded_gaps(ros, tmp_path, rate):
     due_s = np.cumsum(GAPS_MS) / 1e3 / rate
     offset_s = np.array([t for t, _ in got]) - due_s
     error = np.abs(offset_s - np.median(offset_s)) * 1e3
-    print(f"rate {rate}: publish time error median {np.median(error):.3f} ms, p90 {np.percentile(error, 90):.3f} ms, "
-          f"max {error.max():.3f} ms")
+    p90, worst = float(np.percentile(error, 90)), float(error.max())
+    print(f"rate {rate}: publish time error median {np.median(error):.3f} ms, p90 {p90:.3f} ms, max {worst:.3f} ms")
     # Stated tolerance: 90 % of messages within 3 ms of their due time, none off by more than 15 ms.
     # Typically p90 is under 1 ms; on a virtual machine short of CPU (35 % steal time seen here) up
     # to 8 % of the player's wake-ups came 2-10 ms late.
-    assert np.percentile(error, 90) < 3.0 and error.max() < 15.0
+    assert p90 < 3.0 and worst < 15.0, f"publish time error p90 {p90:.2f} ms, max {worst:.2f} ms"
     total = got[-1][0] - got[0][0]
     assert total == pytest.approx(sum(GAPS_MS[1:]) / 1e3 / rate, rel=0.03)
 
