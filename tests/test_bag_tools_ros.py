@@ -3,6 +3,7 @@ topic selection, splitting and a recorder killed mid-run."""
 
 from __future__ import annotations
 
+import re
 import signal
 import subprocess
 import time
@@ -84,6 +85,11 @@ def test_playback_keeps_the_recorded_gaps(ros, tmp_path, rate):
     # Typically p90 is under 1 ms; on a virtual machine short of CPU (35 % steal time seen here) up
     # to 8 % of the player's wake-ups came 2-10 ms late.
     assert p90 < 3.0 and worst < 15.0, f"publish time error p90 {p90:.2f} ms, max {worst:.2f} ms"
+    # The player's own account of its timing, in its summary line, tells the same story.
+    reported = re.search(r"published late by p50 ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+) ms", err)
+    assert reported, err
+    late_p50, late_p99, late_max = map(float, reported.groups())
+    assert 0.0 <= late_p50 < 0.5 and late_p50 <= late_p99 <= late_max < 15.0, err
     total = got[-1][0] - got[0][0]
     assert total == pytest.approx(sum(GAPS_MS[1:]) / 1e3 / rate, rel=0.03)
 

@@ -91,18 +91,19 @@ def due_messages(messages: Iterable[RawMessage], timeline: Timeline) -> Iterator
             return
 
 
-def wait_until(deadline: float, on_idle: Callable[[], float | None] = lambda: None) -> None:
+def wait_until(deadline: float, on_idle: Callable[[], float | None] = lambda: None) -> float:
     """Sleep until ``time.monotonic()`` reaches ``deadline``; the last 0.5 ms spins for precision.
-    ``on_idle`` runs while waiting and may return an earlier wake-up time (e.g. the next /clock)."""
+    ``on_idle`` runs while waiting and may return an earlier wake-up time (e.g. the next /clock).
+    Returns how late it returned [s] (0 or more)."""
     while True:
         now = time.monotonic()
         if now >= deadline:
-            return
+            return now - deadline
         wake = on_idle()
         target = min(deadline, wake) if wake is not None else deadline
         if target - now > 0.0006:
             time.sleep(target - now - 0.0005)
         elif target >= deadline:
-            while time.monotonic() < deadline:
+            while (now := time.monotonic()) < deadline:
                 pass
-            return
+            return now - deadline

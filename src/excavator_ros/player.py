@@ -6,6 +6,7 @@ from __future__ import annotations
 import signal
 import sys
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -21,7 +22,10 @@ from excavator_bags.format import BagError
 from excavator_bags.info import bag_info
 from excavator_bags.playback import NS, Selection, Timeline, due_messages, parse_remaps, wait_until
 from excavator_bags.reader import BagReader
+from excavator_common.stats import percentiles
 from excavator_ros.runtime import PRIORITY_PLAYBACK, StartupError, message_class, realtime_mode, realtime_thread
+
+LATENESS_KEPT = 100_000   # lateness figures kept for the summary (a long loop keeps the latest)
 
 
 class Player:
@@ -54,6 +58,7 @@ class Player:
                 else DurabilityPolicy.VOLATILE)
             self.publishers[topic.name] = node.create_publisher(cls, selection.name(topic.name), profile)
         self.sent = 0
+        self.lateness_s: deque[float] = deque(maxlen=LATENESS_KEPT)   # of the latest messages played
         self.clock_pub = None
         self.clock_period_s = 1.0 / clock_hz if clock_hz > 0.0 else 0.0
         if clock_hz > 0.0:
@@ -77,6 +82,7 @@ class Player:
         timeline = Timeline(self.bag_start_ns + round(start_offset_s * NS), rate,
                             None if duration_s is None else round(duration_s * NS))
         self.sent = 0
+        self.lateness_s.clear()
         span_s = max(self.bag_end_ns - timeline.start_ns, 0) / NS
         if duration_s is not None:
             span_s = min(span_s, duration_s)
@@ -97,11 +103,20 @@ class Player:
                 return next_clock[0] if self.clock_pub is not None else None
 
             for due, message in due_messages(self.reader.messages(set(self.publishers)), timeline):
-                wait_until(began + due, idle)
+                self.lateness_s.append(wait_until(began + due, idle))
                 self.publishers[message.topic].publish(message.data)
                 self.sent += 1
             if not loop:
                 return self.sent
+
+    def timing(self) -> str:
+        """How late the messages went out against their due times (the latest
+        :data:`LATENESS_KEPT`), for the summary line."""
+        if not self.lateness_s:
+            return "no message played"
+        late = percentiles(self.lateness_s, (50, 99))
+        return f"published late by p50 {late['p50'] * 1e3:.2f} ms, p99 {late['p99'] * 1e3:.2f} ms, " \
+               f"max {late['max'] * 1e3:.2f} ms"
 
     def wait_for_all_acked(self, timeout_s: float = 2.0) -> None:
         """Give reliable subscribers the last messages before the publishers go away
@@ -152,7 +167,7 @@ def main(options: Any) -> int:
         sent = player.play(rate=options.rate, start_offset_s=options.start_offset, duration_s=options.duration,
                            loop=options.loop)
         print(f"{chr(13) if interactive else ''}played {sent} messages on {len(player.publishers)} topics in "
-              f"{time.monotonic() - started:.2f} s ({scheduling})", file=sys.stderr)
+              f"{time.monotonic() - started:.2f} s ({scheduling}); {player.timing()}", file=sys.stderr)
     except KeyboardInterrupt:
         print(f"\nstopped: {player.sent if player else 0} messages played", file=sys.stderr)
     finally:
