@@ -26,6 +26,7 @@ from excavator_bags.analysis import read_messages
 from excavator_common import codec, names, topics
 from excavator_common.values import PathValue, VelocityCommand
 from excavator_ros import qos
+from excavator_ros.runtime import publisher_names
 from stack import REPO, Stack
 
 pytestmark = pytest.mark.integration
@@ -270,3 +271,32 @@ def test_killing_the_recorder_never_stalls_the_machine(tmp_path):
           f"receive gap {received_gaps.max() * 1e3:.0f} ms")
     assert written[0] < kills[0] - 1.0 and written[-1] > kills[-1] + 2.0
     assert max(around) <= 0.1 and gaps.max() <= 0.1
+
+
+def test_the_sender_query_names_every_publisher_of_the_resolved_topic(ros):
+    # The authority check asks the graph who publishes on the topic a subscription actually reads
+    # (remapped here), as rclpy's own query does, without its per-endpoint objects.
+    from rclpy.node import Node
+    probe, _ = ros
+    reader = Node("reader", cli_args=["--ros-args", "-r", "/alias:=/machine/cmd_vel"])
+    allowed, intruder = Node("position_controller"), Node("intruder")
+    try:
+        sub = reader.create_subscription(TwistStamped, "/alias", lambda _: None, qos.stream())
+        assert sub.topic_name == "/machine/cmd_vel"
+        allowed.create_publisher(TwistStamped, "/machine/cmd_vel", qos.stream())
+        allowed.create_publisher(TwistStamped, "/alias", qos.stream())          # another topic
+
+        def settle(count: int) -> list[str]:
+            end = time.monotonic() + 10.0
+            while sub.get_publisher_count() < count and time.monotonic() < end:
+                time.sleep(0.05)
+            return publisher_names(reader, sub)
+
+        assert settle(1) == ["position_controller"]
+        intruder.create_publisher(TwistStamped, "/machine/cmd_vel", qos.stream())
+        names_now = settle(2)
+        assert sorted(names_now) == ["intruder", "position_controller"]
+        assert sorted(names_now) == sorted(i.node_name for i in reader.get_publishers_info_by_topic("/alias"))
+    finally:
+        for node in (reader, allowed, intruder):
+            node.destroy_node()

@@ -45,6 +45,7 @@ from excavator_ros.runtime import (
     log_sink,
     message_class,
     now_ns,
+    publisher_names,
     realtime_mode,
     realtime_thread,
     spin_node,
@@ -234,7 +235,7 @@ class NetworkEmulatorNode(Node):
         holder: list[Any] = []
 
         def source() -> tuple[list[str], int]:
-            return [i.node_name for i in self.get_publishers_info_by_topic(flow.source)], holder[0].get_publisher_count()
+            return publisher_names(self, holder[0]), holder[0].get_publisher_count()
 
         holder.append(self.create_subscription(cls, flow.source, lambda data: self._on_packet(flow, cast(bytes, data),
                                                                                                 source), profile, raw=True))

@@ -21,7 +21,7 @@ from excavator_common import codec, topics
 from excavator_common.guards import SETTLE_TIMEOUT_S, Source, TokenBucket, bounded
 from excavator_common.topics import KNOWN_TYPES
 from excavator_ros import qos
-from excavator_ros.runtime import declare_config, log_sink, message_class, now_ns
+from excavator_ros.runtime import declare_config, log_sink, message_class, now_ns, publisher_names
 from excavator_sides.stepper import Port, Stepper
 
 C = TypeVar("C")
@@ -55,8 +55,7 @@ class StepperNode(Node, Generic[C]):
         holder: list[Any] = []
 
         def query() -> tuple[list[str], int]:
-            infos = self.get_publishers_info_by_topic(port.topic)
-            return [i.node_name for i in infos], holder[0].get_publisher_count()
+            return publisher_names(self, holder[0]), holder[0].get_publisher_count()
 
         self._queries[port.topic] = query
         holder.append(self.create_subscription(message_class(KNOWN_TYPES[port.topic]), port.topic,
