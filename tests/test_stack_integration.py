@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -127,6 +128,12 @@ def may_run_real_time() -> bool:
     return result[0]
 
 
+def _children_of(pid: int) -> list[int]:
+    """The processes ``pid`` has started, as the kernel lists them."""
+    return [int(child) for children in Path(f"/proc/{pid}/task").glob("*/children")
+            for child in children.read_text().split()]
+
+
 @pytest.mark.skipif(not ns3_engine.available(), reason="ns-3 not installed: pip install '.[ns3]'")
 def test_mission_over_ns3_in_real_time(tmp_path):
     overlay = tmp_path / "ns3.yaml"          # one 11 Mbps hop of 30 m, no fading: ns-3 delivers all
@@ -140,6 +147,11 @@ def test_mission_over_ns3_in_real_time(tmp_path):
         # the commands back long enough for the machine's watchdog (0.5 s): the machine then waits
         # for the operator's release, as it must, and the operator gives it before the mission.
         stack.wait_for_log("velocity_controller", "following remote commands", 30.0)
+        # The ns-3 engine runs in a process of the emulator's own: its threads (the real-time
+        # simulator's among them) run at the emulator's forwarding priority, not as ordinary load.
+        emulator = stack.node_pid("network_emulator")
+        engine_threads = {priority for child in _children_of(emulator) for priority in thread_priorities(child)}
+        assert engine_threads == ({(os.SCHED_FIFO, 40)} if may_run_real_time() else {(os.SCHED_OTHER, 0)})
         time.sleep(2.0)
         if "no accepted control packet" in (stack.logs / "velocity_controller.log").read_text():
             print("the machine stopped during ns-3's start; released before the mission")
@@ -163,9 +175,10 @@ def test_mission_over_ns3_in_real_time(tmp_path):
     assert summary["mission"]["state"] == "done"
     # The emulator counts what is still inside ns-3 when it stops as dropped; the bag's analysis may
     # leave those last samples out of its count. On a loaded machine ns-3 in real time also drops a
-    # few single packets of this one clean hop (two busy loops beside the test: 0-6 of about 330, with
-    # this code and the previous one alike; 10 of 285 once in a full-suite run; the cause is not
-    # known): counted by the emulator and seen as lost in the bag, never silently.
+    # few single packets of this one clean hop (two busy loops beside the test: 0-2 of about 340;
+    # with the engine's process as ordinary load, 0-6 of about 330 and 10 of 285 and 25 of 343 in
+    # full-suite runs; the cause is not known): counted by the emulator and seen as lost in the
+    # bag, never silently.
     dropped = int(summary["emulator"]["odom"]["dropped"])
     assert odom["sent"] > 200 and odom["lost"] <= dropped <= odom["lost"] + 3
     assert dropped <= max(3, odom["sent"] // 25)

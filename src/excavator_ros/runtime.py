@@ -171,12 +171,32 @@ def realtime_thread(priority: int) -> str:
 
 
 def realtime_process(priority: int) -> str:
-    """Put every ordinary thread of this process (the interpreter's, the executor's, DDS's) and
-    those they start later under SCHED_FIFO at ``priority``, as :func:`realtime_thread` does for
-    one; threads already real-time (the emulator's release thread) keep their priority. Linux only
-    (``/proc/self/task``); returns the scheduling, in words."""
-    return _run_fifo(priority, lambda: [tid for tid in map(int, os.listdir("/proc/self/task"))
+    """Put every ordinary thread of this process (the interpreter's, the executor's, DDS's) and of
+    the processes it has started (the emulator's ns-3 engine), and those they start later, under
+    SCHED_FIFO at ``priority``, as :func:`realtime_thread` does for one; threads already real-time
+    (the emulator's release thread) keep their priority. Linux only (``/proc``); returns the
+    scheduling, in words."""
+    return _run_fifo(priority, lambda: [tid for pid in ("self", *_children()) for tid in _threads(pid)
                                         if os.sched_getscheduler(tid) == os.SCHED_OTHER])
+
+
+def _threads(pid: str) -> list[int]:
+    try:
+        return [int(tid) for tid in os.listdir(f"/proc/{pid}/task")]
+    except OSError:             # the process has just ended
+        return []
+
+
+def _children() -> list[str]:
+    """The processes this one has started and that still run (their ids)."""
+    found: list[str] = []
+    for tid in _threads("self"):
+        try:
+            with open(f"/proc/self/task/{tid}/children") as children:
+                found += children.read().split()
+        except OSError:
+            pass
+    return found
 
 
 def _run_fifo(priority: int, threads: Callable[[], list[int]]) -> str:
@@ -185,8 +205,11 @@ def _run_fifo(priority: int, threads: Callable[[], list[int]]) -> str:
         return "SCHED_OTHER (EXCAVATOR_REALTIME=off)"
     try:
         for tid in threads():
-            os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, AttributeError):        # not permitted (or a thread just ended), or not Linux
+            try:
+                os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
+            except ProcessLookupError:       # the thread has just ended
+                pass
+    except (OSError, AttributeError):        # not permitted, or not Linux
         return "SCHED_OTHER (SCHED_FIFO not permitted)"
     return f"SCHED_FIFO {priority}"
 
