@@ -211,10 +211,49 @@ def test_channels_built_together_share_one_network():
     ({"retry_limit": 0}, "retry_limit"),
     ({"lost_after_s": math.inf}, "lost_after_s"),
     ({"hops": 3}, "hops"),
+    ({"machine_follows_base": "yes"}, "machine_follows_base must be true or false"),
 ])
 def test_bad_manet_parameters_are_refused_naming_the_field(spec, words):
     with pytest.raises(ChannelConfigError, match=words):
         make_channel({"model": "manet", **spec}, "uplink")
+
+
+def test_the_machine_node_follows_the_simulated_base():
+    from excavator_batch.config import load_stack_config
+    from excavator_batch.runner import BatchRun, mission_done
+    from network_emulator.link import Link
+
+    # Two nodes 30 m apart, no relays: the machine's node stands at its end plus the base's
+    # odometry, and a base driven out of range (79 m) loses every packet until it comes back.
+    spec = {"model": "manet", "scenario": "fixed", "nodes": 2, "fading": "none", "machine_follows_base": True}
+    up, down = make_channels(spec, spec)
+    uplink = Link("uplink", up, ["odom", "joint_states"])
+    assert uplink.carries_machine_position("odom") and not uplink.carries_machine_position("joint_states")
+    network = up.network
+    assert network.distance(0, 1, 0.5) == pytest.approx(30.0)            # at the origin until placed
+    uplink.place_machine(1.0, 10.0, 0.0)
+    uplink.place_machine(2.0, -60.0, 0.0)
+    uplink.place_machine(3.0, math.nan, 5.0)                               # not finite: stays
+    uplink.place_machine(4.0, 0.0, 0.0)
+    assert [network.distance(0, 1, t) for t in (0.9, 1.5, 2.5, 3.5, 4.5)] == pytest.approx([30, 20, 90, 90, 30])
+    with pytest.raises(ValueError, match="placed at"):
+        up.place_machine(3.0, 0.0, 0.0)                                    # placements in time order
+    assert up.transmit(1.5, 98) is not None and up.transmit(2.5, 98) is None and down.transmit(2.6, 98) is None
+    # Without the setting, the node moves by itself and nothing places it.
+    plain = Link("uplink", make_channel({**spec, "machine_follows_base": False}), ["odom"])
+    assert not plain.carries_machine_position("odom")
+    assert not Link("uplink", make_channel({"model": "netem"}), ["odom"]).carries_machine_position("odom")
+
+    # In the batch runner the base's odometry places the node: the distance the network sees at
+    # the end is the fixed end's plus where the mission left the base.
+    overrides = manet_overrides(11.0, 1, "none")
+    overrides["network_emulator"].update({f"{d}.channel.{k}": v for d in ("uplink", "downlink") for k, v in spec.items()})
+    run = BatchRun(load_stack_config(overrides=overrides), waypoints=[(1.5, 0.0), (2.5, 1.0)])
+    result = run.run()
+    assert mission_done(result), result.status
+    channel = run.uplink.channel
+    x, y = channel.network.base.position(math.inf)
+    assert (x - channel.network.base.origin[0], y - channel.network.base.origin[1]) == pytest.approx((2.5, 1.0), abs=0.05)
 
 
 def test_unknown_direction_is_refused():

@@ -99,6 +99,39 @@ def test_the_batch_runner_co_simulates_every_packet_through_ns3_deterministicall
 
 
 @needs_ns3
+def test_the_machine_node_follows_the_base_in_ns3():
+    # Two nodes 30 m apart, no relays, no fading: ns-3 carries every packet until the base drives
+    # 60 m away (90 m, beyond the 79 m range), then none, and again once it is back.
+    engine = ns3_engine.Ns3CoSimulation(ns3_engine.Ns3Params(
+        scenario="fixed", nodes=2, fading="none", machine_follows_base=True, lost_after_s=1.0))
+    fates: dict[str, list[bool]] = {"near": [], "far": [], "back": []}
+
+    def reach(t_s: float) -> None:               # ns-3 stops at every delivery on the way
+        while engine.now_s < t_s - 1e-9:
+            engine.advance(t_s)
+    try:
+        t = 1.0
+        for phase, x, seconds in (("near", 0.0, 2.0), ("far", -60.0, 2.0), ("back", 0.0, 20.0)):
+            reach(t)
+            engine.place_machine(t, x, 0.0)
+            for _ in range(int(seconds / 0.05)):
+                reach(t)
+                engine.send(t, True, 700, lambda _, p=phase: fates[p].append(True), lambda p=phase: fates[p].append(False))
+                t = round(t + 0.05, 9)
+            t += 1.5
+            reach(t)                             # every fate known (lost after 1 s)
+        with pytest.raises(ns3_engine.Ns3Error, match="placed at"):
+            engine.place_machine(t + 1.0, 0.0, 0.0)
+    finally:
+        engine.close()
+    print({phase: f"{sum(f)} of {len(f)} delivered" for phase, f in fates.items()})
+    assert all(fates["near"]) and len(fates["near"]) == 40
+    assert not any(fates["far"]) and len(fates["far"]) == 40
+    # DSR finds the route again with a later request of its discovery (its period doubles up to 10 s).
+    assert fates["back"][-100:] == [True] * 100
+
+
+@needs_ns3
 def test_ns3_in_real_time_delivers_on_the_wall_clock_and_reports_its_lag():
     engine = ns3_live.Ns3RealTime(ns3_engine.Ns3Params(scenario="fixed", fading="none", data_rate_mbps=11.0))
     lock = threading.Lock()

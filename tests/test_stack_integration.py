@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
 import subprocess
@@ -139,7 +140,7 @@ def test_mission_over_ns3_in_real_time(tmp_path):
     overlay = tmp_path / "ns3.yaml"          # one 11 Mbps hop of 30 m, no fading: ns-3 delivers all
     overlay.write_text("network_emulator:\n  ros__parameters:\n" + "".join(
         f"    {d}:\n      channel:\n        model: ns3\n        scenario: fixed\n        fading: none\n"
-        f"        payload_bytes: 0\n        seed: 1\n" for d in ("uplink", "downlink")))
+        f"        payload_bytes: 0\n        seed: 1\n        machine_follows_base: true\n" for d in ("uplink", "downlink")))
     stack = Stack(tmp_path, overlay)
     try:
         stack.start()
@@ -166,7 +167,11 @@ def test_mission_over_ns3_in_real_time(tmp_path):
               for _, _, msg in read_messages(stack.bag, {topics.NETWORK_STATISTICS}) for line in msg.status
               if line.name == "ns3 engine"]
     assert len(engine) > 10 and all("lag_max_since_start_ms" in e for e in engine)
-    assert {float(e["distance_m"]) for e in engine} == {30.0}            # the fixed scenario's two ends
+    # The machine's node follows the base from the fixed scenario's machine end, 30 m from the
+    # remote side's: the mission's last way-point (2.5, 1.0) brings it to 27.5 m along and 1 m across.
+    distances = [float(e["distance_m"]) for e in engine]
+    print(f"end-node distance: first {distances[0]:.3f} m, last {distances[-1]:.3f} m")
+    assert distances[0] == 30.0 and distances[-1] == pytest.approx(math.hypot(27.5, 1.0), abs=0.05)
     lags = [float(e["lag_p99_ms"]) for e in engine if "lag_p99_ms" in e]
     print(f"ns-3 lag behind the wall clock, p99 per second: median {np.median(lags):.2f} ms, worst {max(lags):.2f} ms")
     summary = summarize_bag(stack.bag)

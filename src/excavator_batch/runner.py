@@ -117,6 +117,8 @@ class Bus:
         if crossing is not None:
             link, flow, destination = crossing
             if link.admit(t_ns, flow, self._source(sender), is_urgent(flow, value)) is None:
+                if link.carries_machine_position(flow):
+                    link.place_machine(t_ns / NS, value.x, value.y)
                 size = len(data if data is not None else codec.encode(topic, value)) if link.channel.needs_size else 0
 
                 def arrive(arrival_s: float) -> None:

@@ -272,9 +272,21 @@ class NetworkEmulatorNode(Node):
         with self._lock:
             refused = flow.link.authorize(flow.name, source, urgent)
             if refused is None:
+                if flow.link.carries_machine_position(flow.name):
+                    self._place_machine(flow, received - self._t0, data)
                 flow.link.forward(received - self._t0, flow.name, len(data), release)
         if refused is not None:
             self.refusals(now_ns(self), refused[0], f"{flow.source}: {refused[1]}")
+
+    @staticmethod
+    def _place_machine(flow: Flow, now_s: float, data: bytes) -> None:
+        """The machine's radio node to the base's position in an odometry packet (one that cannot
+        be read leaves it where it was; its receiver refuses it)."""
+        try:
+            pose = codec.decode(flow.source, data)
+        except codec.MessageError:
+            return
+        flow.link.place_machine(now_s, pose.x, pose.y)
 
     def _pump_engine(self, engine: Ns3RealTime) -> None:
         """Hand out ns-3's reports (arrivals are released at once)."""

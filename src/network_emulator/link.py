@@ -5,11 +5,14 @@ channel model: they share its loss process, its rate limit and, for a MANET, the
 Per flow the link keeps statistics, polices the rate (a flood is cut at the link, before it
 reaches the other side) and admits only the senders allowed on the flow. The emulator node and
 the batch runner both drive links through :meth:`Link.admit`, :meth:`Link.send` (the batch runner
-through :meth:`Link.forward`, which also carries co-simulated channels) and :meth:`Link.delivered`.
+through :meth:`Link.forward`, which also carries co-simulated channels) and :meth:`Link.delivered`;
+over a radio network whose machine node follows the simulated base, the uplink's odometry also
+places that node (:meth:`Link.carries_machine_position`, :meth:`Link.place_machine`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -17,6 +20,7 @@ from excavator_common import names, topics
 from excavator_common.guards import Authority, Source, TokenBucket
 from excavator_common.values import Entry
 from network_emulator.channels import ChannelModel, deliveries
+from network_emulator.manet import ManetChannel
 from network_emulator.ns3_engine import EngineChannel
 from network_emulator.statistics import FlowStatistics, flow_entries
 
@@ -110,6 +114,18 @@ class Link:
             return
         for arrival_s in self.send(now_s, flow, size_bytes):
             deliver(arrival_s)
+
+    def carries_machine_position(self, flow: str) -> bool:
+        """Whether a packet on ``flow`` tells where the machine's radio node is: the odometry, over
+        a radio network with ``machine_follows_base`` (the caller then :meth:`place_machine` s)."""
+        return flow == topics.ODOM and isinstance(self.channel, (ManetChannel, EngineChannel)) and \
+            self.channel.follows_base
+
+    def place_machine(self, now_s: float, x_m: float, y_m: float) -> None:
+        """Put the machine's radio node where the simulated base is at ``now_s`` [s] (odometry
+        position [m]); a position that is not finite is ignored: the node stays where it was."""
+        if math.isfinite(x_m) and math.isfinite(y_m) and isinstance(self.channel, (ManetChannel, EngineChannel)):
+            self.channel.place_machine(now_s, x_m, y_m)
 
     def delivered(self, flow: str, delay_s: float, late_s: float | None = None) -> None:
         """A copy of a packet left the link ``delay_s`` after it entered (``late_s`` after it was due)."""

@@ -39,18 +39,19 @@ model of that network:
   a pause at the start and after every leg, as ns-3's model), seeded per node so positions do
   not depend on the traffic; the ``fixed`` scenario keeps the machine
   (node 0) and the controller (node 1) standing ``fixed_distance_m`` apart while relays move.
+  With ``machine_follows_base`` the machine's node stands where the simulated base is instead
+  (:meth:`ManetNetwork.place_machine`, from its odometry; :class:`BaseFollower`).
 
 Packets delivered later than ``lost_after_s`` count as lost, as in the reference figures.
 
 Where the model departs from the packet-level reference: route request floods do not occupy the
 medium or collide with each other; there are no collisions or interference between data frames
-(a transmission defers to every exchange already scheduled); relays never salvage; the
-machine's position is its own random way-point (or the recorded movements), not the simulated
-base's. On the reference runs' own node movements (tests/test_manet.py) the per-hop floors, the
-one-hop figures and the no-fading medians, p95 and loss agree, and the round-trip loss with
-fading is within a factor of two at 1, 5.5 and 11 Mbps (2 Mbps: 49 % against 9.9 %); with fading
-its p95 is shorter and its losses come in long outages where the reference also loses single
-packets (bench/manet_calibration.py and the README say why as far as measured).
+(a transmission defers to every exchange already scheduled); relays never salvage. On the
+reference runs' own node movements (tests/test_manet.py) the per-hop floors, the one-hop figures
+and the no-fading medians, p95 and loss agree, and the round-trip loss with fading is within a
+factor of two at 1, 5.5 and 11 Mbps (2 Mbps: 49 % against 9.9 %); with fading its p95 is shorter
+and its losses come in long outages where the reference also loses single packets
+(bench/manet_calibration.py and the README say why as far as measured).
 """
 
 from __future__ import annotations
@@ -91,7 +92,9 @@ class ManetParams:
     Times in seconds, powers in dBm, distances in metres. ``payload_bytes`` > 0 sends every
     packet with that UDP payload (the paper's 98 bytes); 0 uses each message's own size.
     ``ack_rate_mbps`` 0 sends ACKs at the data rate (802.11b's control-response rule with all
-    four rates in the basic set). DSR timers are ns-3's defaults.
+    four rates in the basic set). DSR timers are ns-3's defaults. ``machine_follows_base``: the
+    machine's node (0) stands where the simulated base is, its odometry's origin being the
+    ``fixed`` scenario's machine end or the area's centre, instead of moving by itself.
     """
 
     data_rate_mbps: float = 11.0
@@ -113,6 +116,7 @@ class ManetParams:
     retry_limit: int = 7
     cw_min: int = 31
     cw_max: int = 1023
+    machine_follows_base: bool = False
     payload_bytes: int = 98
     broadcast_jitter_s: float = 0.01
     nonprop_request_timeout_s: float = 0.03
@@ -148,6 +152,9 @@ class ManetParams:
         if self.speed_min_mps > self.speed_max_mps:
             raise ChannelConfigError(f"manet speed_min_mps {self.speed_min_mps} exceeds speed_max_mps "
                                      f"{self.speed_max_mps}")
+        if not isinstance(self.machine_follows_base, bool):
+            raise ChannelConfigError(f"manet machine_follows_base must be true or false, got "
+                                     f"{self.machine_follows_base!r}")
         if self.fixed_distance_m > self.area_m:
             raise ChannelConfigError(f"manet fixed_distance_m {self.fixed_distance_m} does not fit the area "
                                      f"{self.area_m} m")
@@ -234,6 +241,31 @@ class Track:
     def position(self, t: float) -> tuple[float, float]:
         t0, x, y, vx, vy = self._course[max(bisect.bisect_right(self._times, t) - 1, 0)]
         return x + vx * (t - t0), y + vy * (t - t0)
+
+
+class BaseFollower:
+    """The machine's node where the simulated base is: at ``origin`` (x, y) [m] plus the base's
+    odometry position at the latest :meth:`place` at or before the time asked (at the origin
+    before the first)."""
+
+    def __init__(self, origin: tuple[float, float]) -> None:
+        self.origin = origin
+        self._times: list[float] = []
+        self._positions: list[tuple[float, float]] = []
+
+    def place(self, t: float, x_m: float, y_m: float) -> None:
+        """The base is at (``x_m``, ``y_m``) in its odometry frame from ``t`` [s] on; placements
+        come in time order (an earlier one is refused with ValueError)."""
+        if not (math.isfinite(x_m) and math.isfinite(y_m)):
+            raise ValueError(f"the base's position must be finite, got ({x_m}, {y_m})")
+        if self._times and t < self._times[-1]:
+            raise ValueError(f"the base placed at {t:.6f} s after {self._times[-1]:.6f} s")
+        self._times.append(t)
+        self._positions.append((self.origin[0] + x_m, self.origin[1] + y_m))
+
+    def position(self, t: float) -> tuple[float, float]:
+        k = bisect.bisect_right(self._times, t) - 1
+        return self._positions[k] if k >= 0 else self.origin
 
 
 def read_movements(path: Path) -> Movements:
@@ -323,7 +355,7 @@ class ManetNetwork:
         centre = p.area_m / 2.0
         fixed = {MACHINE: (centre - p.fixed_distance_m / 2.0, centre),
                  CONTROLLER: (centre + p.fixed_distance_m / 2.0, centre)} if p.scenario == "fixed" else {}
-        self._mobility: list[RandomWaypoint | Track]
+        self._mobility: list[RandomWaypoint | Track | BaseFollower]
         if movements is None:
             self._mobility = [RandomWaypoint(p, random.Random(f"mobility-{p.seed}-{n}"), fixed.get(n))
                               for n in range(p.nodes)]
@@ -331,6 +363,10 @@ class ManetNetwork:
             raise ChannelConfigError(f"manet movements: {len(movements)} courses for {p.nodes} nodes")
         else:
             self._mobility = [Track(course) for course in movements]
+        self.base: BaseFollower | None = None
+        if p.machine_follows_base:
+            self.base = BaseFollower(fixed.get(MACHINE, (centre, centre)))
+            self._mobility[MACHINE] = self.base
         self._medium = _Medium()
         self._links: dict[int, dict[tuple[int, int], tuple[float, float]]] = {}   # link -> (learned, broken)
         self._versions: dict[int, int] = {}       # changes of each node's link cache
@@ -573,3 +609,13 @@ class ManetChannel:
 
     def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
         return self.network.send(self.source, self.destination, send_time_s, size_bytes)
+
+    @property
+    def follows_base(self) -> bool:
+        """Whether the machine's node stands where the simulated base is (:meth:`place_machine`)."""
+        return self.network.base is not None
+
+    def place_machine(self, t_s: float, x_m: float, y_m: float) -> None:
+        """The simulated base is at (``x_m``, ``y_m``) [m] of its odometry from ``t_s`` on."""
+        assert self.network.base is not None, "place_machine needs machine_follows_base"
+        self.network.base.place(t_s, x_m, y_m)

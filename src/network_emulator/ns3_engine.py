@@ -114,6 +114,7 @@ def scenario_in_this_process(params: Ns3Params, packets: int = 0, period_s: floa
                         ("path_loss_exponent", params.path_loss_exponent),
                         ("reference_loss_db", params.reference_loss_db), ("fading", params.fading != "none"),
                         ("nakagami_m", 1.0 if params.fading == "rayleigh" else params.nakagami_m),
+                        ("machine_follows_base", params.machine_follows_base),
                         ("payload_bytes", params.payload_bytes or 98), ("run", params.seed), ("packets", packets),
                         ("period_s", period_s), ("start_s", start_s), ("tail_s", params.lost_after_s)):
         setattr(scenario, name, value)
@@ -250,6 +251,13 @@ class Ns3CoSimulation:
         self._pending[packet] = (t_s, on_arrival, on_lost)
         self._sends.append(f"s {int(up)} {max(4, size_bytes)} {packet}\n")
 
+    def place_machine(self, t_s: float, x_m: float, y_m: float) -> None:
+        """The simulated base is at (``x_m``, ``y_m``) [m] of its odometry from ``t_s`` on (the time
+        the co-simulation has reached, as for :meth:`send`): the machine's node moves there."""
+        if abs(t_s - self._now_s) > 1e-9:
+            raise Ns3Error(f"the machine placed at {t_s:.9f} s while the co-simulation is at {self._now_s:.9f} s")
+        self._sends.append(f"m {x_m!r} {y_m!r}\n")
+
     def advance(self, t_s: float) -> None:
         """Run ns-3 towards ``t_s``: it stops there, or at the first delivery before (reported at
         once, so that the caller can answer at that time); see :attr:`now_s`."""
@@ -308,6 +316,8 @@ class PacketEngine(Protocol):
     def send(self, t_s: float, up: bool, size_bytes: int, on_arrival: Callable[[float], None],
              on_lost: Callable[[], None]) -> None: ...
 
+    def place_machine(self, t_s: float, x_m: float, y_m: float) -> None: ...
+
 
 class EngineChannel:
     """One direction of a :class:`PacketEngine`: packets go in with :meth:`submit`, their fate
@@ -327,6 +337,16 @@ class EngineChannel:
     def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
         raise Ns3Error("an ns-3 channel decides a packet's fate when ns-3 delivers it; use submit()")
 
+    @property
+    def follows_base(self) -> bool:
+        """Whether the machine's node stands where the simulated base is (:meth:`place_machine`)."""
+        return self.engine.params.machine_follows_base
+
+    def place_machine(self, t_s: float, x_m: float, y_m: float) -> None:
+        """The simulated base is at (``x_m``, ``y_m``) [m] of its odometry from ``t_s`` on."""
+        assert self.follows_base, "place_machine needs machine_follows_base"
+        self.engine.place_machine(t_s, x_m, y_m)
+
 
 def _serve(params: Ns3Params) -> int:
     """The child of :class:`Ns3CoSimulation`: commands on stdin, arrivals on stdout."""
@@ -340,6 +360,8 @@ def _serve(params: Ns3Params) -> int:
             break
         if parts[0] == "s":
             code.CoSend(parts[1] == "1", int(parts[2]), int(parts[3]))
+        elif parts[0] == "m":
+            code.MoveMachine(float(parts[1]), float(parts[2]))
         elif parts[0] == "a":
             reached = code.CoAdvance(float(parts[1]))
             arrivals = list(code.CoTake())

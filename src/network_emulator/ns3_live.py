@@ -107,6 +107,13 @@ class Ns3RealTime:
             self._pending.pop(packet)
             on_lost()
 
+    def place_machine(self, t_s: float, x_m: float, y_m: float) -> None:
+        """The simulated base is at (``x_m``, ``y_m``) [m] of its odometry now: the machine's node
+        moves there at ns-3's real time (``t_s``, the caller's clock, is not needed)."""
+        if self.stopped is None:
+            with contextlib.suppress(OSError):
+                os.write(self._in, b"m %r %r\n" % (x_m, y_m))
+
     def pump(self, guard: contextlib.AbstractContextManager[Any] | None = None) -> bool:
         """Wait for the engine's next reports and hand them out, holding ``guard``: arrivals, and
         losses of packets older than ``lost_after_s``. False once the engine has stopped (every
@@ -181,12 +188,15 @@ def _serve(params: Ns3Params, probe_period_s: float) -> int:
     code.LiveBuild(scenario, sys.stdout.fileno(), probe_period_s)
     print(f"ready {time.perf_counter() - started:.3f}", flush=True)
     code.LiveRun()
-    send = code.LiveSend
+    send, move = code.LiveSend, code.LiveMoveMachine
     for line in sys.stdin.buffer:
         words = line.split()
         if not words or words[0] == b"q":
             break
-        send(words[1] == b"1", int(words[2]), int(words[3]))
+        if words[0] == b"m":
+            move(float(words[1]), float(words[2]))
+        else:
+            send(words[1] == b"1", int(words[2]), int(words[3]))
     code.LiveStop()
     sys.stdout.flush()
     os._exit(0)          # ns-3's static objects are not torn down after a real-time run

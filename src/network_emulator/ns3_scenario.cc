@@ -34,6 +34,9 @@ struct Scenario
     double reference_loss_db = 40.05;
     bool fading = false;
     double nakagami_m = 1.0;
+    // The machine's node stands where the simulated base is (MoveMachine), from the odometry's
+    // origin: the fixed scenario's machine end, or the area's centre; it never moves by itself.
+    bool machine_follows_base = false;
     uint32_t payload_bytes = 98;
     uint32_t run = 1;
     uint32_t packets = 2400;
@@ -55,6 +58,8 @@ struct Records
 static Records* g_records = nullptr;
 static Ptr<Socket> g_machine, g_remote;
 static Ptr<MobilityModel> g_machine_pos, g_remote_pos;
+static bool g_follows_base = false;
+static Vector g_base_origin;
 static Ipv4Address g_machine_addr, g_remote_addr;
 static uint32_t g_payload = 98;
 static const uint16_t PORT = 9;
@@ -187,27 +192,34 @@ Build(const Scenario& s, Callback<void, Ptr<Socket>> machineReceives, Callback<v
     moving.SetMobilityModel("ns3::RandomWaypointMobilityModel", "Speed", StringValue(speed.str()), "Pause",
                             StringValue(pause.str()), "PositionAllocator", PointerValue(allocator));
     moving.SetPositionAllocator(allocator);
-    if (s.mobile)
+    double centre = s.area_m / 2.0;
+    g_follows_base = s.machine_follows_base;
+    g_base_origin = Vector(s.mobile ? centre : centre - s.fixed_distance_m / 2.0, centre, 0.0);
+    if (s.mobile && !s.machine_follows_base)
     {
         moving.Install(nodes);
     }
     else
     {
+        // The ends that stand still: the fixed scenario's two, or the machine's that follows the base.
         Ptr<ListPositionAllocator> ends = CreateObject<ListPositionAllocator>();
-        double centre = s.area_m / 2.0;
-        ends->Add(Vector(centre - s.fixed_distance_m / 2.0, centre, 0.0));
-        ends->Add(Vector(centre + s.fixed_distance_m / 2.0, centre, 0.0));
+        ends->Add(g_base_origin);
+        NodeContainer endpoints(nodes.Get(0));
+        if (!s.mobile)
+        {
+            ends->Add(Vector(centre + s.fixed_distance_m / 2.0, centre, 0.0));
+            endpoints.Add(nodes.Get(1));
+        }
         MobilityHelper still;
         still.SetMobilityModel("ns3::ConstantPositionMobilityModel");
         still.SetPositionAllocator(ends);
-        NodeContainer endpoints(nodes.Get(0), nodes.Get(1));
         still.Install(endpoints);
-        NodeContainer relays;
-        for (uint32_t k = 2; k < s.nodes; ++k)
+        NodeContainer others;
+        for (uint32_t k = endpoints.GetN(); k < s.nodes; ++k)
         {
-            relays.Add(nodes.Get(k));
+            others.Add(nodes.Get(k));
         }
-        moving.Install(relays);
+        moving.Install(others);
     }
 
     InternetStackHelper internet;
@@ -390,6 +402,17 @@ CoSend(bool up, uint32_t size, uint32_t id)
     }
 }
 
+// Put the machine's node where the simulated base is, now: (x, y) [m] in the base's odometry
+// frame, from its origin (see Scenario::machine_follows_base; ignored otherwise).
+void
+MoveMachine(double x, double y)
+{
+    if (g_follows_base)
+    {
+        g_machine_pos->SetPosition(Vector(g_base_origin.x + x, g_base_origin.y + y, 0.0));
+    }
+}
+
 double
 CoNow()
 {
@@ -488,6 +511,13 @@ void
 LiveSend(bool up, uint32_t size, uint32_t id)
 {
     Simulator::ScheduleWithContext(up ? 0 : 1, Seconds(0.0), &LiveSendNow, up, size, id);
+}
+
+// Move the machine's node now (wall clock) from another thread, as LiveSend.
+void
+LiveMoveMachine(double x, double y)
+{
+    Simulator::ScheduleWithContext(0, Seconds(0.0), &MoveMachine, x, y);
 }
 
 // Stop the simulator and wait for its thread.
