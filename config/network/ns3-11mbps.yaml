@@ -1,7 +1,8 @@
 # Overlay: the paper's wireless network (Table 3) at 11 Mbps in the real ns-3 (pip install '.[ns3]'):
 # live in the network emulator (ns-3 in real time; it takes 10-20 s to start), and in simulated
 # time for the batch runner (co-simulation) and `excavator-trace record`. Same parameters as the
-# manet model; seed is ns-3's run number.
+# manet model; seed is ns-3's run number. With machine_follows_base: true (both directions) the
+# machine's node stands where the simulated base is instead of moving by itself.
 network_emulator:
   ros__parameters:
     uplink:
