@@ -144,7 +144,8 @@ def test_mission_over_ns3_in_real_time(tmp_path):
     stack = Stack(tmp_path, overlay)
     try:
         stack.start()
-        # ns-3 lags the wall clock in its first second of real time (27-105 ms seen) and once held
+        # ns-3 lagged the wall clock in its first second of real time (27-105 ms seen while its
+        # process ran as ordinary load; 3-4 ms at the emulator's priority) and once held
         # the commands back long enough for the machine's watchdog (0.5 s): the machine then waits
         # for the operator's release, as it must, and the operator gives it before the mission.
         stack.wait_for_log("velocity_controller", "following remote commands", 30.0)
