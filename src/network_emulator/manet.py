@@ -40,7 +40,7 @@ model of that network:
   not depend on the traffic; the ``fixed`` scenario keeps the machine
   (node 0) and the controller (node 1) standing ``fixed_distance_m`` apart while relays move.
   With ``machine_follows_base`` the machine's node stands where the simulated base is instead
-  (:meth:`ManetNetwork.place_machine`, from its odometry; :class:`BaseFollower`).
+  (:meth:`ManetChannel.place_machine`, from its odometry; :class:`BaseFollower`).
 
 Packets delivered later than ``lost_after_s`` count as lost, as in the reference figures.
 
