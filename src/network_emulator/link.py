@@ -115,17 +115,22 @@ class Link:
         for arrival_s in self.send(now_s, flow, size_bytes):
             deliver(arrival_s)
 
+    def _base_follower(self) -> ManetChannel | EngineChannel | None:
+        """The channel, if it is a radio network whose machine node follows the simulated base."""
+        channel = self.channel
+        return channel if isinstance(channel, (ManetChannel, EngineChannel)) and channel.follows_base else None
+
     def carries_machine_position(self, flow: str) -> bool:
         """Whether a packet on ``flow`` tells where the machine's radio node is: the odometry, over
         a radio network with ``machine_follows_base`` (the caller then :meth:`place_machine` s)."""
-        return flow == topics.ODOM and isinstance(self.channel, (ManetChannel, EngineChannel)) and \
-            self.channel.follows_base
+        return flow == topics.ODOM and self._base_follower() is not None
 
     def place_machine(self, now_s: float, x_m: float, y_m: float) -> None:
         """Put the machine's radio node where the simulated base is at ``now_s`` [s] (odometry
         position [m]); a position that is not finite is ignored: the node stays where it was."""
-        if math.isfinite(x_m) and math.isfinite(y_m) and isinstance(self.channel, (ManetChannel, EngineChannel)):
-            self.channel.place_machine(now_s, x_m, y_m)
+        channel = self._base_follower()
+        if channel is not None and math.isfinite(x_m) and math.isfinite(y_m):
+            channel.place_machine(now_s, x_m, y_m)
 
     def delivered(self, flow: str, delay_s: float, late_s: float | None = None) -> None:
         """A copy of a packet left the link ``delay_s`` after it entered (``late_s`` after it was due)."""
