@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from excavator_arm_control.computed_torque import CtcGains
+from excavator_arm_control.laws import make_law
+from excavator_arm_control.robust import RobustGains
 from excavator_arm_control.trajectory import (
+    ArmReference,
     ArmTrajectoryError,
     JointLimits,
     QuinticTrajectory,
@@ -56,6 +60,52 @@ def test_boundary_layer_removes_most_of_the_chattering(runs):
     pure, layer = runs["free", "rc"]["chatter_nm"], runs["free", "rc_bl"]["chatter_nm"]
     assert all(b < a / 5 for a, b in zip(pure, layer))
     assert runs["free", "rc_bl"]["o3_mean_m"] < runs["free", "ctc"]["o3_mean_m"]
+
+
+def _robust_in_matrices(params, gains, q, dq, ref):
+    """(25)-(35) written with the model's matrices: the regressor from two payload-free models."""
+    model0, model1 = ArmModel(params.with_payload(0.0)), ArmModel(params.with_payload(1.0))
+    e, de = q - ref.q, dq - ref.dq
+    v, r = ref.dq - gains.p12 * e, de + gains.p12 * e
+    a = ref.ddq - gains.p12 * de - gains.mu * r
+
+    def model_side(m):
+        return m.mass_matrix(q) @ a + m.coriolis_matrix(q, dq) @ v + m.gravity(q) + m.friction(dq)
+
+    e0 = model_side(model0)
+    w = model_side(model1) - e0
+    switch = np.sign(r @ w) if gains.boundary_layer == 0.0 else np.clip(r @ w / gains.boundary_layer, -1.0, 1.0)
+    theta_0, rho = ((0.0, params.bucket_mass_kg + gains.max_payload_kg) if gains.bound_form == "paper" else
+                    (params.bucket_mass_kg + gains.max_payload_kg / 2, gains.max_payload_kg / 2))
+    return w * (theta_0 - rho * switch) + e0 - params.bucket_mass_kg * w - gains.kd * de - gains.kp * e
+
+
+@pytest.mark.parametrize("gains", [RobustGains(), RobustGains(boundary_layer=1.0),
+                                   RobustGains(bound_form="centred", boundary_layer=50.0)])
+def test_robust_law_equals_its_equations_in_matrix_form(gains):
+    params = ArmParams(payload_kg=300.0, boom_friction_nms=100.0, stick_friction_nms=50.0, bucket_friction_nms=20.0)
+    law = make_law("rc", params, rc=gains)
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        q, dq = rng.uniform([-0.6, -2.6, -2.4], [1.2, -0.3, 0.6]), rng.uniform(-1.0, 1.0, 3)
+        ref = ArmReference(tuple(q + rng.normal(0.0, 0.01, 3)), tuple(rng.normal(0.0, 0.1, 3)),
+                           tuple(rng.normal(0.0, 0.5, 3)))
+        expected = _robust_in_matrices(params, gains, q, dq, ArmReference(*map(np.array, (ref.q, ref.dq, ref.ddq))))
+        np.testing.assert_allclose(law.torque(tuple(q), tuple(dq), ref), expected, rtol=1e-9, atol=1e-6)
+
+
+def test_computed_torque_equals_23_in_matrix_form():
+    params = ArmParams(boom_friction_nms=100.0)
+    model, gains = ArmModel(params), CtcGains()
+    law = make_law("ctc", params.with_payload(700.0), ctc=gains)     # the law ignores the payload
+    rng = np.random.default_rng(6)
+    for _ in range(40):
+        q, dq = rng.uniform([-0.6, -2.6, -2.4], [1.2, -0.3, 0.6]), rng.uniform(-1.0, 1.0, 3)
+        rq, rdq, rddq = q + rng.normal(0.0, 0.01, 3), rng.normal(0.0, 0.1, 3), rng.normal(0.0, 0.5, 3)
+        v_dot = rddq - gains.kv * (dq - rdq) - gains.kp * (q - rq)
+        expected = model.mass_matrix(q) @ v_dot + model.coriolis_matrix(q, dq) @ dq + model.gravity(q) + model.friction(dq)
+        np.testing.assert_allclose(law.torque(q, dq, ArmReference(tuple(rq), tuple(rdq), tuple(rddq))), expected,
+                                   rtol=1e-9, atol=1e-6)
 
 
 def test_centred_bound_switches_less_than_the_papers():

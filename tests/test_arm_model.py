@@ -61,6 +61,16 @@ def test_scalar_terms_agree_with_the_matrix_api():
         np.testing.assert_allclose(m.acceleration(q, dq, tau), np.linalg.solve(m.mass_matrix(q), tau - h), rtol=1e-9)
 
 
+def test_scalar_inverse_dynamics_agrees_with_the_matrix_api():
+    params = ArmParams(payload_kg=500.0, boom_friction_nms=100.0, stick_friction_nms=50.0, bucket_friction_nms=20.0)
+    m = ArmModel(params)
+    qs, dqs = _random_states(50, seed=3)
+    accelerations, velocities = _random_states(50, seed=4)
+    for q, dq, a, v in zip(qs, dqs, accelerations, velocities):
+        expected = m.mass_matrix(q) @ a + m.coriolis_matrix(q, dq) @ v + m.gravity(q) + m.friction(dq)
+        np.testing.assert_allclose(m.inverse_dynamics(q, dq, a, v), expected, rtol=1e-12, atol=1e-9)
+
+
 def test_energy_is_conserved_without_torque_friction_or_soil():
     plant = ArmPlant(ArmModel(ArmParams(payload_kg=500.0)), SoilParams(enabled=False), step_s=0.001)
     plant.set_state(Q, (0.2, -0.3, 0.4))

@@ -22,10 +22,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Literal
 
-import numpy as np
-
 from excavator_arm_control.trajectory import ArmReference
-from excavator_plant.arm_model import ArmModel, ArmParams
+from excavator_plant.arm_model import ArmModel, ArmParams, Joints, as_joints, inverse_dynamics_core
+from excavator_plant.compiled import scalar_core
 
 BoundForm = Literal["paper", "centred"]
 
@@ -49,35 +48,50 @@ class RobustGains:
             raise ValueError("boundary_layer and max_payload_kg must be >= 0")
 
 
+def _robust_torque(k0: tuple[float, ...], k1: tuple[float, ...], m0: float, gains: tuple[float, ...],
+                   q: Joints, dq: Joints, rq: Joints, rdq: Joints, rddq: Joints) -> Joints:
+    """(25)-(35) in scalars: k0, k1 the model constants without payload and with 1 kg of it, m0 the
+    payload-free carried mass, gains (p12, mu, kd, kp, theta_0, rho, boundary layer)."""
+    p12, mu, kd, kp, theta_0, rho, layer = gains
+    e2, e3, e4 = q[0] - rq[0], q[1] - rq[1], q[2] - rq[2]
+    de2, de3, de4 = dq[0] - rdq[0], dq[1] - rdq[1], dq[2] - rdq[2]
+    v2, v3, v4 = rdq[0] - p12 * e2, rdq[1] - p12 * e3, rdq[2] - p12 * e4          # reference velocity
+    r2, r3, r4 = de2 + p12 * e2, de3 + p12 * e3, de4 + p12 * e4
+    acc2, acc3, acc4 = rddq[0] - p12 * de2 - mu * r2, rddq[1] - p12 * de3 - mu * r3, rddq[2] - p12 * de4 - mu * r4
+    e0 = inverse_dynamics_core(k0, q[0], q[1], q[2], dq[0], dq[1], dq[2], acc2, acc3, acc4, v2, v3, v4)
+    e1 = inverse_dynamics_core(k1, q[0], q[1], q[2], dq[0], dq[1], dq[2], acc2, acc3, acc4, v2, v3, v4)
+    w2, w3, w4 = e1[0] - e0[0], e1[1] - e0[1], e1[2] - e0[2]                      # regressor W, per kg
+    f = r2 * w2 + r3 * w3 + r4 * w4                                               # (31), (33)
+    if layer == 0.0:
+        switch = 1.0 if f > 0.0 else (-1.0 if f < 0.0 else 0.0)
+    else:
+        switch = min(max(f / layer, -1.0), 1.0)
+    theta_v = theta_0 - rho * switch                                              # (34)
+    return (w2 * theta_v + (e0[0] - m0 * w2) - kd * de2 - kp * e2,                # (35) + (32), W0 = e0 - m0 W
+            w3 * theta_v + (e0[1] - m0 * w3) - kd * de3 - kp * e3,
+            w4 * theta_v + (e0[2] - m0 * w4) - kd * de4 - kp * e4)
+
+
+_robust_torque = scalar_core(_robust_torque)
+
+
 class RobustController:
     """T = W Theta_v + W0 + T_1 for the payload-free ``params`` and a payload in [0, M_max]."""
 
     def __init__(self, params: ArmParams, gains: RobustGains = RobustGains()) -> None:
         nominal = replace(params, payload_kg=0.0)
         self._m0 = nominal.carried_mass_kg
-        self._model0 = ArmModel(nominal)
-        self._model1 = ArmModel(replace(nominal, payload_kg=1.0))
+        self._k0 = ArmModel(nominal).constants
+        self._k1 = ArmModel(replace(nominal, payload_kg=1.0)).constants
         self.gains = gains
         m_bu, m_max = nominal.bucket_mass_kg, gains.max_payload_kg
         if gains.bound_form == "paper":
             self.theta_0, self.rho = 0.0, m_bu + m_max
         else:
             self.theta_0, self.rho = m_bu + m_max / 2.0, m_max / 2.0
-        self.last_switching = 0.0   # f of the last call, for diagnostics
+        self._gains = (gains.p12, gains.mu, gains.kd, gains.kp, self.theta_0, self.rho, gains.boundary_layer)
 
-    def torque(self, q_measured: Sequence[float], dq_measured: Sequence[float], ref: ArmReference) -> np.ndarray:
-        g = self.gains
-        q, dq = np.asarray(q_measured), np.asarray(dq_measured)
-        e, de = q - ref.q, dq - ref.dq
-        v = np.asarray(ref.dq) - g.p12 * e
-        r = de + g.p12 * e
-        a_minus_mu_r = np.asarray(ref.ddq) - g.p12 * de - g.mu * r
-        e0 = self._model0.inverse_dynamics(q, dq, a_minus_mu_r, v)
-        w = self._model1.inverse_dynamics(q, dq, a_minus_mu_r, v) - e0     # regressor, per kg
-        w0 = e0 - self._m0 * w                                               # mass-free part
-        f = float(r @ w)                                                     # (31), (33)
-        self.last_switching = f
-        switch = np.sign(f) if g.boundary_layer == 0.0 else float(np.clip(f / g.boundary_layer, -1.0, 1.0))
-        theta_v = self.theta_0 - self.rho * switch                          # (34)
-        tau: np.ndarray = w * theta_v + w0 - g.kd * de - g.kp * e            # (35) + (32)
-        return tau
+    def torque(self, q_measured: Sequence[float], dq_measured: Sequence[float], ref: ArmReference) -> Joints:
+        """Joint torques [N m] for the measured state (q [rad], q' [rad/s]) against ``ref``."""
+        return _robust_torque(self._k0, self._k1, self._m0, self._gains, as_joints(q_measured),
+                              as_joints(dq_measured), as_joints(ref.q), as_joints(ref.dq), as_joints(ref.ddq))

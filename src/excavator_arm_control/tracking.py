@@ -20,10 +20,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal, Protocol
 
-import numpy as np
-
 from excavator_arm_control.trajectory import ArmReference, JointLimits, QuinticTrajectory
 from excavator_common.params import require_positive
+from excavator_plant.arm_model import Joints
 
 
 @dataclass(frozen=True)
@@ -52,7 +51,7 @@ class _Jog:
 
 
 class ArmLaw(Protocol):
-    def torque(self, q: Sequence[float], dq: Sequence[float], ref: ArmReference) -> np.ndarray: ...
+    def torque(self, q: Sequence[float], dq: Sequence[float], ref: ArmReference) -> Joints: ...
 
 
 class GoalState(enum.Enum):
@@ -154,7 +153,7 @@ class ArmTracking:
         self.status = GoalStatus(self.status.goal_id + 1, GoalState.REFUSED, 0.0, self.status.max_joint_error_rad, reason)
 
     def on_state(self, sample_s: float, q: Sequence[float], dq: Sequence[float],
-                 arrival_s: float) -> tuple[np.ndarray, ArmReference]:
+                 arrival_s: float) -> tuple[Joints, ArmReference]:
         """A joint-state packet arrived: the torque command to send back and its reference."""
         self.q = tuple(q)
         if self._jog is not None:
@@ -164,7 +163,7 @@ class ArmTracking:
             self.trajectory, self._start_s = QuinticTrajectory([(0.0, self.q), (1.0, self.q)]), sample_s
         t = (sample_s if self.reference_time == "stamp" else arrival_s) - self._start_s
         ref = self.trajectory.sample(t)
-        error = float(np.max(np.abs(np.subtract(q, ref.q))))
+        error = max(abs(a - b) for a, b in zip(q, ref.q))
         st = self.status
         if st.state is GoalState.RUNNING:
             duration = self.trajectory.duration_s

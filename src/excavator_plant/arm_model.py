@@ -27,6 +27,13 @@ from excavator_plant.compiled import scalar_core
 
 Vector = Sequence[float] | np.ndarray
 """Joint angles or rates: a sequence or an array of three floats."""
+Joints = tuple[float, float, float]
+"""Boom, stick and bucket values (angles, rates or torques) as the scalar cores take and give them."""
+
+
+def as_joints(values: Vector) -> Joints:
+    """Three floats as the scalar cores take them (one compiled signature for every caller)."""
+    return float(values[0]), float(values[1]), float(values[2])
 
 
 class ArmModelError(ValueError):
@@ -146,6 +153,25 @@ def _terms(K, t2, t3, t4, w2, w3, w4):
             (cq2 + g2 + K[16] * w2, cq3 + g3 + K[17] * w3, cq4 + g4 + K[18] * w4))
 
 
+def inverse_dynamics_core(K: tuple[float, ...], t2: float, t3: float, t4: float, w2: float, w3: float, w4: float,
+                          a2: float, a3: float, a4: float, v2: float, v3: float, v4: float) -> Joints:
+    """D(q) a + C(q, q') v + G(q) + B q' [N m], C of (7) in the Christoffel form: the model side of
+    the control laws, for their own scalar cores (K = :attr:`ArmModel.constants`)."""
+    (d22, d23, d24, d33, d34, d44), g = _terms(K, t2, t3, t4, 0.0, 0.0, 0.0)   # at rest the bias is G
+    mst, mbu, la2, la3, r3, r4, al3, al4 = K[1], K[2], K[6], K[7], K[10], K[11], K[13], K[14]
+    h3 = la2 * (mst * r3 * math.sin(t3 + al3) + mbu * la3 * math.sin(t3))
+    h34 = mbu * la2 * r4 * math.sin(t3 + t4 + al4)
+    h4 = mbu * la3 * r4 * math.sin(t4 + al4)
+    w23, w234 = w2 + w3, w2 + w3 + w4
+    c2 = (-(h3 + h34) * w3 - (h34 + h4) * w4) * v2 + (-(h3 + h34) * w23 - (h34 + h4) * w4) * v3 \
+        - (h34 + h4) * w234 * v4
+    c3 = ((h3 + h34) * w2 - h4 * w4) * v2 - h4 * w4 * v3 - h4 * w234 * v4
+    c4 = ((h34 + h4) * w2 + h4 * w3) * v2 + h4 * w23 * v3
+    return (d22 * a2 + d23 * a3 + d24 * a4 + c2 + g[0] + K[16] * w2,
+            d23 * a2 + d33 * a3 + d34 * a4 + c3 + g[1] + K[17] * w3,
+            d24 * a2 + d34 * a3 + d44 * a4 + c4 + g[2] + K[18] * w4)
+
+
 def _tip(K, t2, t3, t4):
     """O4 and the rows of its Jacobian."""
     t23 = t2 + t3
@@ -215,6 +241,7 @@ def _rk4_steps(K, S, x, u, h, n):
 
 
 _terms = scalar_core(_terms)
+inverse_dynamics_core = scalar_core(inverse_dynamics_core)
 _tip = scalar_core(_tip)
 _soil_force = scalar_core(_soil_force)
 _soil_torque = scalar_core(_soil_torque)
@@ -263,12 +290,11 @@ class ArmModel:
         (a, b, c, d, e, f), bias = self.terms(q, (0.0, 0.0, 0.0))
         return np.array([[a, b, c], [b, d, e], [c, e, f]]), np.array(bias)
 
-    def inverse_dynamics(self, q: Vector, dq: Vector, acceleration: Vector, velocity: Vector) -> np.ndarray:
+    def inverse_dynamics(self, q: Vector, dq: Vector, acceleration: Vector, velocity: Vector) -> Joints:
         """D(q) a + C(q, q') v + G(q) + B q' [N m]: the model side of (23) (a = v', v = q') and of
         (25) (a = v' - mu r, v the reference velocity)."""
-        d, g = self._mass_and_gravity(q)
-        out: np.ndarray = d @ acceleration + self.coriolis_matrix(q, dq) @ velocity + g + self.friction(dq)
-        return out
+        return inverse_dynamics_core(self.constants, *map(float, q), *map(float, dq), *map(float, acceleration),
+                                 *map(float, velocity))
 
     def coriolis_matrix(self, q: Vector, dq: Vector) -> np.ndarray:
         """C(q, q'), (7), Christoffel form [N m s/rad]."""

@@ -89,9 +89,11 @@ def position_node() -> StepperNode[PositionControllerConfig]:
 
 
 def arm_node() -> StepperNode[ArmControllerConfig]:
+    from excavator_arm_control import laws
     from excavator_plant import arm_model
     from excavator_sides.arm import ArmController, ArmControllerConfig
-    arm_model.warm_up()  # compile the arm core before the first joint state arrives
+    arm_model.warm_up()  # compile the arm's and the laws' cores before the first joint state arrives
+    laws.warm_up()
     return _started(StepperNode(names.ARM_CONTROLLER, ArmControllerConfig,
                                 lambda config, log, started: ArmController(config, log, started)))
 

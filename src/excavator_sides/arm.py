@@ -170,7 +170,7 @@ class ArmController(Stepper):
             self._pending = None
         before = self.tracking.status.state, self.tracking.jogging
         tau, ref = self.tracking.on_state(sample.stamp_ns / NS, q, dq, now_ns / NS)
-        self.emit(self.cmd_topic, TorqueCommand(sample.stamp_ns, tuple(float(x) for x in tau)))
+        self.emit(self.cmd_topic, TorqueCommand(sample.stamp_ns, tau))
         self.emit(self.ref_topic, JointSample(sample.stamp_ns, ref.q, ref.dq, ()))
         state = self.tracking.status.state
         changed = (state, self.tracking.jogging) != before
