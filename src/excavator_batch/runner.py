@@ -322,10 +322,8 @@ class BatchRun:
             model = ArmModel(self.config.plant.arm)
             q = np.array([r[1] for r in rows])
             q_ref = np.array([r[2] for r in rows])
-            points = [model.points(x) for x in q]
-            points_ref = [model.points(x) for x in q_ref]
-            o3, o3_ref = np.array([p["O3"] for p in points]), np.array([p["O3"] for p in points_ref])
-            o4, o4_ref = np.array([p["O4"] for p in points]), np.array([p["O4"] for p in points_ref])
+            points, points_ref = model.points(q.reshape(-1, 3)), model.points(q_ref.reshape(-1, 3))
+            o3, o3_ref, o4, o4_ref = points["O3"], points_ref["O3"], points["O4"], points_ref["O4"]
             result = ArmRun(np.array([r[0] for r in rows]), q, q_ref, np.array([r[3] for r in rows]),
                             np.linalg.norm(o3 - o3_ref, axis=1), np.linalg.norm(o4 - o4_ref, axis=1), o3, o3_ref,
                             applied[1])

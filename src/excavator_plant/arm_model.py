@@ -323,12 +323,15 @@ class ArmModel:
         return np.array([p.boom_friction_nms, p.stick_friction_nms, p.bucket_friction_nms]) * np.asarray(dq)
 
     def points(self, q: Vector) -> dict[str, np.ndarray]:
-        """Joint and tip positions O2, O3 (bucket), O4 (bucket head) in the arm plane [m]."""
-        p = self.params
-        t2, t23, t234 = q[0], q[0] + q[1], q[0] + q[1] + q[2]
-        o2 = p.boom_length_m * np.array([math.cos(t2), math.sin(t2)])
-        o3 = o2 + p.stick_length_m * np.array([math.cos(t23), math.sin(t23)])
-        o4 = o3 + p.bucket_length_m * np.array([math.cos(t234), math.sin(t234)])
+        """Joint and tip positions O2, O3 (bucket), O4 (bucket head) in the arm plane [m]: (x, y)
+        for one pose, an n x 2 array for an n x 3 array of poses."""
+        p, angles = self.params, np.asarray(q, dtype=float)
+        t2 = angles[..., 0]
+        t23 = t2 + angles[..., 1]
+        t234 = t23 + angles[..., 2]
+        o2 = p.boom_length_m * np.stack([np.cos(t2), np.sin(t2)], axis=-1)
+        o3 = o2 + p.stick_length_m * np.stack([np.cos(t23), np.sin(t23)], axis=-1)
+        o4 = o3 + p.bucket_length_m * np.stack([np.cos(t234), np.sin(t234)], axis=-1)
         return {"O2": o2, "O3": o3, "O4": o4}
 
     def tip_jacobian(self, q: Vector) -> np.ndarray:
