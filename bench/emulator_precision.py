@@ -13,10 +13,11 @@ default mission runs while the probe publishes. The emulator's own final statist
 release lateness per stream (p50/p99/max over the last 10 000 packets; goals p99 < 1 ms and max
 < 3 ms), what the model dropped and what the emulator released; every message the model did not
 drop must arrive ("released" counts what the emulator published; "arrived" what the probe's own
-reader got: at 2000 msg/s the probe, an ordinary process with 4000 callbacks per second, can fall
-behind the real-time emulator, and its reliable reader then loses what the writer's 500-deep
-history no longer holds. Giving the probe real-time priority too was tried: the kernel's
-real-time throttling then stalled both for up to 40 ms).
+reader got). The probe runs rclpy's EventsExecutor and counts what arrives without decoding it
+(with the default executor, beside the stack, it published late and read a fraction of what
+arrived). Beside the real-time stack at 2000 messages/s the two cores are full, and the probe, an
+ordinary process, still gets no CPU for a few hundred milliseconds at times: its reader then loses
+what the emulator's 500-deep history no longer holds ("released" minus "arrived").
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 def start_stack(tmp: Path, streams: list[str]) -> list[subprocess.Popen[bytes]]:
     """Recorder, emulator (also carrying ``streams`` on the uplink), remote and machine side through
-    the launch scripts, once the plant samples; in that order."""
+    the launch scripts, once the plant samples; in that order. The recorder records the stack's
+    topics, not the probe's streams (4000 more messages a second on two cores)."""
     from excavator_common import topics
     overlay = tmp / "precision.yaml"
     overlay.write_text("network_emulator:\n  ros__parameters:\n    uplink:\n"
@@ -45,8 +47,8 @@ def start_stack(tmp: Path, streams: list[str]) -> list[subprocess.Popen[bytes]]:
     params = ["--params-file", str(REPO / "config" / "stack.yaml")]
     procs = []
     for side in ("record", "network", "remote", "machine"):
-        extra = ["-o", str(tmp / "bag")] if side == "record" else ["--params-file", str(overlay)] if side == "network" \
-            else []
+        extra = ["-o", str(tmp / "bag"), "--exclude", "^/parameter_events$|/bench_"] if side == "record" else \
+            ["--params-file", str(overlay)] if side == "network" else []
         procs.append(subprocess.Popen([str(REPO / "scripts" / side), *extra, *params], env=env, stdout=subprocess.DEVNULL,
                                       stderr=subprocess.DEVNULL, start_new_session=True))
         time.sleep(2.0 if side == "record" else 0.5)
@@ -70,6 +72,7 @@ def main() -> None:
                       FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds.xml"))
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
@@ -91,21 +94,24 @@ def main() -> None:
              "-p", "statistics_period_s:=1.0"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rclpy.init()
     node = Node("precision_probe")
+    executor = EventsExecutor()      # about 100 us a message against 420 for the default executor
+    executor.add_node(node)
     pubs = {name: node.create_publisher(JointState, f"/machine/{name}", COMMAND_STREAM) for name in STREAMS}
     received = {name: 0 for name in STREAMS}
-    for name in STREAMS:
+    for name in STREAMS:                # counted, not decoded
         node.create_subscription(JointState, f"/remote/{name}",
-                                 lambda _msg, n=name: received.__setitem__(n, received[n] + 1), COMMAND_STREAM)
+                                 lambda _data, n=name: received.__setitem__(n, received[n] + 1), COMMAND_STREAM,
+                                 raw=True)
     final: dict[str, dict[str, str]] = {}
     node.create_subscription(DiagnosticArray, "/network/statistics", lambda data: final.update(
         {name.removeprefix("link "): dict(values)
          for name, _, _, values in codec.decode("/network/statistics", data).entries}), COMMAND_STREAM, raw=True)
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline and not all(node.count_subscribers(f"/machine/{n}") for n in STREAMS):
-        rclpy.spin_once(node, timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.05)
     time.sleep(1.0)  # let the emulator discover the types and bind
     for _ in range(20):
-        rclpy.spin_once(node, timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.05)
     console = None
     if options.with_stack:
         console = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "mission",
@@ -122,10 +128,10 @@ def main() -> None:
                 pubs[name].publish(codec.encode("/machine/wheel_torque_cmd", TorqueCommand(sent[name], (0.0, 0.0))))
                 sent[name] += 1
                 next_t[name] += 1.0 / rate
-        rclpy.spin_once(node, timeout_sec=max(0.0, min(next_t.values()) - time.monotonic()))
+        executor.spin_once(timeout_sec=max(0.0, min(next_t.values()) - time.monotonic()))
     end = time.monotonic() + 2.0
     while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.05)
     if console is not None:
         console.kill()
         console.wait()
@@ -135,9 +141,9 @@ def main() -> None:
     emulator.send_signal(signal.SIGTERM)
     end = time.monotonic() + 10.0
     while emulator.poll() is None and time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.05)
     for _ in range(20):
-        rclpy.spin_once(node, timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.05)
     for proc in stack[:1]:
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=60)
@@ -153,6 +159,7 @@ def main() -> None:
               f"release late p50/p99/max "
               f"{f.get('release_late_p50_ms', '?')}/{f.get('release_late_p99_ms', '?')}/"
               f"{f.get('release_late_max_ms', '?')} ms")
+    executor.shutdown()
     node.destroy_node()
     rclpy.try_shutdown()
 
