@@ -277,6 +277,7 @@ def test_report_has_every_figure_and_agrees_with_the_emulator(tmp_path, stack_co
         assert link["lost"] + link["before_first_delivery"] == int(emulator["dropped"]) + int(emulator["in_flight"])
     report = (tmp_path / "report" / "report.md").read_text()
     assert "emulator" in report and "![" in report
+    assert "position tracking error: mean" in report
     assert json.loads((tmp_path / "report" / "metrics.json").read_text())["position_error_m"]["samples"] > 100
     html = (tmp_path / "report" / "report.html").read_text()
     assert html.count("<img") == len(metrics["figures"])
@@ -285,6 +286,8 @@ def test_report_has_every_figure_and_agrees_with_the_emulator(tmp_path, stack_co
     dig = tmp_path / "dig"                 # the arm's figures appear when the arm moved
     BatchRun(stack_config, arm_goal="dig", bag_path=dig, max_duration_s=8.0).run()
     assert {"arm_errors", "arm_torques"} <= set(write_report([dig], tmp_path / "dig-report")["figures"])
+    dig_report = (tmp_path / "dig-report" / "report.md").read_text()
+    assert "position tracking error: none (no base reference" in dig_report and "nan" not in dig_report
 
 
 def test_player_cli_refuses_bad_options(tmp_path, capsys):

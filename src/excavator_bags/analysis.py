@@ -237,8 +237,12 @@ def format_summary(summary: dict[str, Any]) -> str:
         mission = summary["mission"]
         lines.append(f"mission {mission.get('mission_id', '?')}: {mission.get('state', '?')} "
                      f"({mission.get('message', '')})")
-    lines.append(f"position tracking error: mean {err['mean'] * 1000:.2f} mm, max {err['max'] * 1000:.2f} mm, "
-                 f"final {err['final'] * 1000:.2f} mm over {err['samples']} samples")
+    if err["samples"]:
+        lines.append(f"position tracking error: mean {err['mean'] * 1000:.2f} mm, max {err['max'] * 1000:.2f} mm, "
+                     f"final {err['final'] * 1000:.2f} mm over {err['samples']} samples")
+    else:
+        lines.append("position tracking error: none (no base reference with its machine pose in this bag: "
+                     "no base mission ran)")
     for name, link in summary["links"].items():
         delay = link["recorded_delay_ms"]
         delay_text = f", delay p50 {delay['p50']:.2f} ms p95 {delay['p95']:.2f} ms" if delay else ""
