@@ -40,5 +40,5 @@ class ComputedTorqueController:
 
     def torque(self, q: Sequence[float], dq: Sequence[float], ref: ArmReference) -> Joints:
         """Joint torques [N m] for the measured state (q [rad], q' [rad/s]) against ``ref``."""
-        return _ctc_torque(self.model.constants, self.gains.kp, self.gains.kv, as_joints(q), as_joints(dq),
+        return _ctc_torque(self.model.constants, float(self.gains.kp), float(self.gains.kv), as_joints(q), as_joints(dq),
                            as_joints(ref.q), as_joints(ref.dq), as_joints(ref.ddq))

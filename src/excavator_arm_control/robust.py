@@ -89,7 +89,8 @@ class RobustController:
             self.theta_0, self.rho = 0.0, m_bu + m_max
         else:
             self.theta_0, self.rho = m_bu + m_max / 2.0, m_max / 2.0
-        self._gains = (gains.p12, gains.mu, gains.kd, gains.kp, self.theta_0, self.rho, gains.boundary_layer)
+        self._gains = tuple(float(v) for v in (gains.p12, gains.mu, gains.kd, gains.kp, self.theta_0, self.rho,
+                                                gains.boundary_layer))    # one compiled signature
 
     def torque(self, q_measured: Sequence[float], dq_measured: Sequence[float], ref: ArmReference) -> Joints:
         """Joint torques [N m] for the measured state (q [rad], q' [rad/s]) against ``ref``."""
