@@ -86,10 +86,10 @@ class RobustController:
         self.gains = gains
         m_bu, m_max = nominal.bucket_mass_kg, gains.max_payload_kg
         if gains.bound_form == "paper":
-            self.theta_0, self.rho = 0.0, m_bu + m_max
+            theta_0, rho = 0.0, m_bu + m_max
         else:
-            self.theta_0, self.rho = m_bu + m_max / 2.0, m_max / 2.0
-        self._gains = tuple(float(v) for v in (gains.p12, gains.mu, gains.kd, gains.kp, self.theta_0, self.rho,
+            theta_0, rho = m_bu + m_max / 2.0, m_max / 2.0
+        self._gains = tuple(float(v) for v in (gains.p12, gains.mu, gains.kd, gains.kp, theta_0, rho,
                                                 gains.boundary_layer))    # one compiled signature
 
     def torque(self, q_measured: Sequence[float], dq_measured: Sequence[float], ref: ArmReference) -> Joints:

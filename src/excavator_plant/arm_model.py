@@ -153,23 +153,27 @@ def _terms(K, t2, t3, t4, w2, w3, w4):
             (cq2 + g2 + K[16] * w2, cq3 + g3 + K[17] * w3, cq4 + g4 + K[18] * w4))
 
 
+def _coriolis(K, t3, t4, w2, w3, w4):
+    """C(q, q') of (7), Christoffel form, by rows [N m s/rad]."""
+    mst, mbu, a2, a3, r3, r4, al3, al4 = K[1], K[2], K[6], K[7], K[10], K[11], K[13], K[14]
+    h3 = a2 * (mst * r3 * math.sin(t3 + al3) + mbu * a3 * math.sin(t3))
+    h34 = mbu * a2 * r4 * math.sin(t3 + t4 + al4)
+    h4 = mbu * a3 * r4 * math.sin(t4 + al4)
+    w23, w234 = w2 + w3, w2 + w3 + w4
+    return ((-(h3 + h34) * w3 - (h34 + h4) * w4, -(h3 + h34) * w23 - (h34 + h4) * w4, -(h34 + h4) * w234),
+            ((h3 + h34) * w2 - h4 * w4, -h4 * w4, -h4 * w234),
+            ((h34 + h4) * w2 + h4 * w3, h4 * w23, 0.0))
+
+
 def inverse_dynamics_core(K: tuple[float, ...], t2: float, t3: float, t4: float, w2: float, w3: float, w4: float,
                           a2: float, a3: float, a4: float, v2: float, v3: float, v4: float) -> Joints:
-    """D(q) a + C(q, q') v + G(q) + B q' [N m], C of (7) in the Christoffel form: the model side of
-    the control laws, for their own scalar cores (K = :attr:`ArmModel.constants`)."""
+    """D(q) a + C(q, q') v + G(q) + B q' [N m]: the model side of the control laws, for their own
+    scalar cores (K = :attr:`ArmModel.constants`)."""
     (d22, d23, d24, d33, d34, d44), g = _terms(K, t2, t3, t4, 0.0, 0.0, 0.0)   # at rest the bias is G
-    mst, mbu, la2, la3, r3, r4, al3, al4 = K[1], K[2], K[6], K[7], K[10], K[11], K[13], K[14]
-    h3 = la2 * (mst * r3 * math.sin(t3 + al3) + mbu * la3 * math.sin(t3))
-    h34 = mbu * la2 * r4 * math.sin(t3 + t4 + al4)
-    h4 = mbu * la3 * r4 * math.sin(t4 + al4)
-    w23, w234 = w2 + w3, w2 + w3 + w4
-    c2 = (-(h3 + h34) * w3 - (h34 + h4) * w4) * v2 + (-(h3 + h34) * w23 - (h34 + h4) * w4) * v3 \
-        - (h34 + h4) * w234 * v4
-    c3 = ((h3 + h34) * w2 - h4 * w4) * v2 - h4 * w4 * v3 - h4 * w234 * v4
-    c4 = ((h34 + h4) * w2 + h4 * w3) * v2 + h4 * w23 * v3
-    return (d22 * a2 + d23 * a3 + d24 * a4 + c2 + g[0] + K[16] * w2,
-            d23 * a2 + d33 * a3 + d34 * a4 + c3 + g[1] + K[17] * w3,
-            d24 * a2 + d34 * a3 + d44 * a4 + c4 + g[2] + K[18] * w4)
+    c = _coriolis(K, t3, t4, w2, w3, w4)
+    return (d22 * a2 + d23 * a3 + d24 * a4 + (c[0][0] * v2 + c[0][1] * v3 + c[0][2] * v4) + g[0] + K[16] * w2,
+            d23 * a2 + d33 * a3 + d34 * a4 + (c[1][0] * v2 + c[1][1] * v3 + c[1][2] * v4) + g[1] + K[17] * w3,
+            d24 * a2 + d34 * a3 + d44 * a4 + (c[2][0] * v2 + c[2][1] * v3 + c[2][2] * v4) + g[2] + K[18] * w4)
 
 
 def _tip(K, t2, t3, t4):
@@ -241,6 +245,7 @@ def _rk4_steps(K, S, x, u, h, n):
 
 
 _terms = scalar_core(_terms)
+_coriolis = scalar_core(_coriolis)
 inverse_dynamics_core = scalar_core(inverse_dynamics_core)
 _tip = scalar_core(_tip)
 _soil_force = scalar_core(_soil_force)
@@ -298,20 +303,7 @@ class ArmModel:
 
     def coriolis_matrix(self, q: Vector, dq: Vector) -> np.ndarray:
         """C(q, q'), (7), Christoffel form [N m s/rad]."""
-        mbo, mst, mbu = self.constants[0:3]
-        a2, a3, r3, r4 = self.params.boom_length_m, self.params.stick_length_m, \
-            self.params.stick_com_m, self.params.bucket_com_m
-        al3, al4 = self.params.stick_com_angle_rad, self.params.bucket_com_angle_rad
-        t3, t4 = q[1], q[2]
-        w2, w3, w4 = dq
-        h3 = a2 * (mst * r3 * math.sin(t3 + al3) + mbu * a3 * math.sin(t3))
-        h34 = mbu * a2 * r4 * math.sin(t3 + t4 + al4)
-        h4 = mbu * a3 * r4 * math.sin(t4 + al4)
-        return np.array([
-            [-(h3 + h34) * w3 - (h34 + h4) * w4, -(h3 + h34) * (w2 + w3) - (h34 + h4) * w4,
-             -(h34 + h4) * (w2 + w3 + w4)],
-            [(h3 + h34) * w2 - h4 * w4, -h4 * w4, -h4 * (w2 + w3 + w4)],
-            [(h34 + h4) * w2 + h4 * w3, h4 * (w2 + w3), 0.0]])
+        return np.array(_coriolis(self.constants, float(q[1]), float(q[2]), *map(float, dq)))
 
     def gravity(self, q: Vector) -> np.ndarray:
         """G(q), (8) [N m]: at rest, C q' and B q' vanish and the core's bias term is G alone."""
