@@ -16,7 +16,7 @@ import time
 from excavator_batch.arm_compare import PAPER_RC, arm_overrides
 from excavator_batch.config import DEFAULT_PARAMS, load_stack_config
 from excavator_batch.runner import BatchRun
-from excavator_plant.compiled import COMPILED
+from excavator_common.compiled import COMPILED
 
 
 def main() -> None:

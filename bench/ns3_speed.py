@@ -7,6 +7,8 @@ relays carry every packet) at 1 and 11 Mbps, runs the reference protocol (2400 s
 each answered) through the fast model in process and through ns-3 (one child process per run),
 alternately, and prints the wall time of each, the ratio (ns-3's simulation alone, and with its
 7-15 s of import and set-up), and the round-trip loss of both. Needs ``pip install '.[ns3]'``.
+The fast model's compiled core is loaded (or compiled) once before the first run, as a node does
+when it starts.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import dataclasses
 import statistics
 import time
 
-from network_emulator.manet import CONTROLLER, MACHINE, ManetChannel, ManetNetwork, ManetParams
+from network_emulator.manet import CONTROLLER, MACHINE, ManetChannel, ManetNetwork, ManetParams, warm_up
 from network_emulator.ns3_engine import Ns3Params, simulate
 from network_emulator.traces import record_trace, trace_figures
 
@@ -34,6 +36,7 @@ def main() -> None:
     print(f"{'scenario':22s} {'Mbps':>4s} {'fast [s]':>9s} {'ns-3 sim [s]':>12s} {'ns-3 total [s]':>14s} "
           f"{'ratio sim':>9s} {'ratio total':>11s}  round-trip loss fast / ns-3")
     worst = float("inf")
+    warm_up()
     for label, settings in SCENARIOS.items():
         for rate in (1.0, 11.0):
             fast_s, sim_s, total_s, fast_traces, ns3_traces = [], [], [], [], []

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from excavator_common.compiled import COMPILED
 from excavator_plant.arm_model import ArmModel, ArmModelError, ArmParams, SoilParams, soil_force, soil_torque
 from excavator_plant.arm_plant import ArmPlant
-from excavator_plant.compiled import COMPILED
 
 Q = (0.5, -1.2, -0.8)
 DQ = (0.3, -0.4, 0.5)

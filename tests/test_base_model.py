@@ -112,8 +112,8 @@ def test_wheels_brake_when_torque_commands_stop():
 
 
 def test_compiled_core_equals_the_python_source_bit_for_bit():
+    from excavator_common.compiled import COMPILED
     from excavator_plant import base_model
-    from excavator_plant.compiled import COMPILED
     if not COMPILED:
         pytest.skip("numba not installed: the pure-Python core is the only one")
     rng = random.Random(7)

@@ -13,9 +13,6 @@ from excavator_batch.data_rates import manet_overrides, run_rates, table
 from network_emulator.channels import ChannelConfigError
 from network_emulator.factory import make_channel, make_channels
 from network_emulator.manet import (
-    DIFS_S,
-    PLCP_S,
-    SIFS_S,
     ManetChannel,
     ManetNetwork,
     ManetParams,
@@ -26,6 +23,7 @@ from network_emulator.manet import (
     read_movements,
     write_movements,
 )
+from network_emulator.manet_core import DIFS_S, PLCP_S, SIFS_S
 from network_emulator.traces import load_trace, record_trace, trace_figures
 
 SEEDS = range(1, 6)
@@ -329,15 +327,99 @@ def test_the_target_answers_only_the_first_copy_of_a_flood():
     """As ns-3's DSR: the target records the request's id with its first propagating copy and
     drops the later ones, and the retries, as duplicates; a non-propagating request (TTL 0) it
     answers whenever it hears one."""
+    import numpy as np
+
+    from network_emulator import manet_core
+
+    def flood(network: ManetNetwork, t: float, propagate: bool, heard: np.ndarray) -> list[list[int]]:
+        """The copies node 1 answers of a request from node 0 at ``t``, as paths."""
+        n = network.params.nodes
+        copies, arrivals = np.zeros((n, n + 1), np.int64), np.zeros(n)
+        found = manet_core._flood(*network._state[:5], 0, 1, t, propagate, heard, copies, arrivals)
+        return [list(copies[k, 1:copies[k, 0] + 1]) for k in range(found)]
+
     network = ManetNetwork(ManetParams(scenario="fixed", fixed_distance_m=110.0, fading="none", seed=3),
                            ns3_movements("fixed", "rayleigh", 3))
     copies = []
     for t in (5.0, 20.0, 40.0):
-        heard: set[int] = set()
-        copies.append(network._flood(0, 1, t, True, heard))
-        assert 1 in heard if copies[-1] else 1 not in heard
-        assert network._flood(0, 1, t + 1.0, True, heard) == []          # a retry: a duplicate
+        heard = np.zeros(13, np.bool_)
+        copies.append(flood(network, t, True, heard))
+        assert heard[1] if copies[-1] else not heard[1]
+        assert flood(network, t + 1.0, True, heard) == []                # a retry: a duplicate
     assert [len(c) for c in copies if c] and all(len(c) <= 1 for c in copies)
+    assert all(c[0][0] == 0 and c[0][-1] == 1 for c in copies if c)
     near = ManetNetwork(ManetParams(scenario="fixed", fixed_distance_m=30.0, fading="none"))
-    heard = {1}
-    assert len(near._flood(0, 1, 5.0, False, heard)) == 1                  # TTL 0: no duplicate check
+    heard = np.zeros(13, np.bool_)
+    heard[1] = True
+    assert flood(near, 5.0, False, heard) == [[0, 1]]                    # TTL 0: no duplicate check
+
+
+# -- the compiled packet core ---------------------------------------------------------------------
+CORE_RUNS = """
+import math, random
+from network_emulator.manet import CONTROLLER, MACHINE, ManetNetwork, ManetParams
+
+def runs():
+    out = []
+    for spec in ({"scenario": "mobile", "fading": "nakagami", "nakagami_m": 0.6, "data_rate_mbps": 2.0},
+                 {"scenario": "mobile", "fading": "rayleigh", "payload_bytes": 0, "seed": 3},
+                 {"scenario": "fixed", "fixed_distance_m": 100.0, "fading": "rayleigh", "machine_follows_base": True}):
+        network = ManetNetwork(ManetParams(**spec))
+        if network.base is not None:                  # more placements than the first rows hold
+            for k in range(400):
+                network.base.place(0.5 * k, 25.0 * math.sin(k / 15.0), 4.0 * math.cos(k / 25.0))
+        for seq in range(300):
+            sent = 1.0 + 0.05 * seq
+            up = network.send(MACHINE, CONTROLLER, sent, 60 + (37 * seq) % 900)
+            down = None if up is None else network.send(CONTROLLER, MACHINE, up, 40 + (13 * seq) % 300)
+            out.append((up, down, network.distance(MACHINE, CONTROLLER, sent)))
+        out.append(network.distance(2, 3, 5000.0))    # far ahead: the legs up to then need more rows
+    return out
+"""
+
+
+def test_the_compiled_core_equals_its_python_source_bit_for_bit():
+    """The packet core's source run as plain Python (NUMBA_DISABLE_JIT) gives the same packets,
+    times and distances to the last bit as compiled."""
+    import os
+    import subprocess
+    import sys
+
+    from excavator_common.compiled import COMPILED
+    if not COMPILED:
+        pytest.skip("numba not installed: the pure-Python core is the only one")
+    namespace: dict = {}
+    exec(CORE_RUNS, namespace)
+    compiled = namespace["runs"]()
+    plain = subprocess.run([sys.executable, "-c", CORE_RUNS + "\nprint(repr(runs()))"], capture_output=True,
+                           text=True, timeout=600, env={**os.environ, "NUMBA_DISABLE_JIT": "1"}, check=True)
+    assert plain.stdout.strip() == repr(compiled)
+    assert sum(up is None for up, _, _ in compiled[:300]) < 300          # not a trace of losses only
+
+
+def test_the_core_draws_pythons_random_numbers():
+    """MT19937 as CPython's random.Random: random(), uniform(), randint() and gammavariate() give
+    the same numbers from the same state, for every shape the fading uses."""
+    import random
+
+    import numpy as np
+
+    from network_emulator import manet_core
+    reference = random.Random("manet-7")
+    state = np.asarray([reference.getstate()[1]], np.int64)
+    for k in range(3000):
+        assert manet_core._random(state, 0) == reference.random()
+        assert manet_core._randint(state, 0, 0, (31 << (k % 6)) | 1) == reference.randint(0, (31 << (k % 6)) | 1)
+        assert manet_core._uniform(state, 0, 0.5, 2.0) == reference.uniform(0.5, 2.0)
+        m = (0.4, 1.0, 2.5)[k % 3]
+        assert manet_core._gammavariate(state, 0, m, 1.0 / m) == reference.gammavariate(m, 1.0 / m)
+
+
+def test_the_core_hypot_is_cpythons():
+    import random
+
+    from network_emulator import manet_core
+    rng = random.Random(3)
+    pairs = [(rng.uniform(-174.0, 174.0), rng.uniform(-174.0, 174.0)) for _ in range(50000)]
+    pairs += [(0.0, 0.0), (0.0, -3.0), (1e-9, 2e-9), (5.0, 5.0), (3.0, 4.0)]
+    assert all(manet_core.hypot(x, y) == math.hypot(x, y) for x, y in pairs)

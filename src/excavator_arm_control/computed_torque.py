@@ -11,8 +11,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from excavator_arm_control.trajectory import ArmReference
+from excavator_common.compiled import scalar_core
 from excavator_plant.arm_model import ArmModel, Joints, as_joints, inverse_dynamics_core
-from excavator_plant.compiled import scalar_core
 
 
 @dataclass(frozen=True)

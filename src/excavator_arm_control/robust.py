@@ -23,8 +23,8 @@ from dataclasses import dataclass, replace
 from typing import Literal
 
 from excavator_arm_control.trajectory import ArmReference
+from excavator_common.compiled import scalar_core
 from excavator_plant.arm_model import ArmModel, ArmParams, Joints, as_joints, inverse_dynamics_core
-from excavator_plant.compiled import scalar_core
 
 BoundForm = Literal["paper", "centred"]
 

@@ -23,7 +23,7 @@ from functools import cached_property
 
 import numpy as np
 
-from excavator_plant.compiled import scalar_core
+from excavator_common.compiled import scalar_core
 
 Vector = Sequence[float] | np.ndarray
 """Joint angles or rates: a sequence or an array of three floats."""

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from functools import cached_property, lru_cache
 from typing import Literal
 
-from excavator_plant.compiled import scalar_core
+from excavator_common.compiled import scalar_core
 from excavator_plant.integration import GridIntegrator
 
 State = tuple[float, float, float, float, float, float, float]
@@ -107,7 +107,7 @@ def base_dynamics(t: float, x: Sequence[float], u: Sequence[float], params: Base
     return _derivative(constants(params), tuple(map(float, x)), tuple(map(float, u)))
 
 
-# Scalar core (compiled by numba when installed, see excavator_plant.compiled):
+# Scalar core (compiled by numba when installed, see excavator_common.compiled):
 # K = (r/2, r/(2R), A, B, A^2 - B^2, c, skew), c = r^2 M d / (2R) (skew) or A/2 (transcribed).
 
 def _derivative(K, x, u):

@@ -54,6 +54,8 @@ from network_emulator.channels import ChannelConfigError
 from network_emulator.config import LinkSpec, link_specs, make_links
 from network_emulator.factory import DIRECTIONS, make_channels
 from network_emulator.link import URGENT, Link, is_urgent
+from network_emulator.manet import ManetChannel
+from network_emulator.manet import warm_up as warm_up_manet
 from network_emulator.ns3_engine import EngineChannel
 from network_emulator.ns3_live import LAG_WARN_S, Ns3RealTime
 from network_emulator.statistics import flow_entries
@@ -175,6 +177,8 @@ class NetworkEmulatorNode(Node):
                                              daemon=True)
             self._reports.start()
         codec.warm_up([topics.NETWORK_STATISTICS])
+        if any(isinstance(link.channel, ManetChannel) for link in self.links.values()):
+            warm_up_manet()
         self._stats_pub = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.NETWORK_STATISTICS,
                                                 qos.stream())
         self._diagnostics_pub = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.DIAGNOSTICS,
@@ -205,6 +209,8 @@ class NetworkEmulatorNode(Node):
         except ChannelConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         shared = any(getattr(c, "network", None) is not None for c in built.values())
+        if any(isinstance(c, ManetChannel) for c in built.values()):
+            warm_up_manet()               # compiled before the swap (at once when cached), not on a packet
         with self._lock:
             for direction in DIRECTIONS if shared else changed:
                 self.links[direction].channel = built[direction]

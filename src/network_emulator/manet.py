@@ -44,6 +44,9 @@ model of that network:
 
 Packets delivered later than ``lost_after_s`` count as lost, as in the reference figures.
 
+The per-packet work is :mod:`network_emulator.manet_core`, compiled by numba; this module holds
+the parameters, builds the network's arrays and checks what comes in.
+
 Where the model departs from the packet-level reference: route request floods do not occupy the
 medium or collide with each other; there are no collisions or interference between data frames
 (a transmission defers to every exchange already scheduled); relays never salvage. On the
@@ -56,29 +59,19 @@ and its losses come in long outages where the reference also loses single packet
 
 from __future__ import annotations
 
-import bisect
-import heapq
 import json
 import math
 import random
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
-from network_emulator.channels import ChannelConfigError
+import numpy as np
 
-SLOT_S = 20e-6
-SIFS_S = 10e-6
-DIFS_S = SIFS_S + 2 * SLOT_S
-PLCP_S = 192e-6            # long preamble (144 bits) and PLCP header (48 bits) at 1 Mbps
-ACK_BYTES = 14
-MAC_BYTES = 24 + 4         # MAC header and FCS
-LLC_BYTES = 8
-IP_UDP_BYTES = 20 + 8
-DSR_FIXED_BYTES = 4 + 8    # DSR fixed header and the source-route option without addresses
-DSR_REQUEST_BYTES = 4 + 8  # DSR fixed header and the route request/reply option without addresses
-ADDRESS_BYTES = 4
-SPEED_OF_LIGHT_MPS = 299_792_458.0
+from network_emulator import manet_core
+from network_emulator.channels import ChannelConfigError
+from network_emulator.manet_core import ACK_BYTES, PLCP_S, SIFS_S, SLOT_S
+
 DATA_RATES_MBPS = (1.0, 2.0, 5.5, 11.0)
 _FADING = ("none", "rayleigh", "nakagami")
 _SCENARIOS = ("mobile", "fixed")
@@ -177,50 +170,114 @@ def paper_scenario(data_rate_mbps: float = 11.0, *, fading: str = "rayleigh", sc
     return ManetParams(data_rate_mbps=data_rate_mbps, fading=fading, scenario=scenario, seed=seed)
 
 
+class _Motion:
+    """Node movements held as the compiled core's arrays (``manet_core``: ``rng`` rows, ``motion``,
+    ``counts``, ``kinds``), for ``nodes`` nodes; a network's keeps the medium's count too.
+    ``on_grow`` is called when ``motion`` is replaced by a larger array."""
+
+    def __init__(self, cfg: np.ndarray, nodes: int) -> None:
+        self.on_grow: Callable[[], None] | None = None
+        self.cfg = cfg
+        self.rng = np.zeros((nodes + 1, 625), np.int64)
+        self.motion = np.zeros((nodes, 64, 6))
+        self.counts = np.zeros(nodes + 1, np.int64)
+        self.kinds = np.zeros((nodes, 2), np.int64)
+
+    def set_node(self, node: int, kind: int, rows: Sequence[Sequence[float]],
+                 rng: random.Random | None = None) -> None:
+        """Node ``node`` moves as ``kind`` (``manet_core.MOVES_*``) from ``rows``; a way-point node
+        draws its legs from ``rng`` (from its current state on)."""
+        self.kinds[node] = kind, 0
+        self.counts[node] = 0
+        self.make_room(len(rows))
+        for k, row in enumerate(rows):
+            self.motion[node, k, :len(row)] = row
+        self.counts[node] = len(rows)
+        if rng is not None:
+            self.rng[node] = _mt_state(rng)
+
+    def append(self, node: int, row: Sequence[float]) -> None:
+        """Add one row (six numbers, fewer padded with zeros) to ``node``'s motion."""
+        self.make_room(1)
+        k = self.counts[node]
+        self.motion[node, k] = 0.0
+        self.motion[node, k, :len(row)] = row
+        self.counts[node] = k + 1
+
+    def make_room(self, rows: int) -> None:
+        """At least ``rows`` free rows for every node (the arrays grow by doubling)."""
+        capacity = self.motion.shape[1]
+        needed = int(self.counts[:-1].max()) + rows
+        if needed > capacity:
+            grown = np.zeros((self.motion.shape[0], max(2 * capacity, needed), 6))
+            grown[:, :capacity] = self.motion
+            self.motion = grown
+            if self.on_grow is not None:
+                self.on_grow()
+
+    def position(self, node: int, t: float) -> tuple[float, float]:
+        """Where ``node`` is at ``t`` [s]: (x, y) [m]."""
+        if self.kinds[node, 0] == manet_core.MOVES_WAYPOINT:
+            while not manet_core.extend_legs(self.cfg, self.rng, self.motion, self.counts, node, t):
+                self.make_room(self.motion.shape[1])
+        x, y = manet_core.position(self.cfg, self.rng, self.motion, self.counts, self.kinds, node, t)
+        return float(x), float(y)
+
+
+def _mt_state(rng: random.Random) -> np.ndarray:
+    """The MT19937 state of ``rng`` (624 words and the index), as ``manet_core`` draws from it."""
+    return np.asarray(rng.getstate()[1], np.int64)
+
+
+def _config(params: ManetParams) -> np.ndarray:
+    """The parameters as ``manet_core``'s ``cfg`` vector."""
+    p = params
+    cfg = np.zeros(manet_core.CFG_SIZE)
+    ack_s = PLCP_S + ACK_BYTES * 8 / ((p.ack_rate_mbps or p.data_rate_mbps) * 1e6)
+    for index, value in ((manet_core.CFG_AREA, p.area_m), (manet_core.CFG_SPEED_MIN, p.speed_min_mps),
+                         (manet_core.CFG_SPEED_MAX, p.speed_max_mps), (manet_core.CFG_PAUSE, p.pause_s),
+                         (manet_core.CFG_SENSITIVITY, p.sensitivity_dbm),
+                         (manet_core.CFG_BUDGET, p.tx_power_dbm - p.reference_loss_db),
+                         (manet_core.CFG_LOSS_PER_DECADE, 10.0 * p.path_loss_exponent),
+                         (manet_core.CFG_FADING, _FADING.index(p.fading)), (manet_core.CFG_NAKAGAMI_M, p.nakagami_m),
+                         (manet_core.CFG_DATA_BPS, p.data_rate_mbps * 1e6), (manet_core.CFG_ACK_S, ack_s),
+                         (manet_core.CFG_ACK_TIMEOUT, SIFS_S + SLOT_S + ack_s),
+                         (manet_core.CFG_BROADCAST_BPS, p.broadcast_rate_mbps * 1e6),
+                         (manet_core.CFG_RETRY_LIMIT, p.retry_limit), (manet_core.CFG_CW_MIN, p.cw_min),
+                         (manet_core.CFG_CW_MAX, p.cw_max), (manet_core.CFG_PAYLOAD, p.payload_bytes),
+                         (manet_core.CFG_JITTER, p.broadcast_jitter_s),
+                         (manet_core.CFG_NONPROP_TIMEOUT, p.nonprop_request_timeout_s),
+                         (manet_core.CFG_REQUEST_PERIOD, p.request_period_s),
+                         (manet_core.CFG_MAX_REQUEST_PERIOD, p.max_request_period_s),
+                         (manet_core.CFG_REQUEST_RETRIES, p.request_retries),
+                         (manet_core.CFG_MAINTENANCE_TIMEOUT, p.maintenance_timeout_s),
+                         (manet_core.CFG_MAINTENANCE_RETRIES, p.maintenance_retries),
+                         (manet_core.CFG_MAC_QUEUE_MAX_DELAY, p.mac_queue_max_delay_s),
+                         (manet_core.CFG_SEND_BUFFER_TIMEOUT, p.send_buffer_timeout_s),
+                         (manet_core.CFG_LOST_AFTER, p.lost_after_s),
+                         # every attempt of every hop, the route replies of one discovery's requests included
+                         (manet_core.CFG_MEDIUM_PER_PACKET,
+                          (p.nodes - 1) * p.retry_limit * (p.request_retries + p.maintenance_retries + 2))):
+        cfg[index] = value
+    return cfg
+
+
 class RandomWaypoint:
     """Random way-point mobility of one node: move to a uniform destination at a uniform speed,
-    pause, repeat. Legs are generated lazily; :meth:`position` is valid for any ``t >= 0``."""
+    pause, repeat (as ns-3's model, a node pauses at its start first). Legs are generated lazily
+    from ``rng``; :meth:`position` is valid for any ``t >= 0``. A ``start`` given: the node stands
+    there."""
 
     def __init__(self, params: ManetParams, rng: random.Random, start: tuple[float, float] | None = None) -> None:
-        self._p = params
-        self._rng = rng
         x0 = start if start is not None else (rng.uniform(0, params.area_m), rng.uniform(0, params.area_m))
-        # As ns-3's RandomWaypointMobilityModel, a node pauses at its initial position first.
-        self._ends = [params.pause_s]      # leg end times; leg i runs from _ends[i-1] (or 0)
-        self._legs: list[tuple[float, float, float, float, float]] = [(0.0, *x0, *x0)]  # (t0, x0, y0, x1, y1)
-        self._static = start is not None
-        self._leg = 0                      # the leg of the last query (most queries fall in it)
-        self._last: tuple[float, tuple[float, float]] = (-1.0, x0)   # (t, position) of the last query
-
-    def _extend(self) -> None:
-        t0, _, _, x, y = self._legs[-1]
-        t = self._ends[-1]
-        if len(self._legs) % 2 == 0:       # a pause
-            self._legs.append((t, x, y, x, y))
-            self._ends.append(t + self._p.pause_s)
-            return
-        area = self._p.area_m
-        nx, ny = self._rng.uniform(0, area), self._rng.uniform(0, area)
-        speed = self._rng.uniform(self._p.speed_min_mps, self._p.speed_max_mps)
-        self._legs.append((t, x, y, nx, ny))
-        self._ends.append(t + max(math.hypot(nx - x, ny - y) / speed, 1e-9))
+        self.kind = manet_core.MOVES_STANDING if start is not None else manet_core.MOVES_WAYPOINT
+        self.rows = [(0.0, *x0, *x0, params.pause_s)]
+        self.rng = rng
+        self._motion = _Motion(_config(params), 1)
+        self._motion.set_node(0, self.kind, self.rows, rng)
 
     def position(self, t: float) -> tuple[float, float]:
-        last_t, last = self._last
-        if self._static or t == last_t:
-            return last
-        ends = self._ends
-        while ends[-1] < t:
-            self._extend()
-        i = self._leg
-        if not (ends[i] >= t and (i == 0 or ends[i - 1] < t)):    # the leg bisect_left would find
-            i = self._leg = bisect.bisect_left(ends, t)
-        t0, x0, y0, x1, y1 = self._legs[i]
-        span = ends[i] - t0
-        f = 0.0 if span <= 0.0 else min(max((t - t0) / span, 0.0), 1.0)
-        position = x0 + f * (x1 - x0), y0 + f * (y1 - y0)
-        self._last = (t, position)
-        return position
+        return self._motion.position(0, t)
 
 
 Course = Sequence[tuple[float, float, float, float, float]]
@@ -232,40 +289,44 @@ class Track:
     [s, m, m/s], in time order; between two changes the node moves in a straight line (the
     course changes of ns-3's mobility models, ``ns3_engine.simulate_movements``)."""
 
+    kind = manet_core.MOVES_TRACK
+
     def __init__(self, course: Course) -> None:
         if not course or course[0][0] > 0.0 or any(b[0] < a[0] for a, b in zip(course, course[1:])):
             raise ChannelConfigError("manet movements: every node needs a course starting at t <= 0 in time order")
-        self._times = [change[0] for change in course]
-        self._course = list(course)
+        self.rows = list(course)
+        self.rng = None
+        self._motion = _Motion(np.zeros(manet_core.CFG_SIZE), 1)
+        self._motion.set_node(0, self.kind, self.rows)
 
     def position(self, t: float) -> tuple[float, float]:
-        t0, x, y, vx, vy = self._course[max(bisect.bisect_right(self._times, t) - 1, 0)]
-        return x + vx * (t - t0), y + vy * (t - t0)
+        return self._motion.position(0, t)
 
 
 class BaseFollower:
     """The machine's node where the simulated base is: at ``origin`` (x, y) [m] plus the base's
     odometry position at the latest :meth:`place` at or before the time asked (at the origin
-    before the first)."""
+    before the first); node ``node`` of ``motion``."""
 
-    def __init__(self, origin: tuple[float, float]) -> None:
+    def __init__(self, origin: tuple[float, float], motion: _Motion, node: int) -> None:
         self.origin = origin
-        self._times: list[float] = []
-        self._positions: list[tuple[float, float]] = []
+        self._motion = motion
+        self._node = node
+        self._last_t = -math.inf
+        motion.set_node(node, manet_core.MOVES_BASE, [(-math.inf, *origin)])
 
     def place(self, t: float, x_m: float, y_m: float) -> None:
         """The base is at (``x_m``, ``y_m``) in its odometry frame from ``t`` [s] on; placements
         come in time order (an earlier one is refused with ValueError)."""
         if not (math.isfinite(x_m) and math.isfinite(y_m)):
             raise ValueError(f"the base's position must be finite, got ({x_m}, {y_m})")
-        if self._times and t < self._times[-1]:
-            raise ValueError(f"the base placed at {t:.6f} s after {self._times[-1]:.6f} s")
-        self._times.append(t)
-        self._positions.append((self.origin[0] + x_m, self.origin[1] + y_m))
+        if t < self._last_t:
+            raise ValueError(f"the base placed at {t:.6f} s after {self._last_t:.6f} s")
+        self._last_t = t
+        self._motion.append(self._node, (t, self.origin[0] + x_m, self.origin[1] + y_m))
 
     def position(self, t: float) -> tuple[float, float]:
-        k = bisect.bisect_right(self._times, t) - 1
-        return self._positions[k] if k >= 0 else self.origin
+        return self._motion.position(self._node, t)
 
 
 def read_movements(path: Path) -> Movements:
@@ -289,54 +350,6 @@ def write_movements(movements: Movements, path: Path) -> None:
     path.write_text(json.dumps([[list(change) for change in course] for course in movements]))
 
 
-@dataclass
-class _Search:
-    """A route discovery under way: when its next request goes (once ``abandoned``, when it
-    ends), the period after it [s], whether it propagates (the first, non-propagating one, asks
-    the neighbours only), the nodes that have heard a propagating request of this discovery and
-    how many went."""
-
-    next_at: float
-    period: float
-    propagate: bool
-    heard: set[int] = field(default_factory=set)
-    requests: int = 0
-    abandoned: bool = False
-
-
-class _Medium:
-    """Air-time reservations [start, end) of the one shared channel, non-overlapping, sorted."""
-
-    def __init__(self) -> None:
-        self._starts: list[float] = []
-        self._ends: list[float] = []
-
-    def earliest_idle(self, t: float, duration: float) -> float:
-        """Earliest time >= ``t`` from which the medium is idle for ``duration`` seconds."""
-        i = bisect.bisect_right(self._ends, t)
-        x = t
-        while i < len(self._starts) and self._starts[i] < x + duration:
-            x = max(x, self._ends[i])
-            i += 1
-        return x
-
-    def reserve(self, start: float, end: float) -> None:
-        i = bisect.bisect_left(self._starts, start)
-        self._starts.insert(i, start)
-        self._ends.insert(i, end)
-
-    def forget_before(self, t: float) -> None:
-        i = bisect.bisect_left(self._ends, t)
-        if i > 256:
-            del self._starts[:i], self._ends[:i]
-
-
-@dataclass
-class _Route:
-    path: tuple[int, ...]
-    valid_from: float
-
-
 class ManetNetwork:
     """The whole network; :meth:`send` gives one packet's delivery time or ``None`` (lost).
 
@@ -351,251 +364,61 @@ class ManetNetwork:
     def __init__(self, params: ManetParams, movements: Movements | None = None) -> None:
         self.params = params
         p = params
-        self._rng = random.Random(f"manet-{p.seed}")
+        n = p.nodes
         centre = p.area_m / 2.0
         fixed = {MACHINE: (centre - p.fixed_distance_m / 2.0, centre),
                  CONTROLLER: (centre + p.fixed_distance_m / 2.0, centre)} if p.scenario == "fixed" else {}
-        self._mobility: list[RandomWaypoint | Track | BaseFollower]
+        nodes: list[RandomWaypoint | Track]
         if movements is None:
-            self._mobility = [RandomWaypoint(p, random.Random(f"mobility-{p.seed}-{n}"), fixed.get(n))
-                              for n in range(p.nodes)]
-        elif len(movements) != p.nodes:
-            raise ChannelConfigError(f"manet movements: {len(movements)} courses for {p.nodes} nodes")
+            nodes = [RandomWaypoint(p, random.Random(f"mobility-{p.seed}-{k}"), fixed.get(k)) for k in range(n)]
+        elif len(movements) != n:
+            raise ChannelConfigError(f"manet movements: {len(movements)} courses for {n} nodes")
         else:
-            self._mobility = [Track(course) for course in movements]
+            nodes = [Track(course) for course in movements]
+        self._motion = _Motion(_config(p), n)
+        for k, node in enumerate(nodes):
+            self._motion.set_node(k, node.kind, node.rows, node.rng)
+        self._motion.rng[n] = _mt_state(random.Random(f"manet-{p.seed}"))
         self.base: BaseFollower | None = None
         if p.machine_follows_base:
-            self.base = BaseFollower(fixed.get(MACHINE, (centre, centre)))
-            self._mobility[MACHINE] = self.base
-        self._medium = _Medium()
-        self._links: dict[int, dict[tuple[int, int], tuple[float, float]]] = {}   # link -> (learned, broken)
-        self._versions: dict[int, int] = {}       # changes of each node's link cache
-        self._paths: dict[tuple[int, int], tuple[int, float, float, tuple[int, ...] | None]] = {}
-        self._searches: dict[tuple[int, int], _Search] = {}
-        self._data_bps = p.data_rate_mbps * 1e6
-        self._ack_s = PLCP_S + ACK_BYTES * 8 / ((p.ack_rate_mbps or p.data_rate_mbps) * 1e6)
-        self._ack_timeout_s = SIFS_S + SLOT_S + self._ack_s
-        self._budget_dbm = p.tx_power_dbm - p.reference_loss_db     # mean received power at 1 m
-        self._loss_per_decade_db = 10.0 * p.path_loss_exponent
-        self._random = self._rng.random
+            self.base = BaseFollower(fixed.get(MACHINE, (centre, centre)), self._motion, MACHINE)
+        self._medium = np.zeros((2, 4 * int(self._motion.cfg[manet_core.CFG_MEDIUM_PER_PACKET])))
+        self._links = np.full((n, n, n, 2), math.nan)
+        self._versions = np.zeros(n, np.int64)
+        self._paths = np.full((n, n, n + 2), -1, np.int64)
+        self._path_spans = np.zeros((n, n, 2))
+        self._searches = np.zeros((n, n, 4), np.int64)
+        self._search_times = np.zeros((n, n, 2))
+        self._heard = np.zeros((n, n, n), np.bool_)
+        self._share_state()
+        self._motion.on_grow = self._share_state
 
-    # -- radio --------------------------------------------------------------------------------
+    def _share_state(self) -> None:
+        """The arrays ``manet_core`` works on, in its argument order (again after one grew)."""
+        m = self._motion
+        self._state = (m.cfg, m.rng, m.motion, m.counts, m.kinds, self._medium, self._links, self._versions,
+                       self._paths, self._path_spans, self._searches, self._search_times, self._heard)
+
     def distance(self, a: int, b: int, t: float) -> float:
-        (xa, ya), (xb, yb) = self._mobility[a].position(t), self._mobility[b].position(t)
-        return math.hypot(xa - xb, ya - yb)
-
-    def _received(self, a: int, b: int, t: float) -> bool:
-        """Whether one frame from ``a`` reaches ``b`` at time ``t`` (fading drawn per frame)."""
-        p = self.params
-        mean_dbm = self._budget_dbm - self._loss_per_decade_db * math.log10(max(self.distance(a, b, t), 1.0))
-        if p.fading == "none":
-            return mean_dbm >= p.sensitivity_dbm
-        ratio = 10.0 ** ((p.sensitivity_dbm - mean_dbm) / 10.0)   # needed power / mean power
-        if p.fading == "rayleigh":        # an exponential power gain (random.expovariate(1.0), inlined)
-            return bool(-math.log(1.0 - self._random()) >= ratio)
-        return bool(self._rng.gammavariate(p.nakagami_m, 1.0 / p.nakagami_m) >= ratio)
-
-    # -- MAC ----------------------------------------------------------------------------------
-    def _unicast(self, a: int, b: int, t: float, frame_bytes: int) -> tuple[float | None, bool, float]:
-        """One 802.11 DCF exchange ``a -> b`` queued at ``t``: (first reception at ``b`` or None,
-        whether an ACK came back, time the sender is done with the frame). The receiver may hold
-        the frame although every ACK was lost; the sender then sees a failure all the same."""
-        p = self.params
-        data_s = PLCP_S + frame_bytes * 8 / self._data_bps
-        exchange_s = data_s + SIFS_S + self._ack_s
-        cw, backoff, ready = p.cw_min, 0, t
-        received: float | None = None
-        for attempt in range(p.retry_limit):
-            wait = DIFS_S + backoff * SLOT_S
-            start = self._medium.earliest_idle(ready, wait + exchange_s) + wait
-            if attempt == 0 and start - t > p.mac_queue_max_delay_s:
-                return None, True, t              # expired in the MAC queue: dropped, the link is fine
-            self._medium.reserve(start, start + exchange_s)
-            end = start + data_s
-            if self._received(a, b, start):
-                if received is None:
-                    received = end + self.distance(a, b, start) / SPEED_OF_LIGHT_MPS
-                if self._received(b, a, end + SIFS_S):
-                    return received, True, start + exchange_s
-            cw = min(2 * cw + 1, p.cw_max)
-            backoff = self._rng.randint(0, cw)
-            ready = end + self._ack_timeout_s
-        return received, False, ready
-
-    # -- DSR ----------------------------------------------------------------------------------
-    def _flood(self, src: int, dst: int, t: float, propagate: bool,
-               heard: set[int]) -> list[tuple[tuple[int, ...], float]]:
-        """A route request from ``src`` at ``t``: (path, arrival at ``dst``) of the copies the
-        destination answers. Every other node rebroadcasts the first copy it hears once, after a
-        random jitter. As ns-3's DSR, the destination of a propagating request answers its first
-        copy only: it records the request's id (in ``heard``, with the nodes that forwarded it)
-        and drops later copies and the discovery's retries as duplicates; a non-propagating
-        request (TTL 0) is never recorded, so every one that reaches the destination is answered."""
-        p = self.params
-        rate_bps = p.broadcast_rate_mbps * 1e6
-        heard.add(src)
-        copies: list[tuple[tuple[int, ...], float]] = []
-        queue: list[tuple[float, int, tuple[int, ...]]] = [(t, src, (src,))]
-        while queue:
-            when, node, path = heapq.heappop(queue)
-            airtime = DIFS_S + PLCP_S + (MAC_BYTES + LLC_BYTES + 20 + DSR_REQUEST_BYTES
-                                         + ADDRESS_BYTES * len(path)) * 8 / rate_bps
-            arrival = when + airtime
-            for other in range(p.nodes):
-                if (other in heard and (propagate or other != dst)) or not self._received(node, other, when):
-                    continue
-                route = path + (other,)
-                if other == dst:
-                    copies.append((route, arrival))
-                    continue
-                heard.add(other)
-                if propagate:
-                    heapq.heappush(queue, (arrival + self._rng.uniform(0.0, p.broadcast_jitter_s), other, route))
-        copies.sort(key=lambda copy: copy[1])
-        if propagate and copies:
-            heard.add(dst)
-            return copies[:1]
-        return copies
-
-    def _reply(self, route: tuple[int, ...], t: float) -> float | None:
-        """The route reply from the route's destination back to its source; arrival or None."""
-        frame = MAC_BYTES + LLC_BYTES + 20 + DSR_REQUEST_BYTES + ADDRESS_BYTES * len(route)
-        at = t
-        back = route[::-1]
-        for a, b in zip(back, back[1:]):
-            received, _, _ = self._unicast(a, b, at, frame)
-            if received is None:
-                return None
-            at = received
-        return at
-
-    def _discover(self, src: int, dst: int, t: float) -> bool:
-        """Route discovery for a packet at ``t``: whether a route reply came within the send
-        buffer timeout (its links, and the requests' at the destination, are then cached).
-
-        As in DSR, discovery is one schedule of requests per destination, not one per packet: a
-        packet that finds no route joins the discovery under way (its requests spaced by the
-        doubling request period), and only a route found ends it. So after a few failed requests
-        the next one is seconds away, and an outage outlasts the break that caused it.
-        """
-        p = self.params
-        search = self._searches.get((src, dst))
-        if search is None or t >= search.next_at:        # none under way, or the last one has ended
-            search = self._searches[(src, dst)] = _Search(t, p.request_period_s, False)
-        while not search.abandoned and search.next_at - t <= p.send_buffer_timeout_s:
-            found = False
-            heard = search.heard if search.propagate else set()
-            for path, at_dst in self._flood(src, dst, search.next_at, search.propagate, heard):
-                self._learn(dst, path[::-1], at_dst)
-                replied = self._reply(path, at_dst)
-                if replied is not None:
-                    self._learn(src, path, replied)
-                    found = True
-            if found:
-                del self._searches[(src, dst)]
-                return True
-            if not search.propagate:
-                search.next_at += p.nonprop_request_timeout_s
-                search.propagate = True
-            else:
-                search.next_at += search.period
-                search.period = min(2.0 * search.period, p.max_request_period_s)
-                search.requests += 1
-                search.abandoned = search.requests >= p.request_retries
-        return False
-
-    def _learn(self, node: int, path: tuple[int, ...], t: float) -> None:
-        """``node`` adds the links of ``path`` to its link cache at ``t``."""
-        cache = self._links.setdefault(node, {})
-        for link in zip(path, path[1:]):
-            known = cache.get(link)
-            if known is None or known[1] <= t or known[0] > t:
-                cache[link] = (t, math.inf)
-                self._versions[node] = self._versions.get(node, 0) + 1
-
-    def _shortest(self, src: int, dst: int, t: float) -> tuple[int, ...] | None:
-        """The fewest-hop path from ``src`` to ``dst`` over the links ``src`` knows at ``t``. The
-        usable links change only when the cache does or when ``t`` passes one of their learn or
-        break times, so the answer is kept for that long (most packets reuse it)."""
-        version = self._versions.get(src, 0)
-        kept = self._paths.get((src, dst))
-        if kept is not None and kept[0] == version and kept[1] <= t < kept[2]:
-            return kept[3]
-        usable: dict[int, list[int]] = {}
-        next_change = math.inf
-        for (a, b), (since, until) in sorted(self._links.get(src, {}).items()):
-            if since <= t < until:
-                usable.setdefault(a, []).append(b)
-                next_change = min(next_change, until)
-            elif since > t:
-                next_change = min(next_change, since)
-        previous = {src: src}
-        frontier = [src]
-        while frontier and dst not in previous:
-            following = []
-            for a in frontier:
-                for b in usable.get(a, []):
-                    if b not in previous:
-                        previous[b] = a
-                        following.append(b)
-            frontier = following
-        path: tuple[int, ...] | None = None
-        if dst in previous:
-            hops = [dst]
-            while hops[-1] != src:
-                hops.append(previous[hops[-1]])
-            path = tuple(reversed(hops))
-        self._paths[(src, dst)] = (version, t, next_change, path)
-        return path
-
-    def _route(self, src: int, dst: int, t: float) -> _Route | None:
-        """The route to use at ``t`` from ``src``'s link cache (now, or as soon as a link it
-        has learned makes one), discovering one when the cache holds none."""
-        for attempt in range(2):
-            cache = self._links.get(src, {})
-            for at in [t, *sorted({since for since, until in cache.values() if since > t and until > since})]:
-                path = self._shortest(src, dst, at)
-                if path is not None:
-                    return _Route(path, at)
-            if attempt == 0 and not self._discover(src, dst, t):
-                return None
-        return None
-
-    def _break(self, src: int, dst: int, a: int, b: int, hop: int, t: float) -> None:
-        """Link ``a -> b`` failed at ``t``: the route error reaches the source after crossing
-        ``hop`` hops back and removes the link from its cache."""
-        learned = t + hop * (DIFS_S + PLCP_S + 60 * 8 / self._data_bps)
-        cache = self._links.get(src, {})
-        for link in ((a, b), (b, a)):
-            if link in cache:
-                since, until = cache[link]
-                cache[link] = (since, min(until, max(learned, since)))
-                self._versions[src] = self._versions.get(src, 0) + 1
+        """Distance between nodes ``a`` and ``b`` at ``t`` [m]."""
+        try:
+            return float(manet_core.distance(*self._state[:5], a, b, float(t)))
+        except RuntimeError:              # the legs up to t need more rows (those drawn are kept)
+            self._motion.make_room(self._motion.motion.shape[1])
+            return self.distance(a, b, t)
 
     def send(self, src: int, dst: int, t: float, size_bytes: int) -> float | None:
         """Delivery time [s] at ``dst`` of a packet ``src`` sends at ``t`` [s], or None (lost)."""
-        p = self.params
-        self._medium.forget_before(t - 10.0)
-        payload = p.payload_bytes or size_bytes
-        route = self._route(src, dst, t)
-        if route is None:
-            return None
-        at = max(t, route.valid_from)
-        frame = payload + IP_UDP_BYTES + LLC_BYTES + MAC_BYTES + DSR_FIXED_BYTES + ADDRESS_BYTES * len(route.path)
-        for hop, (a, b) in enumerate(zip(route.path, route.path[1:])):
-            queued = at
-            received, acked, done = self._unicast(a, b, queued, frame)
-            for retry in range(1, p.maintenance_retries + 1):
-                if acked:
-                    break
-                again, acked, done = self._unicast(a, b, max(done, queued + retry * p.maintenance_timeout_s), frame)
-                received = again if received is None else received
-            if not acked:                         # route maintenance gives up: the link is broken
-                self._break(src, dst, a, b, hop, done)
-            if received is None:
-                return None
-            at = received
-        return at if at - t <= p.lost_after_s else None
+        delivered = manet_core.send(*self._state, src, dst, float(t), int(size_bytes))
+        if delivered == manet_core.NEEDS_ROOM:
+            self._motion.make_room(manet_core.LEGS_PER_PACKET)
+            count = self._motion.counts[manet_core.COUNT_MEDIUM]
+            grown = np.zeros((2, 2 * self._medium.shape[1]))
+            grown[:, :count] = self._medium[:, :count]
+            self._medium = grown
+            self._share_state()
+            return self.send(src, dst, t, size_bytes)
+        return None if math.isnan(delivered) else float(delivered)
 
 
 class ManetChannel:
@@ -619,3 +442,12 @@ class ManetChannel:
         """The simulated base is at (``x_m``, ``y_m``) [m] of its odometry from ``t_s`` on."""
         assert self.network.base is not None, "place_machine needs machine_follows_base"
         self.network.base.place(t_s, x_m, y_m)
+
+
+def warm_up() -> None:
+    """Compile the packet core now (fast once numba has cached it, about a minute the first time
+    on a fresh installation): a node that runs the model calls this while it starts, so the first
+    packet does not stall its loop."""
+    network = ManetNetwork(ManetParams(scenario="fixed", nodes=2))
+    network.send(MACHINE, CONTROLLER, 1.0, 98)
+    network.distance(MACHINE, CONTROLLER, 1.0)

@@ -1,7 +1,8 @@
-"""The plants' scalar cores compiled by numba when it is installed, run as ordinary Python otherwise.
+"""Compiled cores: functions compiled by numba when it is installed, run as ordinary Python otherwise.
 
-A scalar core is a plain function of floats and tuples of floats (no classes, no numpy), so one
-source serves both; numba types it, so it carries no annotations. Compiled code is cached on disk
+A core is a plain function of floats, ints, tuples and numpy arrays (no classes), so one source
+serves both: the plants' and the arm laws' scalar cores, the MANET model's packet core. Numba
+types them, so they carry no annotations. Compiled code is cached on disk
 (``__pycache__``): the first run on a fresh installation compiles for a few seconds, so nodes
 warm their cores up during start-up.
 """
@@ -26,3 +27,9 @@ else:
     def scalar_core(fn: F) -> F:
         """``fn`` compiled (nopython, cached)."""
         return cast(F, njit(cache=True)(fn))
+
+
+def inline_core(fn: F) -> F:
+    """``fn`` as :func:`scalar_core`, inlined where it is called (a small core on a hot path, whose
+    call would cost more than its body)."""
+    return cast(F, njit(cache=True, inline="always")(fn)) if COMPILED else fn
