@@ -409,16 +409,26 @@ class ManetNetwork:
 
     def send(self, src: int, dst: int, t: float, size_bytes: int) -> float | None:
         """Delivery time [s] at ``dst`` of a packet ``src`` sends at ``t`` [s], or None (lost)."""
-        delivered = manet_core.send(*self._state, src, dst, float(t), int(size_bytes))
+        delivered = float(_core_send(*self._state, src, dst, float(t), int(size_bytes)))
+        if delivered > manet_core.NEEDS_ROOM:
+            return delivered
         if delivered == manet_core.NEEDS_ROOM:
-            self._motion.make_room(manet_core.LEGS_PER_PACKET)
-            count = self._motion.counts[manet_core.COUNT_MEDIUM]
+            self._make_room()
+            return self.send(src, dst, t, size_bytes)
+        return None                       # NaN: lost
+
+    def _make_room(self) -> None:
+        """Rows for the legs and reservations one packet can add."""
+        self._motion.make_room(manet_core.LEGS_PER_PACKET)
+        count = self._motion.counts[manet_core.COUNT_MEDIUM]
+        if count + self._motion.cfg[manet_core.CFG_MEDIUM_PER_PACKET] > self._medium.shape[1]:
             grown = np.zeros((2, 2 * self._medium.shape[1]))
             grown[:, :count] = self._medium[:, :count]
             self._medium = grown
             self._share_state()
-            return self.send(src, dst, t, size_bytes)
-        return None if math.isnan(delivered) else float(delivered)
+
+
+_core_send = manet_core.send
 
 
 class ManetChannel:
@@ -429,9 +439,10 @@ class ManetChannel:
         self.needs_size = network.params.payload_bytes == 0
         self.source = source
         self.destination = destination
+        self._send = network.send
 
     def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
-        return self.network.send(self.source, self.destination, send_time_s, size_bytes)
+        return self._send(self.source, self.destination, send_time_s, size_bytes)
 
     @property
     def follows_base(self) -> bool:
