@@ -31,13 +31,18 @@ SCENARIOS = {"mobile, fading": {"scenario": "mobile", "fading": "rayleigh"},
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="1", help="comma-separated seeds (default 1)")
+    parser.add_argument("--scenario", action="append", choices=list(SCENARIOS),
+                        help="run this scenario only (repeat for more; default all)")
     options = parser.parse_args()
     seeds = [int(s) for s in options.seeds.split(",")]
+    chosen = options.scenario or list(SCENARIOS)
     print(f"{'scenario':22s} {'Mbps':>4s} {'fast [s]':>9s} {'ns-3 sim [s]':>12s} {'ns-3 total [s]':>14s} "
           f"{'ratio sim':>9s} {'ratio total':>11s}  round-trip loss fast / ns-3")
     worst = float("inf")
     warm_up()
     for label, settings in SCENARIOS.items():
+        if label not in chosen:
+            continue
         for rate in (1.0, 11.0):
             fast_s, sim_s, total_s, fast_traces, ns3_traces = [], [], [], [], []
             for seed in seeds:
