@@ -178,7 +178,7 @@ class NetworkEmulatorNode(Node):
             self._reports.start()
         codec.warm_up([topics.NETWORK_STATISTICS])
         if any(isinstance(link.channel, ManetChannel) for link in self.links.values()):
-            warm_up_manet()
+            self._warm_up_manet()
         self._stats_pub = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.NETWORK_STATISTICS,
                                                 qos.stream())
         self._diagnostics_pub = self.create_publisher(message_class(topics.DIAGNOSTIC_ARRAY), topics.DIAGNOSTICS,
@@ -210,7 +210,7 @@ class NetworkEmulatorNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         shared = any(getattr(c, "network", None) is not None for c in built.values())
         if any(isinstance(c, ManetChannel) for c in built.values()):
-            warm_up_manet()               # compiled before the swap (at once when cached), not on a packet
+            self._warm_up_manet()         # compiled before the swap (at once when cached), not on a packet
         with self._lock:
             for direction in DIRECTIONS if shared else changed:
                 self.links[direction].channel = built[direction]
@@ -219,6 +219,14 @@ class NetworkEmulatorNode(Node):
                                              self.specs[direction].rate_limits_hz, self.specs[direction].senders)
             self.get_logger().info(f"{direction} channel reconfigured: {channels[direction]}")
         return SetParametersResult(successful=True)
+
+    def _warm_up_manet(self) -> None:
+        """Load (or, the first time on an installation, compile) the MANET model's packet core."""
+        started = time.monotonic()
+        warm_up_manet()
+        took = time.monotonic() - started
+        if took > 2.0:
+            self.get_logger().info(f"the MANET model's packet core compiled in {took:.0f} s (cached from now on)")
 
     def _bind_discovered_topics(self) -> None:
         """Bind flows: the stack's own topics at once (known types), others once discovered."""

@@ -64,14 +64,19 @@ _SG_MAGICCONST = 1.0 + math.log(4.5)
 
 
 # -- CPython's random numbers (Modules/_randommodule.c and Lib/random.py) -----------------------
+def _twist(mt):
+    """The next 624 words of MT19937 state ``mt`` (words and index)."""
+    for kk in range(624):
+        y = (mt[kk] & 0x80000000) | (mt[(kk + 1) % 624] & 0x7FFFFFFF)
+        mt[kk] = mt[(kk + 397) % 624] ^ (y >> 1) ^ (0x9908B0DF if y & 1 else 0)
+    mt[624] = 0
+
+
 def _genrand(rng, row):
     """The next 32-bit word of MT19937 state ``row`` (``genrand_uint32``)."""
     mt = rng[row]
     if mt[624] >= 624:
-        for kk in range(624):
-            y = (mt[kk] & 0x80000000) | (mt[(kk + 1) % 624] & 0x7FFFFFFF)
-            mt[kk] = mt[(kk + 397) % 624] ^ (y >> 1) ^ (0x9908B0DF if y & 1 else 0)
-        mt[624] = 0
+        _twist(mt)
     y = mt[mt[624]]
     mt[624] += 1
     y ^= y >> 11
@@ -592,6 +597,7 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
     return at if at - t <= cfg[CFG_LOST_AFTER] else math.nan
 
 
+_twist = scalar_core(_twist)
 _genrand = inline_core(_genrand)
 _random = inline_core(_random)
 _uniform = scalar_core(_uniform)
