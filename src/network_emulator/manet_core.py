@@ -290,7 +290,8 @@ def _earliest_idle(medium, counts, t, duration):
 def _reserve(medium, counts, start, end):
     count = counts[COUNT_MEDIUM]
     i = _bisect_left(medium[0], count, start)
-    medium[:, i + 1:count + 1] = medium[:, i:count].copy()
+    for k in range(count, i, -1):          # shift the later ones up (most go in at the end)
+        medium[0, k], medium[1, k] = medium[0, k - 1], medium[1, k - 1]
     medium[0, i], medium[1, i] = start, end
     counts[COUNT_MEDIUM] = count + 1
 
@@ -299,7 +300,8 @@ def _forget_before(medium, counts, t):
     count = counts[COUNT_MEDIUM]
     i = _bisect_left(medium[1], count, t)
     if i > 256:
-        medium[:, :count - i] = medium[:, i:count].copy()
+        for k in range(count - i):
+            medium[0, k], medium[1, k] = medium[0, k + i], medium[1, k + i]
         counts[COUNT_MEDIUM] = count - i
 
 
