@@ -363,7 +363,9 @@ def runs():
     out = []
     for spec in ({"scenario": "mobile", "fading": "nakagami", "nakagami_m": 0.6, "data_rate_mbps": 2.0},
                  {"scenario": "mobile", "fading": "rayleigh", "payload_bytes": 0, "seed": 3},
-                 {"scenario": "fixed", "fixed_distance_m": 100.0, "fading": "rayleigh", "machine_follows_base": True}):
+                 {"scenario": "fixed", "fixed_distance_m": 100.0, "fading": "rayleigh", "machine_follows_base": True},
+                 # legs of a fraction of a second: many more rows than a network starts with
+                 {"speed_min_mps": 300.0, "speed_max_mps": 900.0, "pause_s": 0.0, "fading": "rayleigh"}):
         network = ManetNetwork(ManetParams(**spec))
         if network.base is not None:                  # more placements than the first rows hold
             for k in range(400):
@@ -395,6 +397,7 @@ def test_the_compiled_core_equals_its_python_source_bit_for_bit():
                            text=True, timeout=600, env={**os.environ, "NUMBA_DISABLE_JIT": "1"}, check=True)
     assert plain.stdout.strip() == repr(compiled)
     assert sum(up is None for up, _, _ in compiled[:300]) < 300          # not a trace of losses only
+    assert len(compiled) == 4 * 301
 
 
 def test_the_core_draws_pythons_random_numbers():

@@ -257,7 +257,10 @@ def _config(params: ManetParams) -> np.ndarray:
                          (manet_core.CFG_LOST_AFTER, p.lost_after_s),
                          # every attempt of every hop, the route replies of one discovery's requests included
                          (manet_core.CFG_MEDIUM_PER_PACKET,
-                          (p.nodes - 1) * p.retry_limit * (p.request_retries + p.maintenance_retries + 2))):
+                          (p.nodes - 1) * p.retry_limit * (p.request_retries + p.maintenance_retries + 2)),
+                         # how far one packet's work looks ahead: its discovery, then its delivery, with margin
+                         (manet_core.CFG_LOOKAHEAD,
+                          p.send_buffer_timeout_s + p.max_request_period_s + p.lost_after_s + 10.0)):
         cfg[index] = value
     return cfg
 

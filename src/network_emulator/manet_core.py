@@ -52,12 +52,13 @@ SPEED_OF_LIGHT_MPS = 299_792_458.0
  CFG_FADING, CFG_NAKAGAMI_M, CFG_DATA_BPS, CFG_ACK_S, CFG_ACK_TIMEOUT, CFG_BROADCAST_BPS, CFG_RETRY_LIMIT,
  CFG_CW_MIN, CFG_CW_MAX, CFG_PAYLOAD, CFG_JITTER, CFG_NONPROP_TIMEOUT, CFG_REQUEST_PERIOD,
  CFG_MAX_REQUEST_PERIOD, CFG_REQUEST_RETRIES, CFG_MAINTENANCE_TIMEOUT, CFG_MAINTENANCE_RETRIES,
- CFG_MAC_QUEUE_MAX_DELAY, CFG_SEND_BUFFER_TIMEOUT, CFG_LOST_AFTER, CFG_MEDIUM_PER_PACKET, CFG_SIZE) = range(29)
+ CFG_MAC_QUEUE_MAX_DELAY, CFG_SEND_BUFFER_TIMEOUT, CFG_LOST_AFTER, CFG_MEDIUM_PER_PACKET, CFG_LOOKAHEAD,
+ CFG_SIZE) = range(30)
 FADING_NONE, FADING_RAYLEIGH, FADING_NAKAGAMI = 0, 1, 2
 MOVES_WAYPOINT, MOVES_STANDING, MOVES_TRACK, MOVES_BASE = 0, 1, 2, 3
 COUNT_MEDIUM = -1          # counts[-1]: reservations on the medium; counts[:n]: motion rows
 MEDIUM_KEEP_S = 10.0       # reservations that ended this long before a packet are forgotten
-LEGS_PER_PACKET = 256      # way-point legs one packet may add at most (packets sent in rough time order)
+LEGS_PER_PACKET = 256      # way-point legs one packet may add beyond its look-ahead (CFG_LOOKAHEAD)
 NEEDS_ROOM = -math.inf     # what send returns, having done nothing, when the arrays need more rows
 _LOG4 = math.log(4.0)
 _SG_MAGICCONST = 1.0 + math.log(4.5)
@@ -242,8 +243,8 @@ def position(cfg, rng, motion, counts, kinds, node, t):
         i = _bisect_right(rows[:, 0], counts[node], t) - 1
         return rows[i, 1], rows[i, 2]
     if rows[counts[node] - 1, 5] < t and not extend_legs(cfg, rng, motion, counts, node, t):
-        raise RuntimeError("manet: a node's way-point legs outran their rows (LEGS_PER_PACKET in one "
-                           "packet: send packets in rough time order, or raise pause_s)")
+        raise RuntimeError("manet: a node's way-point legs outran their rows (more than LEGS_PER_PACKET "
+                           "beyond one packet's look-ahead: send packets in rough time order)")
     i = kinds[node, 1]                     # the leg of the last query: most queries fall in it
     if not (rows[i, 5] >= t and (i == 0 or rows[i - 1, 5] < t)):
         i = kinds[node, 1] = _bisect_left(rows[:, 5], counts[node], t)
@@ -565,9 +566,15 @@ def _break(cfg, links, versions, src, a, b, hop, t):
 def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_spans, searches, search_times,
          heard, src, dst, t, size_bytes):
     """Delivery time [s] at ``dst`` of a packet ``src`` sends at ``t`` [s], NaN (lost), or
-    NEEDS_ROOM before anything is done when ``motion`` lacks LEGS_PER_PACKET free rows for a node
-    or ``medium`` the CFG_MEDIUM_PER_PACKET reservations one packet can add."""
+    NEEDS_ROOM before anything but drawing legs is done when ``motion`` lacks the rows for the
+    way-point legs up to CFG_LOOKAHEAD after ``t`` and LEGS_PER_PACKET more for a node, or
+    ``medium`` the CFG_MEDIUM_PER_PACKET reservations one packet can add."""
     _forget_before(medium, counts, t - MEDIUM_KEEP_S)
+    ahead = t + cfg[CFG_LOOKAHEAD]
+    for node in range(motion.shape[0]):    # legs drawn ahead: the same legs, whenever they are drawn
+        if kinds[node, 0] == MOVES_WAYPOINT and motion[node, counts[node] - 1, 5] < ahead and \
+                not extend_legs(cfg, rng, motion, counts, node, ahead):
+            return NEEDS_ROOM
     if counts[COUNT_MEDIUM] + cfg[CFG_MEDIUM_PER_PACKET] > medium.shape[1] or \
             counts[:-1].max() + LEGS_PER_PACKET > motion.shape[1]:
         return NEEDS_ROOM
