@@ -5,10 +5,11 @@ here), and builds them again when it reads; the samples, commands, statuses and 
 stack sends a hundred times a second are packed here instead, field by field into one buffer,
 with the alignment and zeroed padding of rosbags' serializer, so the bytes are the same (asserted
 against rosbags in the tests); the fixed-layout ones (odometry, twists, joint states, transforms)
-into a template of their layout, where only the stamps and doubles are packed per message. :class:`CdrReader` reads well-formed little-endian messages of the
-same types with rosbags' checks (string lengths and terminators, sequence bounds); anything it
-does not read (big-endian, truncated, a bad string) raises :class:`Unreadable`, and the caller
-hands the bytes to rosbags, which decides, so a message decodes here exactly as it would there.
+into a template of their layout, where only the stamps and doubles are packed per message.
+:class:`CdrReader` reads well-formed little-endian messages of the same types with rosbags'
+checks (string lengths and terminators, sequence bounds); anything it does not read (big-endian,
+truncated, a bad string) raises :class:`Unreadable`, and the caller hands the bytes to rosbags,
+which decides, so a message decodes here exactly as it would there.
 Other types go through rosbags.
 """
 
