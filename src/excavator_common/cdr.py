@@ -82,12 +82,6 @@ class CdrWriter:
         self.align(8)
         self.buf += struct.pack(f"<{len(values)}d", *values)
 
-    def double_sequence(self, values: Sequence[float]) -> None:
-        """A float64[] sequence: its length, then the values (8-aligned; an empty one is only its length)."""
-        self.count(len(values))
-        if len(values):
-            self.doubles(values)
-
     def zero_covariance(self) -> None:
         """A float64[36] of zeros."""
         self.align(8)
@@ -106,11 +100,11 @@ def _doubles(n: int) -> struct.Struct:
     return struct.Struct(f"<{n}d")
 
 
-def _stamp_slot(w: CdrWriter) -> int:
-    """Write a zero stamp; where it is."""
+def _header_slot(w: CdrWriter, frame_id: str) -> int:
+    """Write a std_msgs/Header with a zero stamp; where the stamp is."""
     w.align(4)
     at = len(w.buf)
-    w.stamp(0)
+    w.header(0, frame_id)
     return at
 
 
@@ -136,8 +130,7 @@ def _fill(template: bytes, stamps: Sequence[tuple[int, int]], doubles: Sequence[
 @lru_cache(maxsize=256)
 def _odometry_layout(frame_id: str, child_frame_id: str) -> tuple[bytes, int, int, int]:
     w = CdrWriter()
-    stamp = _stamp_slot(w)
-    w.buf += _string(frame_id)
+    stamp = _header_slot(w, frame_id)
     w.string(child_frame_id)
     pose = _doubles_slot(w, 7)
     w.zero_covariance()
@@ -158,8 +151,7 @@ def odometry(t_ns: int, frame_id: str, child_frame_id: str, pose: Sequence[float
 @lru_cache(maxsize=256)
 def _twist_stamped_layout(frame_id: str) -> tuple[bytes, int, int]:
     w = CdrWriter()
-    stamp = _stamp_slot(w)
-    w.buf += _string(frame_id)
+    stamp = _header_slot(w, frame_id)
     twist = _doubles_slot(w, 6)
     return w.finish(), stamp, twist
 
@@ -176,8 +168,7 @@ def twist_stamped(t_ns: int, frame_id: str, twist: Sequence[float]) -> bytes:
 def _joint_state_layout(frame_id: str, names: tuple[str, ...],
                         sizes: tuple[int, int, int]) -> tuple[bytes, int, tuple[int, ...]]:
     w = CdrWriter()
-    stamp = _stamp_slot(w)
-    w.buf += _string(frame_id)
+    stamp = _header_slot(w, frame_id)
     w.count(len(names))
     for name in names:
         w.string(name)
@@ -201,8 +192,7 @@ def _tf_layout(frames: tuple[tuple[str, str], ...]) -> tuple[bytes, tuple[int, .
     w.count(len(frames))
     stamps, poses = [], []
     for parent, child in frames:
-        stamps.append(_stamp_slot(w))
-        w.buf += _string(parent)
+        stamps.append(_header_slot(w, parent))
         w.string(child)
         poses.append(_doubles_slot(w, 7))
     return w.finish(), tuple(stamps), tuple(poses)

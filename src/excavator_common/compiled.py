@@ -3,8 +3,8 @@
 A core is a plain function of floats, ints, tuples and numpy arrays (no classes), so one source
 serves both: the plants' and the arm laws' scalar cores, the MANET model's packet core. Numba
 types them, so they carry no annotations. Compiled code is cached on disk
-(``__pycache__``): the first run on a fresh installation compiles for a few seconds, so nodes
-warm their cores up during start-up.
+(``__pycache__``): the first run on a fresh installation compiles for a few seconds (the MANET
+core for about 50 s), so nodes warm their cores up during start-up.
 """
 
 from __future__ import annotations

@@ -64,6 +64,7 @@ import math
 import random
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -276,8 +277,14 @@ class RandomWaypoint:
         self.kind = manet_core.MOVES_STANDING if start is not None else manet_core.MOVES_WAYPOINT
         self.rows = [(0.0, *x0, *x0, params.pause_s)]
         self.rng = rng
-        self._motion = _Motion(_config(params), 1)
-        self._motion.set_node(0, self.kind, self.rows, rng)
+        self._params = params
+
+    @cached_property
+    def _motion(self) -> _Motion:
+        """This node alone in the core's arrays (a network copies ``rows`` and ``rng`` instead)."""
+        motion = _Motion(_config(self._params), 1)
+        motion.set_node(0, self.kind, self.rows, self.rng)
+        return motion
 
     def position(self, t: float) -> tuple[float, float]:
         return self._motion.position(0, t)
@@ -299,8 +306,13 @@ class Track:
             raise ChannelConfigError("manet movements: every node needs a course starting at t <= 0 in time order")
         self.rows = list(course)
         self.rng = None
-        self._motion = _Motion(np.zeros(manet_core.CFG_SIZE), 1)
-        self._motion.set_node(0, self.kind, self.rows)
+
+    @cached_property
+    def _motion(self) -> _Motion:
+        """This node alone in the core's arrays (a network copies ``rows`` instead)."""
+        motion = _Motion(np.zeros(manet_core.CFG_SIZE), 1)
+        motion.set_node(0, self.kind, self.rows)
+        return motion
 
     def position(self, t: float) -> tuple[float, float]:
         return self._motion.position(0, t)
