@@ -6,8 +6,10 @@ Runs ``scripts/demo`` (the whole stack, recorded) alternately with ``EXCAVATOR_R
 ``on`` while ``--load`` busy processes of ordinary priority hold the cores (a build, a browser, a
 test runner), and reports from each run's bag: the machine-side sample timing as the recorder
 received it (p99 and max of the interval minus its period: odometry 50 ms, joint states 10 ms),
-the mission's position error, and the CPU time of every process of the stack (the demo's
-children, reaped by it).
+how late the plant wrote each sample (an observer in this process reads the writer's DDS source
+timestamp of every sample: that minus the sample's stamp, p50/p99/max), the mission's position
+error, and the CPU time of every process of the stack (the demo's children, reaped by it).
+``--modes on`` runs the real-time stack only.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import resource
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -34,19 +37,64 @@ def busy(seconds: float) -> None:
         pass
 
 
-def run_demo(mode: str, mission: Path, out: Path) -> tuple[float, float]:
-    """One demo run; returns (wall time [s], CPU time of the stack's processes [s])."""
-    env = dict(os.environ, EXCAVATOR_REALTIME=mode, ROS_DOMAIN_ID=str(random.randint(101, 200)),
+class WriteLateness:
+    """Reads the plant's sample topics in a ROS domain and keeps, per topic, the writer's DDS
+    source timestamp minus the sample's stamp [ms]: when the plant wrote each sample."""
+
+    def __init__(self, domain_id: int) -> None:
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+
+        from excavator_common.topics import KNOWN_TYPES
+        from excavator_ros import qos
+        from excavator_ros.runtime import message_class
+        self.late_ms: dict[str, list[float]] = {topic: [] for topic in PERIODS_S}
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context, domain_id=domain_id)
+        self._node = Node("write_lateness_observer", context=self._context)
+        for topic in PERIODS_S:
+            def receive(msg: object, info: dict[str, int], late: list[float] = self.late_ms[topic]) -> None:
+                stamp = msg.header.stamp  # type: ignore[attr-defined]
+                late.append((info["source_timestamp"] - (stamp.sec * 1_000_000_000 + stamp.nanosec)) / 1e6)
+            self._node.create_subscription(message_class(KNOWN_TYPES[topic]), topic, receive, qos.for_topic(topic))
+        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor.add_node(self._node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self._executor.spin_once(timeout_sec=0.1)
+
+    def close(self) -> dict[str, tuple[float, float, float]]:
+        """Stop; per topic (p50, p99, max) [ms]."""
+        self._stop.set()
+        self._thread.join()
+        self._node.destroy_node()
+        self._context.try_shutdown()
+        return {topic: tuple(float(np.percentile(v, q)) for q in (50, 99, 100)) if v else (np.nan,) * 3
+                for topic, v in self.late_ms.items()}  # type: ignore[misc]
+
+
+def run_demo(mode: str, mission: Path, out: Path) -> tuple[float, float, dict[str, tuple[float, float, float]]]:
+    """One demo run; returns (wall time [s], CPU time of the stack's processes [s], the plant's
+    write lateness per sample topic (p50, p99, max) [ms])."""
+    domain = random.randint(101, 200)
+    env = dict(os.environ, EXCAVATOR_REALTIME=mode, ROS_DOMAIN_ID=str(domain),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", EXCAVATOR_LOG_ROOT=str(out / "logs"))
+    observer = WriteLateness(domain)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.monotonic()
     result = subprocess.run([str(REPO / "scripts" / "demo"), "--mission", str(mission), "--bag", str(out / "bag")],
                             env=env, capture_output=True, text=True)
     wall = time.monotonic() - started
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    lateness = observer.close()
     if result.returncode != 0:
         sys.exit(f"demo ({mode}) failed:\n{result.stdout[-2000:]}\n{result.stderr[-2000:]}")
-    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), lateness
 
 
 def timing(bag: Path) -> dict[str, tuple[float, float]]:
@@ -67,21 +115,26 @@ def main() -> None:
     parser.add_argument("--load", type=int, default=2, help="busy processes beside the stack (default 2)")
     parser.add_argument("--repeats", type=int, default=2, help="runs per mode, alternating (default 2)")
     parser.add_argument("--mission", type=Path, default=REPO / "config" / "missions" / "short.yaml")
+    parser.add_argument("--modes", default="off,on", help="EXCAVATOR_REALTIME values to alternate (default off,on)")
     options = parser.parse_args()
-    if options.load < 0 or options.repeats < 1:
-        parser.error("--load must be >= 0 and --repeats >= 1")
+    modes = options.modes.split(",")
+    if options.load < 0 or options.repeats < 1 or not set(modes) <= {"off", "on"}:
+        parser.error("--load must be >= 0, --repeats >= 1 and --modes a list of off and on")
+    # The stack's middleware settings (UDP on the loopback only), for the observer too.
+    os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(REPO / "config" / "fastdds.xml"))
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     from multiprocessing import Process
 
     from excavator_bags.analysis import summarize_bag
     with tempfile.TemporaryDirectory(prefix="stack-realtime-") as tmp:
         for k in range(options.repeats):
-            for mode in ("off", "on"):
+            for mode in modes:
                 out = Path(tmp) / f"{mode}-{k}"
                 hogs = [Process(target=busy, args=(900.0,), daemon=True) for _ in range(options.load)]
                 for hog in hogs:
                     hog.start()
                 try:
-                    wall, cpu = run_demo(mode, options.mission, out)
+                    wall, cpu, lateness = run_demo(mode, options.mission, out)
                 finally:
                     for hog in hogs:
                         hog.kill()
@@ -90,7 +143,9 @@ def main() -> None:
                 err = summarize_bag(out / "bag")["position_error_m"]
                 print(f"EXCAVATOR_REALTIME={mode:3} load {options.load}: " + ", ".join(
                     f"{topic} interval excess p99 {p99:.2f} ms max {worst:.1f} ms" for topic, (p99, worst) in
-                    figures.items()) + f"; position error mean {err['mean'] * 1e3:.2f} mm max "
+                    figures.items()) + "; plant write lateness p50/p99/max " + ", ".join(
+                    f"{topic} {a:.2f}/{b:.2f}/{c:.1f} ms" for topic, (a, b, c) in lateness.items())
+                    + f"; position error mean {err['mean'] * 1e3:.2f} mm max "
                     f"{err['max'] * 1e3:.1f} mm; stack CPU {cpu:.1f} s in {wall:.1f} s", flush=True)
 
 

@@ -64,7 +64,6 @@ excavator_plant:
       start_delay_s: 0.5         # grace before the first sample (on the next whole second)
       wait_for_subscribers: 0    # start sampling once this many subscribers matched /machine/odom
       start_timeout_s: 10.0      # ... or after this long anyway (with a warning)
-      tick_period_s: 0.002       # how often the node checks for due samples
     wheel_brake:                 # machine-side fallback when wheel torque commands stop
       timeout_s: 0.1
       gain_nms_rad: 0.05

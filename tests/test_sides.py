@@ -16,6 +16,8 @@ from excavator_base_control.supervisor import SupervisorState
 from excavator_common import names, topics
 from excavator_common.guards import Authority, Refusals, Source, TokenBucket, age_refusal
 from excavator_common.values import NS, JointSample, PathValue, PoseSample, TorqueCommand, VelocityCommand
+from excavator_plant.arm_plant import ArmPlantSettings
+from excavator_plant.sampling import PlantSettings
 from excavator_sides.machine import PlantConfig, PlantSide, VelocityLoop, VelocityLoopConfig
 from excavator_sides.remote import PositionControllerConfig, PositionControllerSide
 
@@ -371,3 +373,28 @@ def test_parameter_ranges_come_from_the_checks_themselves():
     assert accepted_range(PlantConfig, "soil.ground_y_m", -1.5) == (-math.inf, math.inf, False)  # any
     from network_emulator.channels import NetemParams
     assert accepted_range(NetemParams, "loss_probability", 0.0) == (0.0, 1.0, False)
+
+
+def _stamps(plant: PlantSide, until_ns: int) -> list[int]:
+    plant.tick(until_ns)
+    return [value.stamp_ns for _, value in plant.take_outputs() if hasattr(value, "stamp_ns")]
+
+
+def test_the_plant_samples_on_its_grid_at_the_phase_it_is_given():
+    """Every sample instant is the first one plus whole grid periods (the gcd of the sample
+    periods), and the first one carries the phase a real-time node's timer has."""
+    plant = PlantSide(PlantConfig())
+    assert plant.sample_grid_ns == 10_000_000            # Table 3: pose 50 ms, wheels and joints 10 ms
+    now = 7_250_000_123
+    first = plant.start(now, phase_ns=1_234_567_891)
+    assert first == 8 * NS + 4_567_891                   # the next whole second after the 0.5 s delay, plus the phase
+    stamps = _stamps(plant, first + NS)
+    assert len(stamps) >= 100 and all((s - first) % plant.sample_grid_ns == 0 for s in stamps)
+    unphased = PlantSide(PlantConfig())
+    assert unphased.start(now) == 8 * NS                 # the batch runner's start: phase 0
+    odd = PlantSide(PlantConfig(plant=PlantSettings(pose_period_s=0.006, wheel_period_s=0.004),
+                                arm_plant=ArmPlantSettings(enabled=False)))
+    assert odd.sample_grid_ns == 2_000_000
+    first = odd.start(0, phase_ns=3_000_001)
+    assert first % odd.sample_grid_ns == 1_000_001
+    assert all((s - first) % 2_000_000 == 0 for s in _stamps(odd, first + NS))

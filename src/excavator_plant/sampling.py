@@ -23,7 +23,6 @@ class PlantSettings:
     start_delay_s: float = 0.5      # grace after start-up (or after the subscribers matched)
     wait_for_subscribers: int = 0   # sample only once this many subscribers matched the pose topic...
     start_timeout_s: float = 10.0   # ...or this long after start-up, whichever comes first
-    tick_period_s: float = 0.002    # real time: how often the node looks for due samples
 
     def __post_init__(self) -> None:
         for name in ("start_delay_s", "start_timeout_s"):
@@ -32,7 +31,7 @@ class PlantSettings:
                 raise SamplingError(f"plant setting {name} must be finite and >= 0, got {value!r}")
         if self.wait_for_subscribers < 0:
             raise SamplingError(f"plant setting wait_for_subscribers must be >= 0, got {self.wait_for_subscribers!r}")
-        for name in ("integration_step_s", "pose_period_s", "wheel_period_s", "tick_period_s"):
+        for name in ("integration_step_s", "pose_period_s", "wheel_period_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise SamplingError(f"plant setting {name} must be finite and > 0, got {value!r}")

@@ -35,8 +35,10 @@ C = TypeVar("C")
 
 
 class PlantNode(StepperNode["PlantConfig"]):
-    """The plant integrates in real time: a timer looks for due samples every ``tick_period_s``,
-    and sampling starts once ``wait_for_subscribers`` readers of the pose have matched (or after
+    """The plant integrates in real time. One timer at the sample grid (the gcd of the sample
+    periods) wakes it, and sampling starts on that timer's phase, so every wake-up falls on a
+    sample instant (rcl timers keep their phase: call k is due at the first call plus k periods).
+    Sampling starts once ``wait_for_subscribers`` readers of the pose have matched (or after
     ``start_timeout_s``), so the first sample reaches every consumer."""
 
     def __init__(self) -> None:
@@ -47,8 +49,11 @@ class PlantNode(StepperNode["PlantConfig"]):
         super().__init__(names.PLANT, PlantConfig, lambda config, log, started: PlantSide(config, log))
         self.plant: PlantSide = self.stepper  # type: ignore[assignment]
         self._pose_pub = self._outputs[topics.machine(topics.ODOM)]
+        grid_ns = self.plant.sample_grid_ns
+        self._timer = self.create_timer(grid_ns / NS, self._tick)
+        if self._timer.timer_period_ns != grid_ns:   # a period the float seconds do not carry exactly
+            self._timer.timer_period_ns = grid_ns
         s = self.config.plant
-        self.create_timer(s.tick_period_s, self._tick)
         if s.wait_for_subscribers:
             self.get_logger().info(f"waiting for {s.wait_for_subscribers} subscriber(s) of {self._pose_pub.topic_name} "
                                    f"(at most {s.start_timeout_s} s)")
@@ -58,7 +63,7 @@ class PlantNode(StepperNode["PlantConfig"]):
         s = self.config.plant
         if not self.plant.started and (self._pose_pub.get_subscription_count() >= s.wait_for_subscribers
                                        or t - self.started_ns >= s.start_timeout_s * NS):
-            self.plant.start(t)
+            self.plant.start(t, phase_ns=t + self._timer.time_until_next_call())
             matched = self._pose_pub.get_subscription_count()
             log = self.get_logger().info if matched >= s.wait_for_subscribers else self.get_logger().warning
             log(f"base plant running ({matched} subscriber(s) of the pose): {self.plant.describe()}")

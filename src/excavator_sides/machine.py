@@ -107,10 +107,20 @@ class PlantSide(Stepper):
                         topics.ARM_HOLD_STATUS)
 
     # -- clock ------------------------------------------------------------------------------------
-    def start(self, now_ns: int) -> int:
-        """Start sampling on the next whole second after the start delay; returns the first instant."""
+    @property
+    def sample_grid_ns(self) -> int:
+        """The greatest common divisor of the sample periods [ns]: every sample instant is the first
+        one plus a whole number of these (10 ms with Table 3's periods)."""
         s = self.config.plant
-        first = ((now_ns + round(s.start_delay_s * NS)) // NS + 1) * NS
+        periods = [s.wheel_period_s, s.pose_period_s] + ([self.config.arm_plant.sample_period_s] if self.arm_enabled else [])
+        return math.gcd(*(round(p * NS) for p in periods))
+
+    def start(self, now_ns: int, phase_ns: int = 0) -> int:
+        """Start sampling on the next whole second after the start delay, plus ``phase_ns`` modulo
+        :attr:`sample_grid_ns` (a real-time node passes its timer's phase, so that the timer wakes
+        at the sample instants); returns the first instant."""
+        s = self.config.plant
+        first = ((now_ns + round(s.start_delay_s * NS)) // NS + 1) * NS + phase_ns % self.sample_grid_ns
         self.t0_ns = first
         self._clocks = {"wheel": SampleClock(s.wheel_period_s, first), "pose": SampleClock(s.pose_period_s, first)}
         if self.arm_enabled:
