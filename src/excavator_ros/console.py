@@ -33,6 +33,7 @@ from typing import Any
 import rclpy
 import yaml
 from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
@@ -86,6 +87,10 @@ class Operator:
 
     def __init__(self) -> None:
         self.node = Node(names.OPERATOR_CONSOLE)
+        # A persistent event-queue executor: rclpy.spin_once(node) adds the node to the global
+        # wait-set executor and removes it again on every call, 25 ms of CPU a second while waiting.
+        self._executor = EventsExecutor()
+        self._executor.add_node(self.node)
         self.config = declare_config(self.node, ConsoleConfig)
         self.workspace = self.config.workspace
         self._mission_pub = self._publisher(topics.MISSION)
@@ -156,7 +161,7 @@ class Operator:
         while not done():
             if time.monotonic() > deadline:
                 return False
-            rclpy.spin_once(self.node, timeout_sec=0.05)
+            self._executor.spin_once(timeout_sec=0.05)
         return True
 
     def _wait_for_listener(self, publisher: Any, node_name: str, script: str, timeout_s: float) -> None:
@@ -281,7 +286,7 @@ class Operator:
             if line != shown:
                 print(line, flush=True)
                 shown = line
-            rclpy.spin_once(self.node, timeout_sec=0.0)
+            self._executor.spin_once(timeout_sec=0.0)
 
 
 def _split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
