@@ -116,6 +116,12 @@ class Run:
         return sorted(delivered), sorted(lost)
 
 
+# What load_run reads besides the link topics; every other topic is only counted.
+_READ_TOPICS = frozenset({topics.WHEEL_TORQUE_CMD, topics.remote(topics.ARM_REFERENCE),
+                          topics.machine(topics.ARM_REFERENCE), topics.BASE_REFERENCE, topics.NETWORK_STATISTICS,
+                          topics.MISSION, topics.MISSION_STATUS, topics.BASE_STATUS})
+
+
 def load_run(path: Path | str) -> Run:
     """Read a run's bag once into a :class:`Run`."""
     run = Run(Path(path))
@@ -123,11 +129,13 @@ def load_run(path: Path | str) -> Run:
     link_topic = {topics.machine(n): (n, "machine") for n, _ in STAMPED_LINKS}
     link_topic.update({topics.remote(n): (n, "remote") for n, _ in STAMPED_LINKS})
     first = True
-    for topic, t_ns, msg in reader.decoded():
+    for topic, t_ns, msg in reader.decoded(decode_only=link_topic.keys() | _READ_TOPICS):
         run.counts[topic] += 1
         if first:
             run.first_ns, first = t_ns, False
         run.last_ns = t_ns
+        if msg is None:                       # a topic only counted (the 3D scene, diagnostics, ...)
+            continue
         if topic in link_topic:
             name, side = link_topic[topic]
             run.sides[name][side][_stamp(msg)] = t_ns

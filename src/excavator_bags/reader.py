@@ -12,7 +12,7 @@ unknown to the typestore are registered from the files' own schemas.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Container, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -178,12 +178,18 @@ class BagReader:
                     continue
         return out
 
-    def decoded(self, topics: set[str] | None = None) -> Iterator[tuple[str, int, Any]]:
-        """(topic, log time [ns], message) for every message whose type can be decoded."""
+    def decoded(self, topics: set[str] | None = None, *,
+                decode_only: Container[str] | None = None) -> Iterator[tuple[str, int, Any]]:
+        """(topic, log time [ns], message) for every message whose type can be decoded. With
+        ``decode_only``, a message of any other topic comes with ``None``, read but not decoded
+        (for a reader that only counts those: decoding is most of the reading)."""
         store = typestore()
         undecodable: dict[str, int] = {}
         registered = False
         for raw in self.messages(topics):
+            if decode_only is not None and raw.topic not in decode_only:
+                yield raw.topic, raw.log_time_ns, None
+                continue
             if raw.msgtype not in store.types and not registered:
                 self.schemas()
                 registered = True
