@@ -1,4 +1,5 @@
-"""The plant node's sampling clock: its timer wakes it at the sample instants."""
+"""The plant node's timers: its sampling clock wakes it at the sample instants, and the release of
+held commands runs only while one is held."""
 
 from __future__ import annotations
 
@@ -6,6 +7,9 @@ import time
 
 from rclpy.experimental import EventsExecutor
 
+from excavator_common import codec, topics
+from excavator_common.guards import SETTLE_TIMEOUT_S, UNKNOWN_NODE, Source
+from excavator_common.values import NS, TorqueCommand
 from excavator_ros.nodes import PlantNode
 from excavator_ros.runtime import now_ns
 
@@ -29,6 +33,33 @@ def test_the_plant_node_samples_on_its_timer_phase(ros):
             offset = (next_call - node.plant.next_tick_ns()) % grid
             assert min(offset, grid - offset) < 200_000, f"timer {offset / 1e6:.3f} ms off the sample grid"
             executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+
+
+def test_a_command_from_an_unnamed_sender_is_held_and_the_release_timer_runs_only_meanwhile(ros):
+    """The graph has not named the sender yet: the torque is held, not applied, and the release
+    timer runs; after SETTLE_TIMEOUT_S with nobody named it is refused, and the timer stops."""
+    node = PlantNode()
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        plant = node.plant
+        plant.start(now_ns(node) - 2 * NS)
+        timer = node._release_timer
+        assert timer is not None and timer.is_canceled()      # nothing held: no wake-ups
+        port = next(p for p in plant.inputs if p.topic == topics.WHEEL_TORQUE_CMD)
+        data = codec.encode(topics.WHEEL_TORQUE_CMD, TorqueCommand(now_ns(node), (0.25, 0.125)))
+        node.receive(port, data, Source(lambda: ((UNKNOWN_NODE,), 1)))
+        assert topics.WHEEL_TORQUE_CMD in node._held and not timer.is_canceled()
+        assert tuple(plant.base.torque) != (0.25, 0.125)
+        deadline = time.monotonic() + SETTLE_TIMEOUT_S + 3.0
+        while node._held and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert not node._held and timer.is_canceled()
+        assert plant.refusals.counts.get("unauthorized") == 1   # this test's graph lists no publisher
+        assert tuple(plant.base.torque) != (0.25, 0.125)
     finally:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()

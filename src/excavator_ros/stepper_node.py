@@ -16,6 +16,7 @@ from collections.abc import Callable
 from typing import Any, Generic, TypeVar, cast
 
 from rclpy.node import Node
+from rclpy.timer import Timer
 
 from excavator_common import codec, topics
 from excavator_common.guards import SETTLE_TIMEOUT_S, Source, TokenBucket, bounded
@@ -48,8 +49,12 @@ class StepperNode(Node, Generic[C]):
             if port.max_rate_hz > 0.0:
                 self._buckets[port.topic] = TokenBucket(port.max_rate_hz, max(5.0, port.max_rate_hz / 2.0))
             self._subscribe(port)
+        self._release_timer: Timer | None = None
         if any(p.authority for p in self.stepper.inputs):
-            self.create_timer(0.02, self._release_held)
+            # It runs only while a message waits for its sender's name: an idle 50 Hz timer costs
+            # about 12 ms of CPU a second, in each of the four nodes that check senders.
+            self._release_timer = self.create_timer(0.02, self._release_held)
+            self._release_timer.cancel()
 
     def _subscribe(self, port: Port) -> None:
         holder: list[Any] = []
@@ -78,6 +83,8 @@ class StepperNode(Node, Generic[C]):
                     source = Source(self._queries[port.topic]) if port.authority else NO_SOURCE
                 if port.authority and port.needs_source(value) and not source.settled:
                     self._held[port.topic] = (port, value, self._held.get(port.topic, (port, value, now))[2])
+                    if self._release_timer is not None and self._release_timer.is_canceled():
+                        self._release_timer.reset()
                 else:
                     self._handle(port, now, value, source)
         self.publish_outputs()
@@ -97,6 +104,8 @@ class StepperNode(Node, Generic[C]):
             if source.settled or now - since >= SETTLE_TIMEOUT_S * 1e9:
                 del self._held[topic]
                 self._handle(port, now, value, source)
+        if not self._held and self._release_timer is not None:
+            self._release_timer.cancel()
         self.publish_outputs()
 
     def _failed(self, topic: str, exc: Exception) -> None:
