@@ -47,17 +47,17 @@ def test_a_command_from_an_unnamed_sender_is_held_and_the_release_timer_runs_onl
     try:
         plant = node.plant
         plant.start(now_ns(node) - 2 * NS)
-        timer = node._release_timer
-        assert timer is not None and timer.is_canceled()      # nothing held: no wake-ups
+        held = node.held
+        assert not held.checking                             # nothing held: no wake-ups
         port = next(p for p in plant.inputs if p.topic == topics.WHEEL_TORQUE_CMD)
         data = codec.encode(topics.WHEEL_TORQUE_CMD, TorqueCommand(now_ns(node), (0.25, 0.125)))
         node.receive(port, data, Source(lambda: ((UNKNOWN_NODE,), 1)))
-        assert topics.WHEEL_TORQUE_CMD in node._held and not timer.is_canceled()
+        assert topics.WHEEL_TORQUE_CMD in held and held.checking
         assert tuple(plant.base.torque) != (0.25, 0.125)
         deadline = time.monotonic() + SETTLE_TIMEOUT_S + 3.0
-        while node._held and time.monotonic() < deadline:
+        while topics.WHEEL_TORQUE_CMD in held and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        assert not node._held and timer.is_canceled()
+        assert topics.WHEEL_TORQUE_CMD not in held and not held.checking
         assert plant.refusals.counts.get("unauthorized") == 1   # this test's graph lists no publisher
         assert tuple(plant.base.torque) != (0.25, 0.125)
     finally:

@@ -33,10 +33,11 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy
 
 from excavator_common import codec, names, topics
-from excavator_common.guards import SETTLE_TIMEOUT_S, Refusals, Source
+from excavator_common.guards import Refusals, Source
 from excavator_common.params import ParameterFileError
 from excavator_common.values import ERROR, OK, WARN, Entry, Status, entry, for_diagnostics
 from excavator_ros import qos
+from excavator_ros.held import HeldForSender
 from excavator_ros.runtime import (
     PRIORITY_FORWARDING,
     PRIORITY_RELEASE,
@@ -185,8 +186,8 @@ class NetworkEmulatorNode(Node):
                                                       qos.stream())
         self.create_timer(float(params.get("statistics_period_s", 1.0)), self._publish_statistics)
         self.create_timer(0.2, self._bind_discovered_topics)
-        self._held: dict[str, tuple[Flow, bytes, Any, float]] = {}   # latest packet per flow awaiting its sender's name
-        self.create_timer(0.02, self._release_held)
+        # The latest packet per flow whose sender the graph cannot name yet.
+        self.held: HeldForSender[tuple[Flow, bytes]] = HeldForSender(self, lambda held, source: self._forward(*held, source))
         self.refusals = Refusals(log_sink(self), names.NETWORK_EMULATOR)
         self._bind_discovered_topics()
 
@@ -271,8 +272,7 @@ class NetworkEmulatorNode(Node):
             return
         source = Source(query)
         if flow.link.needs_sender(flow.name, urgent) and not source.settled:
-            first = self._held.get(flow.source, (flow, data, query, time.monotonic()))[3]
-            self._held[flow.source] = (flow, data, query, first)
+            self.held.hold(flow.source, (flow, data), query)
             return
         self._forward(flow, data, source, urgent)
 
@@ -328,15 +328,6 @@ class NetworkEmulatorNode(Node):
             self.get_logger().warning(f"ns-3 lags the wall clock: p99 {lag['p99']:.2f} ms, max {lag['max']:.2f} ms "
                                       "in the last statistics period; its deliveries are late by that much")
         return entry("ns3 engine", WARN, "behind the wall clock", values)
-
-    def _release_held(self) -> None:
-        """Forward held packets once the graph names their senders (or refuse them after
-        ``SETTLE_TIMEOUT_S``): the first packet of a new, legitimate sender is not lost for being early."""
-        for topic, (flow, data, query, since) in list(self._held.items()):
-            source = Source(query)
-            if source.settled or time.monotonic() - since >= SETTLE_TIMEOUT_S:
-                del self._held[topic]
-                self._forward(flow, data, source)
 
     def _publish_statistics(self) -> None:
         # A copy under the lock (about 0.2 ms a flow); the percentiles outside it (about 2 ms a

@@ -16,12 +16,12 @@ from collections.abc import Callable
 from typing import Any, Generic, TypeVar, cast
 
 from rclpy.node import Node
-from rclpy.timer import Timer
 
 from excavator_common import codec, topics
-from excavator_common.guards import SETTLE_TIMEOUT_S, Source, TokenBucket, bounded
+from excavator_common.guards import Source, TokenBucket, bounded
 from excavator_common.topics import KNOWN_TYPES
 from excavator_ros import qos
+from excavator_ros.held import HeldForSender
 from excavator_ros.runtime import declare_config, log_sink, message_class, now_ns, publisher_names
 from excavator_sides.stepper import Port, Stepper
 
@@ -43,18 +43,13 @@ class StepperNode(Node, Generic[C]):
                             for topic in (*self.stepper.outputs, topics.DIAGNOSTICS)}
         self._buckets: dict[str, TokenBucket] = {}
         self._queries: dict[str, Any] = {}
-        self._held: dict[str, tuple[Port, Any, int]] = {}   # the latest message per port awaiting its sender's name
         self._last_failure = 0.0
         for port in self.stepper.inputs:
             if port.max_rate_hz > 0.0:
                 self._buckets[port.topic] = TokenBucket(port.max_rate_hz, max(5.0, port.max_rate_hz / 2.0))
             self._subscribe(port)
-        self._release_timer: Timer | None = None
-        if any(p.authority for p in self.stepper.inputs):
-            # It runs only while a message waits for its sender's name: an idle 50 Hz timer costs
-            # about 12 ms of CPU a second, in each of the four nodes that check senders.
-            self._release_timer = self.create_timer(0.02, self._release_held)
-            self._release_timer.cancel()
+        # The latest message per port whose sender the graph cannot name yet.
+        self.held: HeldForSender[tuple[Port, Any]] = HeldForSender(self, self._release)
 
     def _subscribe(self, port: Port) -> None:
         holder: list[Any] = []
@@ -82,9 +77,7 @@ class StepperNode(Node, Generic[C]):
                 if source is None:
                     source = Source(self._queries[port.topic]) if port.authority else NO_SOURCE
                 if port.authority and port.needs_source(value) and not source.settled:
-                    self._held[port.topic] = (port, value, self._held.get(port.topic, (port, value, now))[2])
-                    if self._release_timer is not None and self._release_timer.is_canceled():
-                        self._release_timer.reset()
+                    self.held.hold(port.topic, (port, value), self._queries[port.topic])
                 else:
                     self._handle(port, now, value, source)
         self.publish_outputs()
@@ -95,17 +88,9 @@ class StepperNode(Node, Generic[C]):
         except Exception as exc:  # noqa: BLE001 - a message must never stop the node
             self._failed(port.topic, exc)
 
-    def _release_held(self) -> None:
-        """Hand held messages to the stepper once the graph names their senders, or after
-        ``SETTLE_TIMEOUT_S`` with whatever it lists (the stepper then refuses them)."""
-        now = now_ns(self)
-        for topic, (port, value, since) in list(self._held.items()):
-            source = Source(self._queries[topic])
-            if source.settled or now - since >= SETTLE_TIMEOUT_S * 1e9:
-                del self._held[topic]
-                self._handle(port, now, value, source)
-        if not self._held and self._release_timer is not None:
-            self._release_timer.cancel()
+    def _release(self, held: tuple[Port, Any], source: Source) -> None:
+        port, value = held
+        self._handle(port, now_ns(self), value, source)
         self.publish_outputs()
 
     def _failed(self, topic: str, exc: Exception) -> None:
