@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import cProfile
 import importlib
 import logging
 import math
@@ -11,7 +13,7 @@ import sys
 import threading
 import time
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any, NoReturn, TypeVar
 
 import rclpy
@@ -224,6 +226,24 @@ def exit_process(code: int) -> NoReturn:
     os._exit(code)
 
 
+@contextlib.contextmanager
+def _profiled(name: str) -> Iterator[None]:
+    """With ``EXCAVATOR_PROFILE_DIR``, a cProfile of the node's spinning thread (its callbacks and
+    the executor's Python) written to ``DIR/NAME.prof`` when it stops (``python -m pstats``)."""
+    folder = os.environ.get("EXCAVATOR_PROFILE_DIR")
+    if not folder:
+        yield
+        return
+    profile = cProfile.Profile()
+    profile.enable()
+    try:
+        yield
+    finally:
+        profile.disable()
+        os.makedirs(folder, exist_ok=True)
+        profile.dump_stats(os.path.join(folder, f"{name}.prof"))
+
+
 def spin_node(factory: Callable[[], Node], args: list[str] | None = None, priority: int | None = None) -> int:
     """Start-up and shutdown for every node; returns the exit code (2: refused configuration).
 
@@ -258,8 +278,9 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None, priori
         if priority is not None:
             node.get_logger().info(f"scheduling: {realtime_process(priority)}")
         executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+        with _profiled(node.get_name()):
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=0.1)
     except (StartupError, LinkQosError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
