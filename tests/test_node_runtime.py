@@ -1,8 +1,9 @@
-"""The plant node's timers: its sampling clock wakes it at the sample instants, and the release of
-held commands runs only while one is held."""
+"""The nodes' runtime: the plant's sampling clock wakes it at the sample instants, the release of
+held commands runs only while one is held, and a node can be profiled."""
 
 from __future__ import annotations
 
+import pstats
 import time
 
 from rclpy.experimental import EventsExecutor
@@ -11,7 +12,7 @@ from excavator_common import codec, topics
 from excavator_common.guards import SETTLE_TIMEOUT_S, UNKNOWN_NODE, Source
 from excavator_common.values import NS, TorqueCommand
 from excavator_ros.nodes import PlantNode
-from excavator_ros.runtime import now_ns
+from excavator_ros.runtime import _profiled, now_ns
 
 
 def test_the_plant_node_samples_on_its_timer_phase(ros):
@@ -63,3 +64,19 @@ def test_a_command_from_an_unnamed_sender_is_held_and_the_release_timer_runs_onl
     finally:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
+
+
+def _busy() -> int:
+    return sum(i * i for i in range(20_000))
+
+
+def test_a_node_is_profiled_into_its_own_file_only_when_asked(tmp_path, monkeypatch):
+    monkeypatch.delenv("EXCAVATOR_PROFILE_DIR", raising=False)
+    with _profiled("quiet"):
+        _busy()
+    assert not list(tmp_path.iterdir())
+    monkeypatch.setenv("EXCAVATOR_PROFILE_DIR", str(tmp_path / "prof"))
+    with _profiled("excavator_plant"):
+        _busy()
+    stats = pstats.Stats(str(tmp_path / "prof" / "excavator_plant.prof"))
+    assert any(name == "_busy" for (_, _, name) in stats.stats)  # type: ignore[attr-defined]
