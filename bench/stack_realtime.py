@@ -24,6 +24,7 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -54,8 +55,8 @@ class WriteLateness:
         rclpy.init(context=self._context, domain_id=domain_id)
         self._node = Node("write_lateness_observer", context=self._context)
         for topic in PERIODS_S:
-            def receive(msg: object, info: dict[str, int], late: list[float] = self.late_ms[topic]) -> None:
-                stamp = msg.header.stamp  # type: ignore[attr-defined]
+            def receive(msg: Any, info: dict[str, int], late: list[float] = self.late_ms[topic]) -> None:
+                stamp = msg.header.stamp
                 late.append((info["source_timestamp"] - (stamp.sec * 1_000_000_000 + stamp.nanosec)) / 1e6)
             self._node.create_subscription(message_class(KNOWN_TYPES[topic]), topic, receive, qos.for_topic(topic))
         self._executor = SingleThreadedExecutor(context=self._context)
@@ -74,8 +75,8 @@ class WriteLateness:
         self._thread.join()
         self._node.destroy_node()
         self._context.try_shutdown()
-        return {topic: tuple(float(np.percentile(v, q)) for q in (50, 99, 100)) if v else (np.nan,) * 3
-                for topic, v in self.late_ms.items()}  # type: ignore[misc]
+        return {topic: (float(np.percentile(v, 50)), float(np.percentile(v, 99)), max(v)) if v else (np.nan,) * 3
+                for topic, v in self.late_ms.items()}
 
 
 def run_demo(mode: str, mission: Path, out: Path) -> tuple[float, float, dict[str, tuple[float, float, float]]]:

@@ -79,4 +79,4 @@ def test_a_node_is_profiled_into_its_own_file_only_when_asked(tmp_path, monkeypa
     with _profiled("excavator_plant"):
         _busy()
     stats = pstats.Stats(str(tmp_path / "prof" / "excavator_plant.prof"))
-    assert any(name == "_busy" for (_, _, name) in stats.stats)  # type: ignore[attr-defined]
+    assert any(name == "_busy" for (_, _, name) in stats.stats)

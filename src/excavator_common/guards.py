@@ -60,12 +60,16 @@ class Refusals:
         return {f"refused_{reason}": n for reason, n in sorted(self.counts.items())}
 
 
+# What a receiver asks the ROS graph for a topic: (publishers' node names, matched publishers).
+SourceQuery = Callable[[], tuple[Sequence[str], int]]
+
+
 class Source:
     """Who published a message, as far as the receiver can tell: the node names the ROS graph lists
     as publishers of the topic, and how many publishers the subscription is matched with. Asked
     lazily (the graph query costs about 0.1 ms), and only by receivers that check authority."""
 
-    def __init__(self, query: Callable[[], tuple[Sequence[str], int]]) -> None:
+    def __init__(self, query: SourceQuery) -> None:
         self._query = query
         self._answer: tuple[tuple[str, ...], int] | None = None
         self.verdicts: dict[Authority, str | None] = {}   # Authority.refusal of this answer, once each

@@ -33,7 +33,7 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy
 
 from excavator_common import codec, names, topics
-from excavator_common.guards import Refusals, Source
+from excavator_common.guards import Refusals, Source, SourceQuery
 from excavator_common.params import ParameterFileError
 from excavator_common.values import ERROR, OK, WARN, Entry, Status, entry, for_diagnostics
 from excavator_ros import qos
@@ -256,7 +256,7 @@ class NetworkEmulatorNode(Node):
                                                                                                 source), profile, raw=True))
         self.get_logger().info(f"forwarding {flow.source} -> {flow.destination} ({type_name})")
 
-    def _on_packet(self, flow: Flow, data: bytes, query: Any) -> None:
+    def _on_packet(self, flow: Flow, data: bytes, query: SourceQuery) -> None:
         """Police first (a flood costs no graph query), then hold a packet whose sender the graph
         cannot name yet, then the sender check and the channel."""
         urgent = False

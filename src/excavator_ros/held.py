@@ -10,15 +10,14 @@ timer costs about 12 ms of CPU a second.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Generic, TypeVar
 
 from rclpy.node import Node
 
-from excavator_common.guards import SETTLE_TIMEOUT_S, Source
+from excavator_common.guards import SETTLE_TIMEOUT_S, Source, SourceQuery
 
 T = TypeVar("T")
-Query = Callable[[], tuple[Sequence[str], int]]
 CHECK_PERIOD_S = 0.02
 
 
@@ -28,11 +27,11 @@ class HeldForSender(Generic[T]):
 
     def __init__(self, node: Node, release: Callable[[T, Source], None]) -> None:
         self._release = release
-        self._held: dict[str, tuple[T, Query, float]] = {}
+        self._held: dict[str, tuple[T, SourceQuery, float]] = {}
         self._timer = node.create_timer(CHECK_PERIOD_S, self._check)
         self._timer.cancel()
 
-    def hold(self, key: str, item: T, query: Query) -> None:
+    def hold(self, key: str, item: T, query: SourceQuery) -> None:
         """Hold ``item`` in place of any earlier one of ``key`` (which keeps its waiting time)."""
         since = self._held[key][2] if key in self._held else time.monotonic()
         self._held[key] = (item, query, since)

@@ -18,7 +18,7 @@ from typing import Any, Generic, TypeVar, cast
 from rclpy.node import Node
 
 from excavator_common import codec, topics
-from excavator_common.guards import Source, TokenBucket, bounded
+from excavator_common.guards import Source, SourceQuery, TokenBucket, bounded
 from excavator_common.topics import KNOWN_TYPES
 from excavator_ros import qos
 from excavator_ros.held import HeldForSender
@@ -42,7 +42,7 @@ class StepperNode(Node, Generic[C]):
                                                          qos.for_topic(topic))
                             for topic in (*self.stepper.outputs, topics.DIAGNOSTICS)}
         self._buckets: dict[str, TokenBucket] = {}
-        self._queries: dict[str, Any] = {}
+        self._queries: dict[str, SourceQuery] = {}
         self._last_failure = 0.0
         for port in self.stepper.inputs:
             if port.max_rate_hz > 0.0:
