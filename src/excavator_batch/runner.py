@@ -15,6 +15,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -41,28 +42,44 @@ from network_emulator.ns3_engine import EngineChannel, Ns3CoSimulation
 from network_emulator.statistics import FlowStatistics
 
 STOPPED = frozenset(state.value for state in STOPPED_STATES)
+_Route = tuple[tuple[tuple[Stepper, Port], ...], tuple[Callable[[int, Any], None], ...], tuple[Link, str, str] | None]
 
 
 class EventQueue:
-    """Events ordered by (time, insertion order): deterministic for equal times."""
+    """Events ordered by (time, insertion order): deterministic for equal times.
+
+    An event for the current time (a local hop, a stepper's outputs) goes to a FIFO instead of
+    the heap: every heap event for that time was scheduled before the clock reached it, so before
+    any FIFO event, and the order is the same (time, insertion) order at less cost.
+    """
 
     def __init__(self) -> None:
         self._heap: list[tuple[int, int, Callable[..., None], tuple[Any, ...]]] = []
+        self._now: deque[tuple[int, Callable[..., None], tuple[Any, ...]]] = deque()
+        self._now_ns = -1           # the time of the last event taken [ns]
         self._seq = itertools.count()
 
     def at(self, t_ns: int, fn: Callable[..., None], *args: Any) -> None:
-        heapq.heappush(self._heap, (t_ns, next(self._seq), fn, args))
+        if t_ns == self._now_ns:
+            self._now.append((t_ns, fn, args))
+        else:
+            heapq.heappush(self._heap, (t_ns, next(self._seq), fn, args))
 
     def peek_ns(self) -> int:
         """Time of the next event [ns]."""
-        return self._heap[0][0]
+        heap = self._heap
+        return heap[0][0] if heap and (not self._now or heap[0][0] <= self._now_ns) else self._now_ns
 
     def pop(self) -> tuple[int, Callable[..., None], tuple[Any, ...]]:
-        t_ns, _, fn, args = heapq.heappop(self._heap)
-        return t_ns, fn, args
+        heap = self._heap
+        if heap and (not self._now or heap[0][0] <= self._now_ns):
+            t_ns, _, fn, args = heapq.heappop(heap)
+            self._now_ns = max(self._now_ns, t_ns)
+            return t_ns, fn, args
+        return self._now.popleft()
 
     def __bool__(self) -> bool:
-        return bool(self._heap)
+        return bool(self._heap) or bool(self._now)
 
 
 class Bus:
@@ -80,17 +97,20 @@ class Bus:
                 self._crossing[src(flow)] = (link, flow, dst(flow))
         self.probes: dict[str, list[Callable[[int, Any], None]]] = {}
         self.sides_stopped = False      # at the end: the links still deliver what is in flight, nobody answers
-        self._ticks: dict[int, int] = {}
+        self._ticks: dict[Stepper, int] = {}      # each stepper's scheduled tick [ns]
         self._sources: dict[str, Source] = {}
+        self._routes: dict[str, _Route] = {}      # per topic: ports, probes, crossing (built on first use)
 
     def add(self, stepper: Stepper) -> None:
         for port in stepper.inputs:
             self._ports.setdefault(port.topic, []).append((stepper, port))
+        self._routes.clear()
         self.drain(stepper, 0)
 
     def probe(self, topic: str, fn: Callable[[int, Any], None]) -> None:
         """Call ``fn(t_ns, value)`` for every value published on ``topic``."""
         self.probes.setdefault(topic, []).append(fn)
+        self._routes.clear()
 
     def _source(self, sender: str) -> Source:
         source = self._sources.get(sender)
@@ -98,22 +118,29 @@ class Bus:
             source = self._sources[sender] = Source.fixed(sender)
         return source
 
+    def _route(self, topic: str) -> _Route:
+        route = self._routes[topic] = (tuple(self._ports.get(topic, ())), tuple(self.probes.get(topic, ())),
+                                       self._crossing.get(topic))
+        return route
+
     def wanted(self, topic: str) -> bool:
         """Whether anything would take a value on ``topic`` (a port, a probe, a link or the bag)."""
         return self.bag is not None or topic in self._ports or topic in self.probes or topic in self._crossing
 
     def publish(self, t_ns: int, topic: str, value: Any, sender: str) -> None:
+        ports, probes, crossing = self._routes.get(topic) or self._route(topic)
         data = None
         if self.bag is not None:
             data = codec.encode(topic, value)
             self.bag.write(topic, codec.CODECS[topic].typename, t_ns, data, value)
-        for fn in self.probes.get(topic, ()):
+        for fn in probes:
             fn(t_ns, value)
         if self.sides_stopped:
             return
-        for stepper, port in self._ports.get(topic, ()):
-            self.queue.at(t_ns, self._deliver, stepper, port, value, sender)
-        crossing = self._crossing.get(topic)
+        if ports:
+            source = self._source(sender)
+            for stepper, port in ports:
+                self.queue.at(t_ns, self._deliver, stepper, port, value, source)
         if crossing is not None:
             link, flow, destination = crossing
             if link.admit(t_ns, flow, self._source(sender), is_urgent(flow, value)) is None:
@@ -129,8 +156,8 @@ class Bus:
         link.delivered(flow, (t_ns - sent_ns) / NS)
         self.publish(t_ns, destination, value, names.NETWORK_EMULATOR)
 
-    def _deliver(self, t_ns: int, stepper: Stepper, port: Port, value: Any, sender: str) -> None:
-        port.handler(t_ns, value, self._source(sender))
+    def _deliver(self, t_ns: int, stepper: Stepper, port: Port, value: Any, source: Source) -> None:
+        port.handler(t_ns, value, source)
         self.drain(stepper, t_ns)
 
     def drain(self, stepper: Stepper, t_ns: int) -> None:
@@ -138,14 +165,14 @@ class Bus:
         for topic, value in stepper.take_outputs():
             self.publish(t_ns, topic, value, stepper.node_name)
         due = stepper.next_tick_ns()
-        if due is not None and self._ticks.get(id(stepper)) != due:
-            self._ticks[id(stepper)] = due
+        if due is not None and self._ticks.get(stepper) != due:
+            self._ticks[stepper] = due
             self.queue.at(due, self._tick, stepper, due)
 
     def _tick(self, t_ns: int, stepper: Stepper, due: int) -> None:
-        if self._ticks.get(id(stepper)) != due:
+        if self._ticks.get(stepper) != due:
             return
-        del self._ticks[id(stepper)]
+        del self._ticks[stepper]
         stepper.tick(t_ns)
         self.drain(stepper, t_ns)
 
@@ -383,8 +410,9 @@ class BatchRun:
         self._operator(bus, first_ns)
         self.queue.at(0, self._statistics, bus)
         t_ns = 0
+        pop = self._pop if self.cosims else self.queue.pop
         while self.queue:
-            t_ns, fn, args = self._pop()
+            t_ns, fn, args = pop()
             if t_ns > self.max_ns or (self._end_ns is not None and t_ns > self._end_ns):
                 self.queue.at(t_ns, fn, *args)
                 break
