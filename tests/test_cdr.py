@@ -102,6 +102,28 @@ def test_tf_message_bytes_equal_rosbags(transforms):
     assert cdr.tf_message(transforms) == serialize(msg, "tf2_msgs/msg/TFMessage")
 
 
+@SETTINGS
+@given(st.lists(st.tuples(stamps, texts, texts, st.integers(-2**31, 2**31 - 1), st.integers(0, 12), st.integers(0, 3),
+                          st.lists(floats, min_size=7, max_size=7), st.lists(floats, min_size=3, max_size=3),
+                          st.lists(st.floats(width=32), min_size=4, max_size=4),
+                          st.lists(st.tuples(floats, floats, floats), max_size=3)), max_size=3))
+def test_marker_array_bytes_equal_rosbags(markers):
+    point, nothing = _T["geometry_msgs/msg/Point"], codec.np.zeros(0, dtype=codec.np.uint8)
+    msg = _T["visualization_msgs/msg/MarkerArray"](markers=[
+        _T["visualization_msgs/msg/Marker"](
+            header=header(t_ns, frame), ns=ns, id=marker_id, type=kind, action=action,
+            pose=_T["geometry_msgs/msg/Pose"](position=point(*pose[:3]),
+                                             orientation=_T["geometry_msgs/msg/Quaternion"](*pose[3:])),
+            scale=vector3(scale), color=_T["std_msgs/msg/ColorRGBA"](*rgba), lifetime=codec.stamp(0),
+            frame_locked=False, points=[point(*pt) for pt in points], colors=[], texture_resource="",
+            texture=_T["sensor_msgs/msg/CompressedImage"](header=header(0), format="", data=nothing),
+            uv_coordinates=[], text="", mesh_resource="",
+            mesh_file=_T["visualization_msgs/msg/MeshFile"](filename="", data=nothing),
+            mesh_use_embedded_materials=False)
+        for t_ns, frame, ns, marker_id, kind, action, pose, scale, rgba, points in markers])
+    assert cdr.marker_array(markers) == serialize(msg, "visualization_msgs/msg/MarkerArray")
+
+
 # -- readers ---------------------------------------------------------------------------------------
 
 def _odometry_fields(m: Any) -> Any:

@@ -16,12 +16,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from excavator_arm_control.trajectory import JointLimits
 from excavator_base_control.mission import Workspace
 from excavator_common import cdr, codec, topics
-from excavator_common.codec import STORE, header, serialize
+from excavator_common.codec import STORE, serialize
 from excavator_plant.arm_model import ArmParams, SoilParams
 from excavator_plant.base_model import BaseParams
 from excavator_plant.robot_description import (
@@ -60,22 +58,13 @@ def tf_message(t_ns: int, transforms: Sequence[Transform]) -> bytes:
     return cdr.tf_message([(t_ns, tr.parent, tr.child, tr.translation + tr.rotation) for tr in transforms])
 
 
-def _marker(t_ns: int, key: int, points: Sequence[tuple[float, float]]) -> Any:
+def _marker(t_ns: int, key: int, points: Sequence[tuple[float, float]]) -> cdr.Marker:
+    """The marker of shape ``key`` through ``points`` (a sphere at the first point; deleted when
+    there are none)."""
     style = STYLES[key]
-    pts = [_T["geometry_msgs/msg/Point"](x, y, MARKER_Z_M) for x, y in points]
     x, y = points[0] if style.kind == 2 and points else (0.0, 0.0)
-    pose = _T["geometry_msgs/msg/Pose"](position=_T["geometry_msgs/msg/Point"](x, y, MARKER_Z_M),
-                                       orientation=_T["geometry_msgs/msg/Quaternion"](0.0, 0.0, 0.0, 1.0))
-    marker, nothing = _T["visualization_msgs/msg/Marker"], np.zeros(0, dtype=np.uint8)
-    return marker(header=header(t_ns, ODOM_FRAME), ns=style.ns, id=key, type=style.kind,
-                  action=0 if points else 2, pose=pose,
-                  scale=_T["geometry_msgs/msg/Vector3"](style.scale, style.scale, style.scale),
-                  color=_T["std_msgs/msg/ColorRGBA"](*style.rgba), lifetime=codec.stamp(0), frame_locked=False,
-                  points=pts if style.kind != 2 else [], colors=[], texture_resource="",
-                  texture=_T["sensor_msgs/msg/CompressedImage"](header=header(0), format="", data=nothing),
-                  uv_coordinates=[], text="", mesh_resource="",
-                  mesh_file=_T["visualization_msgs/msg/MeshFile"](filename="", data=nothing),
-                  mesh_use_embedded_materials=False)
+    return (t_ns, ODOM_FRAME, style.ns, key, style.kind, 0 if points else 2, (x, y, MARKER_Z_M, 0.0, 0.0, 0.0, 1.0),
+            (style.scale,) * 3, style.rgba, [(px, py, MARKER_Z_M) for px, py in points] if style.kind != 2 else [])
 
 
 class Scene:
@@ -92,7 +81,6 @@ class Scene:
         # rosbags builds a type's serializer on first use (tens of milliseconds): not at the first
         # sample of a run, which a recorder must write as promptly as the others.
         tf_message(0, static_transforms(self.arm, self.base, self.soil))
-        self._markers(0, 0, {REFERENCE: [(0.0, 0.0)]})
         serialize(_T[topics.STRING](data=""), topics.STRING)
 
     def start(self, t_ns: int) -> list[Record]:
@@ -107,8 +95,8 @@ class Scene:
                 self._markers(t_ns, t_ns, {WORKSPACE: corners})]
 
     def _markers(self, t_ns: int, stamp_ns: int, shapes: dict[int, Sequence[tuple[float, float]]]) -> Record:
-        array = _T[topics.MARKER_ARRAY](markers=[_marker(stamp_ns, key, pts) for key, pts in shapes.items()])
-        return topics.SCENE_MARKERS, topics.MARKER_ARRAY, t_ns, serialize(array, topics.MARKER_ARRAY)
+        return (topics.SCENE_MARKERS, topics.MARKER_ARRAY, t_ns,
+                cdr.marker_array([_marker(stamp_ns, key, pts) for key, pts in shapes.items()]))
 
     def derive(self, topic: str, t_ns: int, data: bytes, value: Any = None) -> list[Record]:
         """The scene's messages that a message on ``topic`` recorded at ``t_ns`` makes (a message

@@ -225,6 +225,47 @@ def diagnostic_array(t_ns: int, frame_id: str,
     return w.finish()
 
 
+Marker = tuple[int, str, str, int, int, int, Sequence[float], Sequence[float], Sequence[float],
+               Sequence[tuple[float, float, float]]]
+"""A marker: (stamp [ns], frame, namespace, id, type, action, pose (x, y, z, qx, qy, qz, qw), scale
+(x, y, z), colour (r, g, b, a), points ((x, y, z), ...))."""
+_I32X3 = struct.Struct("<3i")
+_F32X4 = struct.Struct("<4f")
+
+
+def marker_array(markers: Sequence[Marker]) -> bytes:
+    """visualization_msgs/MarkerArray of :data:`Marker` s; every other field empty (no lifetime, not
+    frame-locked, no per-point colours, texture, text or mesh)."""
+    w = CdrWriter()
+    w.count(len(markers))
+    for t_ns, frame_id, ns, marker_id, kind, action, pose, scale, rgba, points in markers:
+        if len(pose) != 7 or len(scale) != 3 or len(rgba) != 4 or any(len(pt) != 3 for pt in points):
+            raise ValueError("a marker has a 7-value pose, a 3-value scale, 4 colour channels and 3-value points")
+        w.header(t_ns, frame_id)
+        w.string(ns)
+        w.align(4)
+        w.buf += _I32X3.pack(marker_id, kind, action)
+        w.doubles((*pose, *scale))
+        w.buf += _F32X4.pack(*rgba)
+        w.stamp(0)                              # lifetime: forever
+        w.byte(0)                               # frame_locked
+        w.count(len(points))
+        if points:
+            w.doubles([v for pt in points for v in pt])
+        w.count(0)                              # colors
+        w.string("")                            # texture_resource
+        w.header(0, "")                         # texture: header, format, data
+        w.string("")
+        w.count(0)
+        w.count(0)                              # uv_coordinates
+        w.string("")                            # text
+        w.string("")                            # mesh_resource
+        w.string("")                            # mesh_file: filename, data
+        w.count(0)
+        w.byte(0)                               # mesh_use_embedded_materials
+    return w.finish()
+
+
 class CdrReader:
     """Reads CDR fields of a little-endian message in order; raises :class:`Unreadable` (or
     ``struct.error`` / ``UnicodeDecodeError``, see :data:`UNREADABLE`) where rosbags might differ."""
