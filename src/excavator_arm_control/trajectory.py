@@ -69,6 +69,7 @@ class QuinticTrajectory:
                 raise ArmTrajectoryError(f"key pose {i}: time {times[i]} s is not after {times[i - 1]} s")
         self._t = times
         self._q = [tuple(float(v) for v in q) for _, q in knots]
+        self._last: tuple[float, ArmReference] | None = None   # the controller and its observers ask twice
 
     @property
     def duration_s(self) -> float:
@@ -79,6 +80,15 @@ class QuinticTrajectory:
         return list(zip(self._t, self._q))
 
     def sample(self, t_s: float) -> ArmReference:
+        """The reference at ``t_s`` [s] from the start (the last answer is kept)."""
+        last = self._last
+        if last is not None and last[0] == t_s:
+            return last[1]
+        ref = self._sample(t_s)
+        self._last = (t_s, ref)
+        return ref
+
+    def _sample(self, t_s: float) -> ArmReference:
         zero = (0.0, 0.0, 0.0)
         if t_s <= self._t[0]:
             return ArmReference(self._q[0], zero, zero)  # type: ignore[arg-type]
