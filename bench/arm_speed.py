@@ -27,17 +27,20 @@ def main() -> None:
                                                                        True)) for kind in ("ctc", "rc")}
     BatchRun(configs["rc"], arm_goal="dig").run()   # warm-up: compile the core
     speeds: dict[str, list[float]] = {kind: [] for kind in configs}
-    simulated = 0.0
+    simulated, events = 0.0, 0
     for _ in range(options.repeats):
         for kind, config in configs.items():
             started = time.perf_counter()
-            simulated = BatchRun(config, arm_goal="dig").run().simulated_s
+            result = BatchRun(config, arm_goal="dig").run()
+            simulated, events = result.simulated_s, result.events
             speeds[kind].append(simulated / (time.perf_counter() - started))
     print(f"dig cycle: {simulated:.1f} s simulated, RK4 step 1 ms, control 10 ms, "
-          f"arm core {'compiled (numba)' if COMPILED else 'pure Python'}")
+          f"arm core {'compiled (numba)' if COMPILED else 'pure Python'}, {events} events")
+    periods = simulated / 0.01
     for kind, values in speeds.items():
-        print(f"{kind.upper():4s} median {statistics.median(values):5.0f}x real time "
-              f"(min {min(values):.0f}x, max {max(values):.0f}x)")
+        median = statistics.median(values)
+        print(f"{kind.upper():4s} median {median:5.0f}x real time (min {min(values):.0f}x, max {max(values):.0f}x), "
+              f"{simulated / median / periods * 1e6:.0f} us per 10 ms control period")
 
 
 if __name__ == "__main__":

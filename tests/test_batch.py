@@ -4,6 +4,8 @@ determinism, and the arm's dig cycle from the same parameter files."""
 from __future__ import annotations
 
 import filecmp
+import heapq
+import random
 
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ from excavator_bags.analysis import read_messages, summarize_bag
 from excavator_base_control.mission import Workspace
 from excavator_base_control.position_controller import MissionState
 from excavator_batch.config import load_stack_config
-from excavator_batch.runner import BatchRun
+from excavator_batch.runner import BatchRun, EventQueue
 from excavator_common import topics
 from operator_console.mission import load_mission
 
@@ -25,6 +27,34 @@ def _waypoints(repo, name="default"):
 
 def _config(repo, **nodes):
     return load_stack_config([repo / "config" / "excavator.yaml"], nodes)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_event_queue_takes_events_in_time_then_scheduling_order(seed):
+    """Events scheduled for the current time (which skip the heap) and for later times, from inside
+    handlers: taken in exactly the order of a heap keyed by (time, scheduling order)."""
+    rng = random.Random(seed)
+    queue, reference, taken, expected = EventQueue(), [], [], []
+    serial = iter(range(10**9))
+
+    def schedule(t_ns):
+        k = next(serial)
+        queue.at(t_ns, handle, k)
+        heapq.heappush(reference, (t_ns, k))
+
+    def handle(t_ns, k):
+        taken.append((t_ns, k))
+        for _ in range(rng.choice((0, 1, 1, 2))):
+            schedule(t_ns + rng.choice((0, 0, 0, 1, 2, 5)))
+
+    for t_ns in (0, 0, 3, 1, 1, 0, 2, 2):
+        schedule(t_ns)
+    while queue and len(taken) < 3000:
+        t_ns, fn, args = queue.pop()
+        fn(t_ns, *args)
+        expected.append(heapq.heappop(reference))
+    assert len(taken) > 50 and taken == expected
+    assert queue.taken == len(taken)
 
 
 def test_default_mission_over_netem_completes(repo, stack_config, tmp_path):

@@ -58,6 +58,7 @@ class EventQueue:
         self._now: deque[tuple[int, Callable[..., None], tuple[Any, ...]]] = deque()
         self._now_ns = -1           # the time of the last event taken [ns]
         self._seq = itertools.count()
+        self.taken = 0              # events taken so far
 
     def at(self, t_ns: int, fn: Callable[..., None], *args: Any) -> None:
         if t_ns == self._now_ns:
@@ -71,6 +72,7 @@ class EventQueue:
         return heap[0][0] if heap and (not self._now or heap[0][0] <= self._now_ns) else self._now_ns
 
     def pop(self) -> tuple[int, Callable[..., None], tuple[Any, ...]]:
+        self.taken += 1
         heap = self._heap
         if heap and (not self._now or heap[0][0] <= self._now_ns):
             t_ns, _, fn, args = heapq.heappop(heap)
@@ -208,6 +210,7 @@ class BatchResult:
     arm_state: str = ""
     base_stops: int = 0      # times the machine stopped the base (watchdog, e-stop, refused sender)
     base_refused: int = 0    # control packets the machine's velocity loop refused (its last status)
+    events: int = 0          # events the run's queue took (deliveries, arrivals, ticks, scripted)
 
     @property
     def mean_error_m(self) -> float:
@@ -431,6 +434,7 @@ class BatchRun:
                 end_ns = t_ns
         self._statistics(end_ns, bus)
         result.simulated_s = t_ns / NS
+        result.events = self.queue.taken
         result.status = self.position.controller.status if self.position is not None else None
         result.flows = {**self.uplink.flows, **self.downlink.flows}
         if collect_arm is not None:
