@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -116,10 +116,51 @@ class Run:
         return sorted(delivered), sorted(lost)
 
 
-# What load_run reads besides the link topics; every other topic is only counted.
-_READ_TOPICS = frozenset({topics.WHEEL_TORQUE_CMD, topics.remote(topics.ARM_REFERENCE),
-                          topics.machine(topics.ARM_REFERENCE), topics.BASE_REFERENCE, topics.NETWORK_STATISTICS,
-                          topics.MISSION, topics.MISSION_STATUS, topics.BASE_STATUS})
+def _wheel_torque(run: Run, t_ns: int, msg: Any) -> None:
+    if len(msg.effort) == 2:
+        run.wheel_torques.append((t_ns, float(msg.effort[0]), float(msg.effort[1])))
+
+
+def _arm_reference(run: Run, t_ns: int, msg: Any) -> None:
+    run.arm_refs.append((_stamp(msg), tuple(msg.position)))
+
+
+def _base_reference(run: Run, t_ns: int, msg: Any) -> None:
+    p = msg.pose.pose.position
+    run.references.append((_stamp(msg), p.x, p.y))
+
+
+def _network_statistics(run: Run, t_ns: int, msg: Any) -> None:
+    for status in msg.status:
+        values = {kv.key: kv.value for kv in status.values}
+        run.emulator[status.name.removeprefix("link ")] = values
+        run.emulator_series.append((t_ns, status.name.removeprefix("link "), values))
+
+
+def _mission(run: Run, t_ns: int, msg: Any) -> None:
+    if msg.poses:
+        run.waypoints = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
+
+
+def _mission_status(run: Run, t_ns: int, msg: Any) -> None:
+    if msg.status:
+        run.mission = {kv.key: kv.value for kv in msg.status[0].values}
+        run.mission["message"] = msg.status[0].message
+
+
+def _base_status(run: Run, t_ns: int, msg: Any) -> None:
+    if msg.status:
+        state = {kv.key: kv.value for kv in msg.status[0].values}.get("state", "")
+        if not run.status_changes or run.status_changes[-1][1] != state:
+            run.status_changes.append((_stamp(msg), state))
+
+
+# What load_run reads besides the link topics, and how; every other topic is only counted.
+_READERS: dict[str, Callable[[Run, int, Any], None]] = {
+    topics.WHEEL_TORQUE_CMD: _wheel_torque, topics.remote(topics.ARM_REFERENCE): _arm_reference,
+    topics.machine(topics.ARM_REFERENCE): _arm_reference, topics.BASE_REFERENCE: _base_reference,
+    topics.NETWORK_STATISTICS: _network_statistics, topics.MISSION: _mission, topics.MISSION_STATUS: _mission_status,
+    topics.BASE_STATUS: _base_status}
 
 
 def load_run(path: Path | str) -> Run:
@@ -129,7 +170,7 @@ def load_run(path: Path | str) -> Run:
     link_topic = {topics.machine(n): (n, "machine") for n, _ in STAMPED_LINKS}
     link_topic.update({topics.remote(n): (n, "remote") for n, _ in STAMPED_LINKS})
     first = True
-    for topic, t_ns, msg in reader.decoded(decode_only=link_topic.keys() | _READ_TOPICS):
+    for topic, t_ns, msg in reader.decoded(decode_only=link_topic.keys() | _READERS.keys()):
         run.counts[topic] += 1
         if first:
             run.first_ns, first = t_ns, False
@@ -146,27 +187,8 @@ def load_run(path: Path | str) -> Run:
                 run.joints[_stamp(msg)] = tuple(msg.position)
             elif topic == topics.machine(topics.ARM_TORQUE_CMD):
                 run.arm_torques.append((t_ns, tuple(msg.effort)))
-        elif topic == topics.WHEEL_TORQUE_CMD and len(msg.effort) == 2:
-            run.wheel_torques.append((t_ns, float(msg.effort[0]), float(msg.effort[1])))
-        elif topic in (topics.remote(topics.ARM_REFERENCE), topics.machine(topics.ARM_REFERENCE)):
-            run.arm_refs.append((_stamp(msg), tuple(msg.position)))
-        elif topic == topics.BASE_REFERENCE:
-            p = msg.pose.pose.position
-            run.references.append((_stamp(msg), p.x, p.y))
-        elif topic == topics.NETWORK_STATISTICS:
-            for status in msg.status:
-                values = {kv.key: kv.value for kv in status.values}
-                run.emulator[status.name.removeprefix("link ")] = values
-                run.emulator_series.append((t_ns, status.name.removeprefix("link "), values))
-        elif topic == topics.MISSION and msg.poses:
-            run.waypoints = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
-        elif topic == topics.MISSION_STATUS and msg.status:
-            run.mission = {kv.key: kv.value for kv in msg.status[0].values}
-            run.mission["message"] = msg.status[0].message
-        elif topic == topics.BASE_STATUS and msg.status:
-            state = {kv.key: kv.value for kv in msg.status[0].values}.get("state", "")
-            if not run.status_changes or run.status_changes[-1][1] != state:
-                run.status_changes.append((_stamp(msg), state))
+        else:
+            _READERS[topic](run, t_ns, msg)
     run.problems = reader.problems
     if not run.counts:
         raise BagError(f"bag {run.path} holds no readable messages" +
