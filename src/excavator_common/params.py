@@ -83,8 +83,16 @@ def sub_mapping(params: Mapping[str, Any], prefix: str) -> dict[str, Any]:
 
 # -- dataclasses -----------------------------------------------------------------------------------
 
+_HINTS: dict[type[Any], dict[str, Any]] = {}
+
+
 def _hints(cls: type[Any]) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
+    """The resolved field annotations of ``cls``, resolved once per class (resolving them was most
+    of the cost of reading a node's parameters at start-up; callers only read the mapping)."""
+    hints = _HINTS.get(cls)
+    if hints is None:
+        hints = _HINTS[cls] = typing.get_type_hints(cls)
+    return hints
 
 
 def _kind(hint: Any) -> Any:
