@@ -2,11 +2,13 @@
 
     .venv/bin/python bench/executor_cost.py [--rate 1000] [--seconds 5]
 
-One publisher process sends 3-joint ``sensor_msgs/JointState`` messages at ``--rate``; two
-subscriber processes, one per executor, receive them at the same time as raw bytes (as every node
-of the stack does) with a 0.5 s timer beside them, and report their own CPU time per message. Both
-see the same messages on the same loaded machine, so the ratio is meaningful even when the
-absolute figures are not.
+One publisher process sends 3-joint ``sensor_msgs/JointState`` messages at ``--rate``; three
+subscriber processes receive them at the same time as raw bytes (as every node of the stack does)
+with a 0.5 s timer beside them, and report their own CPU time per message: the
+SingleThreadedExecutor and the EventsExecutor, each spun one callback per call (``spin_once``),
+and the EventsExecutor spun as the nodes spin it (``slice``: its C++ loop runs the callbacks for
+up to 0.1 s per call, :data:`excavator_ros.runtime.SPIN_SLICE_S`). All see the same messages on
+the same loaded machine, so the ratios are meaningful even when the absolute figures are not.
 """
 
 from __future__ import annotations
@@ -21,6 +23,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 TOPIC = "/bench/joint_states"
+LABELS = {"single": "SingleThreadedExecutor, spin_once", "events": "EventsExecutor, spin_once",
+          "slice": "EventsExecutor, 0.1 s slices"}
 
 
 def publisher_main(rate_hz: float, seconds: float) -> None:
@@ -32,7 +36,7 @@ def publisher_main(rate_hz: float, seconds: float) -> None:
     pub = node.create_publisher(JointState, TOPIC, 100)
     msg = JointState(name=["boom_joint", "stick_joint", "bucket_joint"], position=[0.1, 0.2, 0.3],
                      velocity=[0.0] * 3, effort=[0.0] * 3)
-    while pub.get_subscription_count() < 2:
+    while pub.get_subscription_count() < 3:
         time.sleep(0.05)
     time.sleep(1.0)
     start = next_t = time.monotonic()
@@ -47,6 +51,7 @@ def subscriber_main(kind: str, seconds: float) -> None:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.experimental import EventsExecutor
     from rclpy.node import Node
+    from rclpy.task import Future
     from sensor_msgs.msg import JointState
     rclpy.init()
     node = Node(f"bench_{kind}")
@@ -58,13 +63,20 @@ def subscriber_main(kind: str, seconds: float) -> None:
         bytes(data)
     node.create_subscription(JointState, TOPIC, on_message, 100, raw=True)
     node.create_timer(0.5, lambda: None)
-    executor = EventsExecutor() if kind == "events" else SingleThreadedExecutor()
+    executor = SingleThreadedExecutor() if kind == "single" else EventsExecutor()
     executor.add_node(node)
+    never = Future()
+
+    def spin() -> None:
+        if kind == "slice":
+            executor.spin_until_future_complete(never, timeout_sec=0.1)
+        else:
+            executor.spin_once(timeout_sec=0.1)
     while received[0] < 100:
-        executor.spin_once(timeout_sec=0.1)
+        spin()
     cpu0, n0, end = time.process_time(), received[0], time.monotonic() + seconds
     while time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.1)
+        spin()
     n = received[0] - n0
     print(f"{kind} {n} {(time.process_time() - cpu0) / max(n, 1) * 1e6:.1f}", flush=True)
 
@@ -78,16 +90,17 @@ def main() -> int:
                FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds.xml"))
     me = [sys.executable, __file__]
     subs = [subprocess.Popen([*me, "--subscriber", kind, str(options.seconds)], env=env, stdout=subprocess.PIPE, text=True)
-            for kind in ("single", "events")]
+            for kind in ("single", "events", "slice")]
     pub = subprocess.Popen([*me, "--publisher", str(options.rate), str(options.seconds)], env=env)
     results = {}
     for sub in subs:
         out, _ = sub.communicate(timeout=120)
         kind, n, us = out.split()
         results[kind] = float(us)
-        print(f"{kind:7s} executor: {n} messages, {us} us of CPU per message")
+        print(f"{LABELS[kind]}: {n} messages, {us} us of CPU per message")
     pub.wait(timeout=60)
-    print(f"ratio SingleThreadedExecutor / EventsExecutor: {results['single'] / results['events']:.1f}")
+    print(f"ratio SingleThreadedExecutor / EventsExecutor (spin_once): {results['single'] / results['events']:.2f}; "
+          f"EventsExecutor spin_once / slice: {results['events'] / results['slice']:.2f}")
     return 0
 
 

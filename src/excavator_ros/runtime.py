@@ -25,6 +25,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from excavator_common.guards import Log
 from excavator_common.params import ParameterFileError, accepted_range, from_parameters, parameter_fields
@@ -244,6 +245,11 @@ def _profiled(name: str) -> Iterator[None]:
         profile.dump_stats(os.path.join(folder, f"{name}.prof"))
 
 
+SPIN_SLICE_S = 0.1
+"""How long a node's executor runs before its loop checks for a stop signal [s] (a signal stops a
+node within this)."""
+
+
 def spin_node(factory: Callable[[], Node], args: list[str] | None = None, priority: int | None = None) -> int:
     """Start-up and shutdown for every node; returns the exit code (2: refused configuration).
 
@@ -271,8 +277,11 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None, priori
     # rclpy's C++ event-queue executor: about 100 us of CPU per received message against about 420 us
     # for the SingleThreadedExecutor (bench/executor_cost.py), which decides whether a flood on one
     # topic starves the other processes on a 2-core machine. No callback of the stack takes a
-    # MessageInfo (which this executor does not support in this rclpy).
+    # MessageInfo (which this executor does not support in this rclpy). It runs the callbacks in
+    # its C++ loop for up to SPIN_SLICE_S at a time (a future that never completes) instead of
+    # returning to Python after each one: about 10 % less CPU a message (bench/executor_cost.py).
     executor = EventsExecutor()
+    never = Future()
     try:
         node = factory()
         if priority is not None:
@@ -280,7 +289,7 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None, priori
         executor.add_node(node)
         with _profiled(node.get_name()):
             while not stop.is_set() and rclpy.ok():
-                executor.spin_once(timeout_sec=0.1)
+                executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
     except (StartupError, LinkQosError, InvalidParameterTypeException, InvalidParameterValueException) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
