@@ -12,7 +12,10 @@ import textwrap
 import numpy as np
 import pytest
 import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.rosbag2 import Reader, ReaderError
 
@@ -20,7 +23,7 @@ from excavator_bags.export import export
 from excavator_bags.format import BagError, qos
 from excavator_bags.info import bag_info
 from excavator_bags.playback import Selection, Timeline, due_messages, parse_remaps
-from excavator_bags.reader import BagReader, RawMessage
+from excavator_bags.reader import BagReader, RawMessage, log_time_ordered
 from excavator_bags.recover import recover
 from excavator_bags.report import FIGURES, write_report
 from excavator_bags.writer import BagWriter
@@ -109,6 +112,32 @@ def test_zstd_compresses_chunks_that_every_reader_decodes(tmp_path):
     assert (packed / "packed_0.mcap").stat().st_size < 0.5 * (plain / "plain_0.mcap").stat().st_size
     with Reader(packed) as reader:
         assert sum(1 for _ in reader.messages()) == 330
+
+
+@settings(max_examples=60, deadline=None)
+@given(messages=st.lists(st.tuples(st.integers(0, 2), st.integers(0, 30)), max_size=120),
+       chunk_size=st.integers(40, 600), compressed=st.booleans(),
+       topics=st.sampled_from([None, {"/a"}, {"/b", "/c"}, {"/none"}]))
+def test_log_time_order_is_mcaps_own(tmp_path_factory, messages, chunk_size, compressed, topics):
+    """Overlapping chunks, equal log times, a topic filter: the reader's heap yields the very order
+    of mcap's iter_messages(log_time_order=True)."""
+    file = tmp_path_factory.mktemp("order") / "order.mcap"
+    with file.open("wb") as stream:
+        writer = Writer(stream, chunk_size=chunk_size,
+                        compression=CompressionType.ZSTD if compressed else CompressionType.NONE)
+        writer.start()
+        schema = writer.register_schema("s", "ros2msg", b"")
+        channels = [writer.register_channel(topic, "cdr", schema) for topic in ("/a", "/b", "/c")]
+        for i, (channel, t) in enumerate(messages):
+            writer.add_message(channels[channel], log_time=t, data=i.to_bytes(4, "little"), publish_time=t)
+        writer.finish()
+    with file.open("rb") as stream:
+        reader = make_reader(stream)
+        expected = [(c.topic, m.log_time, m.data) for _, c, m in
+                    reader.iter_messages(topics=None if topics is None else list(topics), log_time_order=True)]
+        ordered = [(c.topic, m.log_time, m.data) for c, m in log_time_ordered(stream, reader.get_summary(), topics)]
+    assert ordered == expected
+    assert len(ordered) == sum(1 for c, _ in messages if topics is None or ("/a", "/b", "/c")[c] in topics)
 
 
 KILLED_WRITER = textwrap.dedent("""

@@ -12,15 +12,18 @@ unknown to the typestore are registered from the files' own schemas.
 
 from __future__ import annotations
 
+import heapq
 from collections.abc import Container, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import yaml
+from mcap.data_stream import ReadDataStream
 from mcap.reader import make_reader
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Chunk, Message, Schema
+from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.summary import Summary
 from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.typesys import get_types_from_msg
@@ -65,6 +68,31 @@ def _register_schema(name: str, text: str) -> None:
         else:
             body.append(line)
     store.register({k: v for k, v in types.items() if k not in store.types})
+
+
+def log_time_ordered(stream: IO[bytes], summary: Summary,
+                     topics: set[str] | None = None) -> Iterator[tuple[Channel, Message]]:
+    """The messages of an indexed MCAP file (of ``topics``, or all) in log-time order, ties in file
+    order: the order of mcap's ``iter_messages(log_time_order=True)``, chunk by chunk as it reads
+    them, with a heap of plain tuples (mcap orders by Python-level comparisons, which took about
+    40 % of reading a bag; the order is the same, tested against it)."""
+    channels = summary.channels
+    # (log time, chunk offset, index in the chunk or -1 for the chunk itself, record): a chunk is
+    # opened when its first message is due; (offset, index) is unique, so records never compare.
+    heap: list[tuple[int, int, int, Any]] = [
+        (ci.message_start_time, ci.chunk_start_offset, -1, ci) for ci in summary.chunk_indexes
+        if topics is None or not ci.message_index_offsets or
+        any(channels[c].topic in topics for c in ci.message_index_offsets)]
+    heapq.heapify(heap)
+    while heap:
+        _, offset, index, item = heapq.heappop(heap)
+        if index >= 0:
+            yield channels[item.channel_id], item
+            continue
+        stream.seek(offset + 1 + 8)            # past the chunk record's opcode and length
+        for i, record in enumerate(breakup_chunk(Chunk.read(ReadDataStream(stream)), validate_crc=False)):
+            if isinstance(record, Message) and (topics is None or channels[record.channel_id].topic in topics):
+                heapq.heappush(heap, (record.log_time, offset, i, record))
 
 
 class BagReader:
@@ -126,10 +154,13 @@ class BagReader:
             except Exception:  # noqa: BLE001 - no usable summary: read the records in order
                 summary = None
             if summary is not None:           # complete file: indexed, in log-time order
+                schema_names = {i: schema.name for i, schema in summary.schemas.items()}
+                ordered = log_time_ordered(stream, summary, topics) if summary.chunk_indexes else (
+                    (channel, message) for _, channel, message in     # not chunked: mcap sorts it
+                    reader.iter_messages(topics=None if topics is None else list(topics), log_time_order=True))
                 try:
-                    for schema, channel, message in reader.iter_messages(
-                            topics=None if topics is None else list(topics), log_time_order=True):
-                        yield RawMessage(channel.topic, schema.name if schema else "", message.log_time,
+                    for channel, message in ordered:
+                        yield RawMessage(channel.topic, schema_names.get(channel.schema_id, ""), message.log_time,
                                          bytes(message.data))
                 except Exception as exc:  # noqa: BLE001 - damage inside a chunk
                     self.problems.append(f"{file}: {_describe(exc)}; the messages before it were read")
