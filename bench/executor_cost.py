@@ -9,6 +9,7 @@ SingleThreadedExecutor and the EventsExecutor, each spun one callback per call (
 and the EventsExecutor spun as the nodes spin it (``slice``: its C++ loop runs the callbacks for
 up to 0.1 s per call, :data:`excavator_ros.runtime.SPIN_SLICE_S`). All see the same messages on
 the same loaded machine, so the ratios are meaningful even when the absolute figures are not.
+First, the floor: the CPU a bare Python loop spends per wake-up, sleeping at the same rate.
 """
 
 from __future__ import annotations
@@ -81,11 +82,21 @@ def subscriber_main(kind: str, seconds: float) -> None:
     print(f"{kind} {n} {(time.process_time() - cpu0) / max(n, 1) * 1e6:.1f}", flush=True)
 
 
+def wake_up_cost_us(rate_hz: float, seconds: float = 2.0) -> float:
+    """CPU [us] per wake-up of a loop that only sleeps, ``rate_hz`` times a second."""
+    cpu0, start, wakes = time.process_time(), time.monotonic(), 0
+    while time.monotonic() - start < seconds:
+        time.sleep(1.0 / rate_hz)
+        wakes += 1
+    return (time.process_time() - cpu0) / wakes * 1e6
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rate", type=float, default=1000.0, help="messages per second")
     parser.add_argument("--seconds", type=float, default=5.0, help="measurement window")
     options = parser.parse_args()
+    print(f"a Python loop sleeping at {options.rate:g} Hz: {wake_up_cost_us(options.rate):.1f} us of CPU per wake-up")
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(201, 230)), ROS_AUTOMATIC_DISCOVERY_RANGE="SYSTEM_DEFAULT",
                FASTRTPS_DEFAULT_PROFILES_FILE=str(REPO / "config" / "fastdds.xml"))
     me = [sys.executable, __file__]
