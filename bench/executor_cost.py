@@ -54,6 +54,8 @@ def subscriber_main(kind: str, seconds: float) -> None:
     from rclpy.node import Node
     from rclpy.task import Future
     from sensor_msgs.msg import JointState
+
+    from excavator_ros.runtime import SPIN_SLICE_S
     rclpy.init()
     node = Node(f"bench_{kind}")
     received = [0]
@@ -70,7 +72,7 @@ def subscriber_main(kind: str, seconds: float) -> None:
 
     def spin() -> None:
         if kind == "slice":
-            executor.spin_until_future_complete(never, timeout_sec=0.1)
+            executor.spin_until_future_complete(never, timeout_sec=SPIN_SLICE_S)
         else:
             executor.spin_once(timeout_sec=0.1)
     while received[0] < 100:

@@ -89,7 +89,7 @@ def run_demo(repo: Path, mode: str, mission: Path,
     """One demo run of the checkout ``repo``; returns (wall time [s], CPU time of the stack's processes [s], the plant's
     write lateness per sample topic (p50, p99, max) [ms])."""
     domain = random.randint(101, 200)
-    # PYTHONPATH: the checkout's own sources, also where its virtual environment is this one's.
+    # PYTHONPATH: the checkout's own sources, so that it runs them even on a shared virtual environment.
     env = dict(os.environ, EXCAVATOR_REALTIME=mode, ROS_DOMAIN_ID=str(domain), PYTHONPATH=str(repo / "src"),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", EXCAVATOR_LOG_ROOT=str(out / "logs"))
     observer = WriteLateness(domain)

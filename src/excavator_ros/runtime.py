@@ -279,7 +279,7 @@ def spin_node(factory: Callable[[], Node], args: list[str] | None = None, priori
     # topic starves the other processes on a 2-core machine. No callback of the stack takes a
     # MessageInfo (which this executor does not support in this rclpy). It runs the callbacks in
     # its C++ loop for up to SPIN_SLICE_S at a time (a future that never completes) instead of
-    # returning to Python after each one: about 10 % less CPU a message (bench/executor_cost.py).
+    # returning to Python after each one: 2-19 % less CPU a message (bench/executor_cost.py).
     executor = EventsExecutor()
     never = Future()
     try:
