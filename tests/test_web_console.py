@@ -3,6 +3,7 @@ against the stack started through its launch scripts; what happened is asserted 
 
 from __future__ import annotations
 
+import http.server
 import json
 import os
 import pty
@@ -10,6 +11,7 @@ import shutil
 import signal
 import socket
 import subprocess
+import threading
 import time
 
 import numpy as np
@@ -56,13 +58,23 @@ def test_a_good_message_parses_and_one_browser_has_control():
 
 # -- in Chromium, against the stack ------------------------------------------------------------------
 
+def _poll(page, condition: str, timeout_ms: float) -> bool:
+    """Whether ``condition`` (a JavaScript expression) holds in the page within ``timeout_ms``,
+    asked every 20 ms. (Playwright's wait_for_function evaluates its predicate with eval, which the
+    station's Content-Security-Policy forbids, as it should; evaluate goes through the debugger.)"""
+    deadline = time.monotonic() + timeout_ms / 1000
+    while True:
+        if page.evaluate(f"!!({condition})"):
+            return True
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+
+
 def _wait_for(page, stack: Stack, condition: str, timeout_ms: float = 30_000) -> None:
-    """``page.wait_for_function(condition)``; on a timeout, fail with what the page last showed and
-    the tails of the logs that decide it, so that a failure says why."""
-    from playwright.sync_api import TimeoutError as PlaywrightTimeout
-    try:
-        page.wait_for_function(condition, timeout=timeout_ms)
-    except PlaywrightTimeout:
+    """Wait until ``condition`` holds in the page; on a timeout, fail with what the page last showed
+    and the tails of the logs that decide it, so that a failure says why."""
+    if not _poll(page, f"(() => {{ try {{ return {condition}; }} catch (e) {{ return false; }} }})()", timeout_ms):
         frame = page.evaluate("JSON.stringify({frame: window.excavator.state.frame, "
                               "frames: window.excavator.metrics.frames})")
         logs = {name: (stack.logs / f"{name}.log").read_text().splitlines()[-5:]
@@ -76,6 +88,27 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
+
+
+def _foreign_page(station_port: int, token: str) -> http.server.ThreadingHTTPServer:
+    """Another site, served from another port, whose page tries the station's socket with its token."""
+    page = (f"<script>const s = new WebSocket('ws://127.0.0.1:{station_port}/ws?token={token}');"
+            "s.onopen = () => { window.outcome = 'open'; s.send(JSON.stringify({op: 'take_control'})); };"
+            "s.onerror = () => { window.outcome = window.outcome || 'refused'; };</script>").encode()
+
+    class Handler(http.server.BaseHTTPRequestHandler):
+        def do_GET(self) -> None:
+            self.send_response(200)
+            self.send_header("Content-Type", "text/html")
+            self.end_headers()
+            self.wfile.write(page)
+
+        def log_message(self, *args) -> None:
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    return server
 
 
 def _speeds(bag) -> list[tuple[float, float]]:
@@ -143,14 +176,33 @@ def test_the_operator_station_in_a_browser(tmp_path):
                                     "--ros-args", "--params-file", str(REPO / "config" / "excavator.yaml")],
                                    env=stack.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         deadline = time.monotonic() + 30
-        while "web console at" not in (stack.logs / "web_console.log").read_text():
+        while "operator station: " not in (stack.logs / "web_console.log").read_text():
             assert time.monotonic() < deadline and web.poll() is None, (stack.logs / "web_console.log").read_text()
             time.sleep(0.1)
+        url = (stack.logs / "web_console.log").read_text().split("operator station: ")[1].split()[0]
+        token = url.split("token=")[1]
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
-            page = browser.new_page(viewport={"width": 1240, "height": 1000})
+            # Without the token the page only says how to get in; a page of another origin that knows
+            # the token is refused too (the station's Origin check), and neither reaches the machine.
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
             page.goto(f"http://127.0.0.1:{port}/")
+            page.wait_for_selector("#locked:not([hidden])", timeout=10_000)
+            assert "printed when it" in page.text_content("#locked")
+            page.close()
+            evil = _foreign_page(port, token)
+            try:
+                page = browser.new_page()
+                page.goto(f"http://127.0.0.1:{evil.server_address[1]}/")
+                assert _poll(page, "window.outcome !== undefined", 10_000)
+                assert page.evaluate("window.outcome") == "refused"
+                page.close()
+            finally:
+                evil.shutdown()
+            page = browser.new_page(viewport={"width": 1240, "height": 1000})
+            page.goto(url)
             _wait_for(page, stack, "window.excavator.metrics.frames > 30 && window.excavator.state.frame.pose")
+            assert "token" not in page.url, "the token stays in the address bar"
             metrics = page.evaluate("window.excavator.metrics")
             figures["first_frame_ms"] = metrics["firstFrameAt"] - metrics["loadedAt"]
             times = np.asarray(metrics["frameTimes"])
@@ -159,7 +211,8 @@ def test_the_operator_station_in_a_browser(tmp_path):
             # A second client watches: it may not drive; garbage gets its connection dropped.
             from websockets.exceptions import ConnectionClosed
             from websockets.sync.client import connect
-            with connect(f"ws://127.0.0.1:{port}/ws", open_timeout=10) as watcher:
+            with connect(f"ws://127.0.0.1:{port}/ws?token={token}", origin=f"http://127.0.0.1:{port}",
+                         open_timeout=10) as watcher:
                 watcher.send(json.dumps({"op": "drive", "v": 0.3, "omega": 0.0}))
                 notices = [m for m in (watcher.recv(timeout=5) for _ in range(40)) if "notice" in m]
                 assert notices and "take control first" in notices[0]
@@ -198,7 +251,7 @@ def test_the_operator_station_in_a_browser(tmp_path):
             time.sleep(1.5)
             # A second browser: the e-stop on the Space key.
             page = browser.new_page(viewport={"width": 1240, "height": 1000})
-            page.goto(f"http://127.0.0.1:{port}/")
+            page.goto(url)
             _wait_for(page, stack, "window.excavator.metrics.frames > 5")
             # Hold the boom key for 1 s: the boom rises; release: it holds.
             page.keyboard.down("KeyR")

@@ -7,7 +7,7 @@
     excavator-console cancel         # cancel the running mission
     excavator-console estop          # latched at the machine until:
     excavator-console release
-    excavator-console web            # the operator station in a browser: http://127.0.0.1:8080/
+    excavator-console web            # the operator station in a browser: it prints its address and token
     excavator-console drive          # drive (and jog the arm) from this terminal, teleop_twist_keyboard keys
     excavator-console link uplink.channel.loss_probability=0.1   # reconfigure the network live
 
@@ -22,6 +22,7 @@ import argparse
 import os
 import select
 import signal
+import ssl
 import sys
 import termios
 import time
@@ -47,6 +48,7 @@ from excavator_plant.arm_model import ArmParams
 from excavator_ros import qos
 from excavator_ros.runtime import StartupError, declare_config, exit_process, message_class, now_ns, spin_node
 from excavator_ros.web_console import WebConsoleNode
+from operator_console.access import AccessError, StationAccess, station_access
 from operator_console.keyboard import HELP as KEYBOARD_HELP
 from operator_console.keyboard import KeyboardTeleop
 from operator_console.mission import ConsoleConfig, Mission, load_arm_goal, load_mission, parse_waypoint_args
@@ -321,7 +323,34 @@ def _parser() -> argparse.ArgumentParser:
     web = subcommand(sub, "web", "serve the operator station to a browser (see SECURITY.md before exposing it)")
     web.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
     web.add_argument("--port", type=int, default=8080, help="port (default 8080)")
+    web.add_argument("--token-file", type=Path, help="read the access token from this file (default: a new one at "
+                                                     "every start, printed with the address)")
+    web.add_argument("--allow-origin", action="append", default=[], metavar="URL",
+                     help="also accept pages from this origin (scheme://host[:port]), e.g. a reverse proxy's; repeatable")
+    web.add_argument("--certfile", type=Path, help="TLS certificate (PEM): serve https:// and wss://")
+    web.add_argument("--keyfile", type=Path, help="the certificate's private key (PEM)")
     return parser
+
+
+def _station_access(options: argparse.Namespace) -> tuple[StationAccess, ssl.SSLContext | None]:
+    """The web station's access checks and TLS context from its options; AccessError names a bad one."""
+    if not 0 < options.port < 65536:
+        raise AccessError(f"--port must be in 1..65535, got {options.port}")
+    if (options.certfile is None) != (options.keyfile is None):
+        raise AccessError("TLS needs both --certfile and --keyfile")
+    tls = None
+    if options.certfile is not None:
+        tls = ssl.create_default_context(ssl.Purpose.CLIENT_AUTH)
+        try:
+            tls.load_cert_chain(options.certfile, options.keyfile)
+        except (OSError, ssl.SSLError) as exc:
+            raise AccessError(f"--certfile {options.certfile} / --keyfile {options.keyfile}: cannot load them "
+                              f"({getattr(exc, 'strerror', None) or exc})") from exc
+    access, warnings = station_access(options.port, options.host, token_file=options.token_file, tls=tls is not None,
+                                      allow_origins=options.allow_origin)
+    for warning in warnings:
+        print(f"warning: {warning}", file=sys.stderr)
+    return access, tls
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -332,10 +361,12 @@ def main(argv: list[str] | None = None) -> int:
         print("error: give a mission file or --waypoints, not both or neither", file=sys.stderr)
         return EXIT_BAD_INPUT
     if options.command == "web":
-        if not 0 < options.port < 65536:
-            print(f"error: --port must be in 1..65535, got {options.port}", file=sys.stderr)
+        try:
+            access, tls = _station_access(options)
+        except AccessError as exc:
+            print(f"error: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
-        return exit_process(spin_node(lambda: WebConsoleNode(options.host, options.port), [argv[0], *ros_args]))
+        return exit_process(spin_node(lambda: WebConsoleNode(access, tls), [argv[0], *ros_args]))
     rclpy.init(args=[argv[0], *ros_args])
     operator: Operator | None = None
     try:

@@ -2,12 +2,16 @@
 
 Serves one page (``operator_console/static``: every asset in the package, nothing from a CDN)
 and a WebSocket at ``/ws`` from an asyncio thread (the ``websockets`` library: one small,
-well-kept dependency for both the page and the socket). The node subscribes to what the remote
-side sees, sends each browser a frame of it (:class:`~operator_console.web.LiveState`) at
-15 Hz, and turns the checked requests of the browser that has control into the same messages the
-CLI console sends: a mission (an empty one cancels), an e-stop engage or release, the dig cycle,
-and live driving requests. When the browser that drives goes away, a zero drive request goes out
-at once (and the remote side's deadman would stop the base anyway).
+well-kept dependency for both the page and the socket), over TLS when given a certificate.
+Every request passes :class:`~operator_console.access.StationAccess` first (Host, and for the
+socket Origin and token): a refused one gets HTTP 403 with the reason, before any upgrade.
+
+The node subscribes to what the remote side sees, sends each browser a frame of it
+(:class:`~operator_console.web.LiveState`) at 15 Hz, and turns the checked requests of the
+browser that has control into the same messages the CLI console sends: a mission (an empty one
+cancels), an e-stop engage or release, the dig cycle, and live driving requests. When the
+browser that drives goes away, a zero drive request goes out at once (and the remote side's
+deadman would stop the base anyway).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import itertools
 import json
+import ssl
 import threading
 import time
 from collections.abc import Callable
@@ -33,11 +38,12 @@ from excavator_arm_control.trajectory import dig_cycle_key_poses, validate_key_p
 from excavator_base_control.mission import MAX_WAYPOINTS
 from excavator_base_control.teleop import DriveSettings
 from excavator_common import codec, names, topics
-from excavator_common.guards import TokenBucket
+from excavator_common.guards import Refusals, TokenBucket
 from excavator_common.values import ArmGoal, ArmJog, Drive, PathValue
 from excavator_plant.arm_model import ArmParams
 from excavator_ros import qos
-from excavator_ros.runtime import StartupError, declare_config, message_class, now_ns
+from excavator_ros.runtime import StartupError, declare_config, log_sink, message_class, now_ns
+from operator_console.access import StationAccess
 from operator_console.mission import ConsoleConfig
 from operator_console.web import FRAME_RATE_HZ, MESSAGES_PER_S, BadRequest, Control, LiveState, Request, parse
 
@@ -45,11 +51,21 @@ STATIC = Path(operator_console.__file__).resolve().parent / "static"
 PAGES = {"/": ("index.html", "text/html; charset=utf-8"), "/app.js": ("app.js", "text/javascript; charset=utf-8"),
          "/style.css": ("style.css", "text/css; charset=utf-8")}
 REPEATS, REPEAT_PERIOD_S = 5, 0.1     # e-stop engage/release sent five times, against packet loss
+# Sent with every response: no other site may frame the station (a click on a hidden station page
+# would be a click on its e-stop or release), load its scripts or learn its address (the token).
+SECURITY_HEADERS = (("Content-Security-Policy", "default-src 'self'; img-src 'self' blob: data:; "
+                     "frame-ancestors 'none'; base-uri 'none'; form-action 'none'"),
+                    ("X-Frame-Options", "DENY"), ("X-Content-Type-Options", "nosniff"),
+                    ("Referrer-Policy", "no-referrer"), ("Cache-Control", "no-store"))
 
 
 class WebConsoleNode(Node):
-    def __init__(self, host: str = "127.0.0.1", port: int = 8080) -> None:
+    """The station's server; ``tls``: the context that makes it ``https://`` and ``wss://``."""
+
+    def __init__(self, access: StationAccess, tls: ssl.SSLContext | None = None) -> None:
         super().__init__(names.WEB_CONSOLE)
+        self.access = access
+        self.refusals = Refusals(log_sink(self), "browser request")
         self.config = declare_config(self, ConsoleConfig)
         self.drive_settings = DriveSettings()
         self.lock = threading.Lock()
@@ -78,14 +94,17 @@ class WebConsoleNode(Node):
         self._server: Server | None = None
         started = threading.Event()
         self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._serve, args=(host, port, started), name="web-console",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._serve, args=(access.host, access.port, tls, started),
+                                        name="web-console", daemon=True)
         self._thread.start()
         started.wait(10.0)
         if self._error is not None or self._server is None:
-            raise StartupError(f"the web console cannot listen on {host}:{port}: {self._error}; "
+            raise StartupError(f"the web console cannot listen on {access.host}:{access.port}: {self._error}; "
                                "choose another address with --host/--port")
-        self.get_logger().info(f"web console at http://{host}:{port}/ (control: the first browser to connect)")
+        # Printed, as notebook servers print theirs: the token is what lets the operator's page in.
+        print(f"operator station: {access.url()}", flush=True)
+        self.get_logger().info(f"web console at {access.scheme}://{access.host}:{access.port}/ (open the address "
+                               "with the token printed above; control: the first browser to connect)")
 
     # -- ROS side -----------------------------------------------------------------------------------
     def _subscribe(self, topic: str, handler: Callable[[Any], None]) -> None:
@@ -142,13 +161,13 @@ class WebConsoleNode(Node):
         self._driving = self._jogging = None
 
     # -- browser side -------------------------------------------------------------------------------
-    def _serve(self, host: str, port: int, started: threading.Event) -> None:
+    def _serve(self, host: str, port: int, tls: ssl.SSLContext | None, started: threading.Event) -> None:
         asyncio.set_event_loop(self._loop)
 
         async def main() -> None:
             try:
                 self._server = await serve(self._connection, host, port, process_request=self._http,
-                                           max_size=2 * 8192, max_queue=8)
+                                           max_size=2 * 8192, max_queue=8, ssl=tls)
             except OSError as exc:
                 self._error = exc
                 started.set()
@@ -161,15 +180,24 @@ class WebConsoleNode(Node):
         self._loop.run_until_complete(main())
 
     def _http(self, connection: ServerConnection, request: HttpRequest) -> Response | None:
+        """Every request's checks first (Host; for the socket also Origin and token), then the page."""
         path = request.path.split("?")[0]
+        reason = (self.access.refuse_socket(request.path, request.headers) if path == "/ws"
+                  else self.access.refuse_host(request.headers.get("Host")))
+        if reason is not None:
+            self.refusals(now_ns(self), "forbidden", f"{path[:40]} from {connection.remote_address[0]}: {reason}")
+            return self._response(403, "Forbidden", f"refused: {reason}\n".encode(), "text/plain; charset=utf-8")
         if path == "/ws":
             return None                               # the WebSocket handshake goes on
         page = self._pages.get(path)
         if page is None:
-            return connection.respond(404, "not found\n")
-        body, kind = page
-        return Response(200, "OK", Headers([("Content-Type", kind), ("Content-Length", str(len(body))),
-                                            ("Cache-Control", "no-store")]), body)
+            return self._response(404, "Not Found", b"not found\n", "text/plain; charset=utf-8")
+        return self._response(200, "OK", *page)
+
+    @staticmethod
+    def _response(status: int, reason: str, body: bytes, kind: str) -> Response:
+        return Response(status, reason, Headers([("Content-Type", kind), ("Content-Length", str(len(body))),
+                                                 *SECURITY_HEADERS]), body)
 
     async def _connection(self, connection: ServerConnection) -> None:
         client = next(self._ids)

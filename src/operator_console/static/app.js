@@ -22,15 +22,45 @@ function send(message) {
   return false;
 }
 
+// The station's token: from this page's address (?token=..., as the station printed it), kept for
+// this tab's reloads and taken out of the address bar (screenshots, shoulders, history).
+function stationToken() {
+  const params = new URLSearchParams(location.search);
+  const token = params.get("token");
+  if (token) {
+    sessionStorage.setItem("station-token", token);
+    params.delete("token");
+    history.replaceState(null, "", location.pathname + (params.toString() ? `?${params}` : ""));
+  }
+  return sessionStorage.getItem("station-token");
+}
+const TOKEN = stationToken();
+
+function locked(text) {
+  $("locked").hidden = false;
+  $("locked-reason").textContent = text;
+}
+
 function connect() {
-  const socket = new WebSocket(`ws://${location.host}/ws`);
+  if (!TOKEN) {
+    locked("This address carries no access token.");
+    return;
+  }
+  const scheme = location.protocol === "https:" ? "wss" : "ws";
+  const socket = new WebSocket(`${scheme}://${location.host}/ws?token=${encodeURIComponent(TOKEN)}`);
+  let opened = false;
   state.socket = socket;
-  socket.onopen = () => { $("connection").textContent = "connected"; $("connection").className = "badge ok"; };
+  socket.onopen = () => {
+    opened = true; $("locked").hidden = true;
+    $("connection").textContent = "connected"; $("connection").className = "badge ok";
+  };
   socket.onclose = (event) => {
     metrics.closed = true;
     $("connection").textContent = `disconnected${event.reason ? ": " + event.reason : ""}`;
     $("connection").className = "badge bad";
-    setTimeout(connect, 1000);
+    // A handshake refused by the station never opens: most likely a token of an earlier start.
+    if (!opened) locked("The station refused this page's token (it makes a new one at every start), or it is not running.");
+    setTimeout(connect, opened ? 1000 : 3000);
   };
   socket.onmessage = (event) => {
     const data = JSON.parse(event.data);
