@@ -51,6 +51,28 @@
       stick_max_rad: -0.3
       bucket_min_rad: -2.8
       bucket_max_rad: 0.6
+    # Live driving and arm jogging: the limits the remote side clamps requests to, and the consoles
+    # (CLI, terminal, web station) ask by; one place for all of them.
+    drive:
+      deadman_s: 0.2             # a drive request holds this long; then the target is zero
+      max_speed_m_s: 0.3
+      max_turn_rate_rad_s: 0.8
+      accel_m_s2: 1.0
+      turn_accel_rad_s2: 3.0
+      brake_m_s2: 3.0
+      brake_turn_rad_s2: 8.0
+    jog:
+      deadman_s: 0.2
+      max_rate_rad_s: 0.2
+      accel_rad_s2: 1.0
+      brake_rad_s2: 4.0
+      max_age_s: 0.5             # a jog request stamped longer ago is refused
+    operator:                    # the consoles' inputs
+      normal_fraction: 0.67      # full deflection asks for this fraction of the limits (turbo: all of them)
+      request_period_s: 0.05     # a held input is sent again this often
+      estop_repeat_s: 1.0        # an e-stop engage or release is sent again for this long ...
+      estop_repeat_hz: 10.0      # ... this often, against packet loss
+      stale_after_s: 0.5         # the station marks data older than this stale and stops driving
 
 excavator_plant:
   ros__parameters:

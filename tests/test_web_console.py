@@ -18,9 +18,8 @@ import numpy as np
 import pytest
 
 from excavator_bags.analysis import read_messages
-from excavator_base_control.mission import Workspace
-from excavator_base_control.teleop import DriveSettings
 from excavator_common import topics
+from operator_console.core import ConsoleConfig
 from operator_console.keyboard import HOLD_S
 from operator_console.web import BadRequest, Control, parse
 from stack import REPO, Stack
@@ -42,11 +41,11 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 ])
 def test_every_browser_message_is_checked(text, reason):
     with pytest.raises(BadRequest, match=reason):
-        parse(text, Workspace(), DriveSettings(), 50)
+        parse(text, ConsoleConfig(), 50)
 
 
 def test_a_good_message_parses_and_one_browser_has_control():
-    request = parse(json.dumps({"op": "mission", "waypoints": [[1, 0], [2, 1]]}), Workspace(), DriveSettings(), 50)
+    request = parse(json.dumps({"op": "mission", "waypoints": [[1, 0], [2, 1]]}), ConsoleConfig(), 50)
     assert request.waypoints == ((1.0, 0.0), (2.0, 1.0))
     control = Control()
     control.connected(1)

@@ -30,7 +30,7 @@ from excavator_base_control.supervisor import STOPPED_STATES
 from excavator_batch.config import StackConfig, scene_of
 from excavator_common import codec, names, topics
 from excavator_common.guards import Source
-from excavator_common.values import NS, ArmGoal, JointSample, PathValue, PoseSample, Status
+from excavator_common.values import NS, JointSample, PoseSample, Status
 from excavator_plant.arm_model import ArmModel
 from excavator_sides.arm import ArmController
 from excavator_sides.machine import PlantSide, VelocityLoop
@@ -40,6 +40,7 @@ from network_emulator.config import make_links
 from network_emulator.link import Link, is_urgent
 from network_emulator.ns3_engine import EngineChannel, Ns3CoSimulation
 from network_emulator.statistics import FlowStatistics
+from operator_console import core
 
 STOPPED = frozenset(state.value for state in STOPPED_STATES)
 _Route = tuple[tuple[tuple[Stepper, Port], ...], tuple[Callable[[int, Any], None], ...], tuple[Link, str, str] | None]
@@ -366,11 +367,10 @@ class BatchRun:
     def _operator(self, bus: Bus, first_ns: int) -> None:
         at = first_ns + self.operator_delay_ns
         if self.waypoints is not None:
-            mission = PathValue(at, tuple((float(x), float(y), 0.0) for x, y in self.waypoints))
-            self.queue.at(at, bus.publish, topics.MISSION, mission, names.OPERATOR_CONSOLE)
+            self.queue.at(at, bus.publish, topics.MISSION, core.mission(at, self.waypoints), names.OPERATOR_CONSOLE)
         if self.arm_goal is not None:
-            goal = ArmGoal(at, tuple((float(t), tuple(float(v) for v in q)) for t, q in self.arm_goal))
-            self.queue.at(at, bus.publish, topics.remote(topics.ARM_GOAL), goal, names.OPERATOR_CONSOLE)
+            self.queue.at(at, bus.publish, topics.remote(topics.ARM_GOAL), core.arm_goal(at, self.arm_goal),
+                          names.OPERATOR_CONSOLE)
 
     def _statistics(self, t_ns: int, bus: Bus) -> None:
         if bus.wanted(topics.NETWORK_STATISTICS):     # percentiles of every flow: not made for nobody

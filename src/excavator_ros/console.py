@@ -28,6 +28,7 @@ import termios
 import time
 import tty
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -39,19 +40,19 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
-from excavator_arm_control.trajectory import ArmTrajectoryError, dig_cycle_key_poses, validate_key_poses
+from excavator_arm_control.trajectory import ArmTrajectoryError
 from excavator_base_control.mission import MissionError
 from excavator_common import codec, names, topics
 from excavator_common.cli import subcommand
-from excavator_common.values import ArmGoal, ArmJog, Drive, PathValue, Status
-from excavator_plant.arm_model import ArmParams
+from excavator_common.values import ArmJog, Drive, Status
 from excavator_ros import qos
 from excavator_ros.runtime import StartupError, declare_config, exit_process, message_class, now_ns, spin_node
 from excavator_ros.web_console import WebConsoleNode
+from operator_console import core
 from operator_console.access import AccessError, StationAccess, station_access
 from operator_console.keyboard import HELP as KEYBOARD_HELP
 from operator_console.keyboard import KeyboardTeleop
-from operator_console.mission import ConsoleConfig, Mission, load_arm_goal, load_mission, parse_waypoint_args
+from operator_console.mission import Mission, load_arm_goal, load_mission, parse_waypoint_args
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -93,7 +94,7 @@ class Operator:
         # wait-set executor and removes it again on every call, 25 ms of CPU a second while waiting.
         self._executor = EventsExecutor()
         self._executor.add_node(self.node)
-        self.config = declare_config(self.node, ConsoleConfig)
+        self.config = declare_config(self.node, core.ConsoleConfig)
         self.workspace = self.config.workspace
         self._mission_pub = self._publisher(topics.MISSION)
         self._estop_pub = self._publisher(topics.remote(topics.ESTOP))
@@ -149,8 +150,7 @@ class Operator:
             self._goal_pub.topic_name), 3.0)
         stamp = now_ns(self.node)
         self._goal_stamp = stamp
-        self._goal_pub.publish(codec.encode(topics.remote(topics.ARM_GOAL), ArmGoal(stamp, tuple(
-            (float(t), tuple(float(v) for v in q)) for t, q in key_poses))))
+        self._goal_pub.publish(codec.encode(topics.remote(topics.ARM_GOAL), core.arm_goal(stamp, key_poses)))
         return stamp
 
     def wait_for_arm_goal(self, timeout_s: float) -> dict[str, str]:
@@ -182,8 +182,7 @@ class Operator:
         """Publish the mission; returns its stamp [ns] (the key of its status)."""
         self._wait_for_listener(self._mission_pub, names.POSITION_CONTROLLER, "scripts/remote", connect_timeout_s)
         stamp = now_ns(self.node)
-        self._mission_pub.publish(codec.encode(topics.MISSION, PathValue(stamp, tuple(
-            (x, y, 0.0) for x, y in mission.waypoints))))
+        self._mission_pub.publish(codec.encode(topics.MISSION, core.mission(stamp, mission.waypoints)))
         return stamp
 
     def linger(self, timeout_s: float = 3.0) -> None:
@@ -223,21 +222,25 @@ class Operator:
         if not result.successful:
             raise RefusedError(f"the network emulator refused the change and keeps its channel: {result.reason}")
 
-    def estop(self, engage: bool, repeat_s: float = 1.0, connect_timeout_s: float = 10.0) -> None:
-        """Engage or release the e-stop; repeated at 10 Hz for ``repeat_s`` against packet loss."""
+    def estop(self, engage: bool, repeat_s: float | None = None, connect_timeout_s: float = 10.0) -> None:
+        """Engage or release the e-stop, sent again as the operator core's policy says (for
+        ``repeat_s`` instead of its duration if given) against packet loss."""
         self._wait_for_listener(self._estop_pub, names.NETWORK_EMULATOR, "scripts/network", connect_timeout_s)
         if names.POSITION_CONTROLLER in self.node.get_node_names():   # it aborts the mission on an e-stop
             self._wait_for_listener(self._estop_pub, names.POSITION_CONTROLLER, "scripts/remote", connect_timeout_s)
-        end = time.monotonic() + repeat_s
-        while time.monotonic() < end:
+        settings = self.config.operator if repeat_s is None else replace(self.config.operator, estop_repeat_s=repeat_s)
+        start = time.monotonic()
+        for offset_s in core.estop_offsets_s(settings):
+            due = start + offset_s
+            self._spin_until(lambda: time.monotonic() >= due, offset_s + 1.0)
             self._estop_pub.publish(codec.encode(topics.remote(topics.ESTOP), engage))
-            self._spin_until(lambda: False, 0.1)
+        self._spin_until(lambda: False, 1.0 / settings.estop_repeat_hz)
 
 
     def drive(self, connect_timeout_s: float = 10.0) -> None:
         """Drive from this terminal until Ctrl-C or the end of input (:mod:`operator_console.keyboard`)."""
         self._wait_for_listener(self._drive_pub, names.POSITION_CONTROLLER, "scripts/remote", connect_timeout_s)
-        keys = KeyboardTeleop()
+        keys = KeyboardTeleop.for_config(self.config)
         print(KEYBOARD_HELP, flush=True)
         fd = sys.stdin.fileno()
         saved = termios.tcgetattr(fd) if os.isatty(fd) else None
@@ -317,7 +320,7 @@ def _parser() -> argparse.ArgumentParser:
                       help="e.g. uplink.channel.loss_probability=0.1 (values are YAML: 0.1, true, netem)")
     for name, text in (("estop", "engage the e-stop (latched)"), ("release", "release the e-stop")):
         p = subcommand(sub, name, text)
-        p.add_argument("--repeat", type=float, default=1.0, help="seconds to keep sending (default 1)")
+        p.add_argument("--repeat", type=float, help="seconds to keep sending (default: operator.estop_repeat_s, 1)")
     subcommand(sub, "cancel", "cancel the running mission (the base stops where it is)")
     subcommand(sub, "drive", "drive the base and jog the arm from this terminal (teleop_twist_keyboard keys)")
     web = subcommand(sub, "web", "serve the operator station to a browser (see SECURITY.md before exposing it)")
@@ -392,8 +395,9 @@ def main(argv: list[str] | None = None) -> int:
             operator.reconfigure_link(parse_settings(options.settings))
             print("network emulator reconfigured")
         elif options.command in ("dig", "arm-goal"):
-            key_poses = dig_cycle_key_poses(ArmParams()) if options.command == "dig" else load_arm_goal(options.file)
-            validate_key_poses(key_poses, operator.config.joint_limits)
+            config = operator.config
+            key_poses = core.dig_key_poses(config) if options.command == "dig" else \
+                core.checked_key_poses(config, load_arm_goal(options.file))
             operator.send_arm_goal(key_poses)
             print(f"sent arm goal with {len(key_poses)} key poses over {key_poses[-1][0]:.1f} s", flush=True)
             if options.wait:

@@ -34,23 +34,19 @@ from websockets.http11 import Request as HttpRequest
 from websockets.http11 import Response
 
 import operator_console
-from excavator_arm_control.trajectory import dig_cycle_key_poses, validate_key_poses
 from excavator_base_control.mission import MAX_WAYPOINTS
-from excavator_base_control.teleop import DriveSettings
 from excavator_common import codec, names, topics
 from excavator_common.guards import Refusals, TokenBucket
-from excavator_common.values import ArmGoal, ArmJog, Drive, PathValue
-from excavator_plant.arm_model import ArmParams
+from excavator_common.values import ArmJog, Drive
 from excavator_ros import qos
 from excavator_ros.runtime import StartupError, declare_config, log_sink, message_class, now_ns
+from operator_console import core
 from operator_console.access import StationAccess
-from operator_console.mission import ConsoleConfig
 from operator_console.web import FRAME_RATE_HZ, MESSAGES_PER_S, BadRequest, Control, LiveState, Request, parse
 
 STATIC = Path(operator_console.__file__).resolve().parent / "static"
 PAGES = {"/": ("index.html", "text/html; charset=utf-8"), "/app.js": ("app.js", "text/javascript; charset=utf-8"),
          "/style.css": ("style.css", "text/css; charset=utf-8")}
-REPEATS, REPEAT_PERIOD_S = 5, 0.1     # e-stop engage/release sent five times, against packet loss
 # Sent with every response: no other site may frame the station (a click on a hidden station page
 # would be a click on its e-stop or release), load its scripts or learn its address (the token).
 SECURITY_HEADERS = (("Content-Security-Policy", "default-src 'self'; img-src 'self' blob: data:; "
@@ -66,8 +62,7 @@ class WebConsoleNode(Node):
         super().__init__(names.WEB_CONSOLE)
         self.access = access
         self.refusals = Refusals(log_sink(self), "browser request")
-        self.config = declare_config(self, ConsoleConfig)
-        self.drive_settings = DriveSettings()
+        self.config = declare_config(self, core.ConsoleConfig)
         self.lock = threading.Lock()
         self.state = LiveState(workspace=self.config.workspace)
         self.control = Control()
@@ -127,13 +122,13 @@ class WebConsoleNode(Node):
             return "watching: take control first"
         stamp = now_ns(self)
         if request.op == "mission":
-            self._publish(topics.MISSION, PathValue(stamp, tuple((x, y, 0.0) for x, y in request.waypoints)))
+            self._publish(topics.MISSION, core.mission(stamp, request.waypoints))
         elif request.op == "cancel":
-            self._publish(topics.MISSION, PathValue(stamp, ()))
+            self._publish(topics.MISSION, core.mission(stamp, ()))
         elif request.op in ("estop", "release"):
             engage = request.op == "estop"
-            for k in range(REPEATS):
-                self._loop.call_later(k * REPEAT_PERIOD_S, self._publish, topics.remote(topics.ESTOP), engage)
+            for offset_s in core.estop_offsets_s(self.config.operator):
+                self._loop.call_later(offset_s, self._publish, topics.remote(topics.ESTOP), engage)
         elif request.op == "drive":
             self._driving = client if (request.v, request.omega) != (0.0, 0.0) else None
             self._publish(topics.DRIVE, Drive(stamp, request.v, request.omega))
@@ -141,10 +136,7 @@ class WebConsoleNode(Node):
             self._jogging = client if any(request.rates) else None
             self._publish(topics.remote(topics.ARM_JOG), ArmJog(stamp, request.rates))
         elif request.op == "dig":
-            key_poses = dig_cycle_key_poses(ArmParams())
-            validate_key_poses(key_poses, self.config.joint_limits)
-            self._publish(topics.remote(topics.ARM_GOAL), ArmGoal(stamp, tuple(
-                (float(t), tuple(float(v) for v in q)) for t, q in key_poses)))
+            self._publish(topics.remote(topics.ARM_GOAL), core.arm_goal(stamp, core.dig_key_poses(self.config)))
         elif request.op == "take_control":
             previous = self.control.take(client)
             if previous is not None and previous in (self._driving, self._jogging):
@@ -213,7 +205,7 @@ class WebConsoleNode(Node):
                     await connection.close(1008, "too many messages")
                     break
                 try:
-                    request = parse(text, self.config.workspace, self.drive_settings, MAX_WAYPOINTS)
+                    request = parse(text, self.config, MAX_WAYPOINTS)
                 except BadRequest as exc:
                     self.get_logger().warning(f"browser {client} sent a bad message and is disconnected: {exc}")
                     await connection.close(1008, str(exc)[:120])

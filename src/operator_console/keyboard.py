@@ -9,12 +9,15 @@
 
 A key held is motion: a terminal repeats a held key (after a delay of about 0.5 s), so the last
 key holds for ``HOLD_S`` after it was read; when no key comes, the request falls to zero and the
-remote side's ramps stop the base (its deadman stops it if this program dies).
+remote side's ramps stop the base (its deadman stops it if this program dies). The speeds start
+at the operator core's normal fraction of the configured limits and never exceed the limits.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+
+from operator_console.core import ConsoleConfig
 
 HOLD_S = 0.6
 MOVES = {"i": (1, 0), "o": (1, -1), "j": (0, 1), "l": (0, -1), "u": (1, 1), ",": (-1, 0), ".": (-1, 1),
@@ -28,14 +31,21 @@ HELP = __doc__.split("::")[1].split("A key held")[0].rstrip() if __doc__ else ""
 class KeyboardTeleop:
     """The request the keys make: speed [m/s], turn rate [rad/s] and joint rates [rad/s]."""
 
-    speed_m_s: float = 0.2
-    turn_rad_s: float = 0.6
-    jog_rad_s: float = 0.15
-    max_speed_m_s: float = 0.3
-    max_turn_rad_s: float = 0.8
+    speed_m_s: float
+    turn_rad_s: float
+    jog_rad_s: float
+    max_speed_m_s: float
+    max_turn_rad_s: float
     _move: tuple[int, int] = (0, 0)
     _jog: tuple[int, int] | None = None
     _last_key_s: float = field(default=-1e9)
+
+    @classmethod
+    def for_config(cls, config: ConsoleConfig) -> KeyboardTeleop:
+        """Keys at the normal fraction of the configured limits, adjustable up to the limits."""
+        d, fraction = config.drive, config.operator.normal_fraction
+        return cls(fraction * d.max_speed_m_s, fraction * d.max_turn_rate_rad_s,
+                   fraction * config.jog.max_rate_rad_s, d.max_speed_m_s, d.max_turn_rate_rad_s)
 
     def press(self, key: str, now_s: float) -> None:
         """A key read from the terminal at ``now_s``."""

@@ -15,22 +15,12 @@ check the position controller applies when the mission arrives.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from excavator_arm_control.trajectory import JointLimits
 from excavator_base_control.mission import MissionError, Workspace, number, validate_waypoints
 from excavator_common.params import read_yaml
-
-
-@dataclass(frozen=True)
-class ConsoleConfig:
-    """What the console checks before sending: the workspace and the arm's joint ranges (the same
-    ``/**`` parameters the position and arm controllers apply)."""
-
-    workspace: Workspace = field(default_factory=Workspace)
-    joint_limits: JointLimits = field(default_factory=JointLimits)
 
 
 @dataclass(frozen=True)

@@ -25,11 +25,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from excavator_arm_control.tracking import JogSettings
 from excavator_base_control.mission import MissionError, Workspace, validate_waypoints
-from excavator_base_control.teleop import DriveSettings
 from excavator_common.values import PathValue, PoseSample, Status
 from excavator_plant.arm_model import ArmModel, ArmParams
+from operator_console.core import ConsoleConfig
 
 MAX_MESSAGE_BYTES = 8192
 FRAME_RATE_HZ = 15.0
@@ -62,9 +61,9 @@ def _number(value: Any, name: str, limit: float) -> float:
     return float(value)
 
 
-def parse(text: str | bytes, workspace: Workspace, drive: DriveSettings, max_waypoints: int,
-          jog: JogSettings | None = None) -> Request:
-    """The request a browser message makes, or :class:`BadRequest`."""
+def parse(text: str | bytes, config: ConsoleConfig, max_waypoints: int) -> Request:
+    """The request a browser message makes, or :class:`BadRequest`: numbers within twice the
+    configured limits (the remote side clamps them to the limits)."""
     if isinstance(text, bytes) or len(text.encode()) > MAX_MESSAGE_BYTES:
         raise BadRequest(f"messages are JSON text of at most {MAX_MESSAGE_BYTES} bytes")
     try:
@@ -82,19 +81,19 @@ def parse(text: str | bytes, workspace: Workspace, drive: DriveSettings, max_way
         if not isinstance(raw, list) or not all(isinstance(p, list) and len(p) == 2 for p in raw):
             raise BadRequest("waypoints must be a list of [x, y] pairs")
         try:
-            waypoints = validate_waypoints([tuple(_number(v, "waypoint", 1e6) for v in p) for p in raw], workspace,
-                                           source="browser mission", max_waypoints=max_waypoints)
+            waypoints = validate_waypoints([tuple(_number(v, "waypoint", 1e6) for v in p) for p in raw],
+                                           config.workspace, source="browser mission", max_waypoints=max_waypoints)
         except MissionError as exc:
             raise BadRequest(str(exc)) from exc
         return Request(op, waypoints=tuple(waypoints))
     if op == "drive":
-        return Request(op, v=_number(message.get("v"), "v", 2 * drive.max_speed_m_s),
-                       omega=_number(message.get("omega"), "omega", 2 * drive.max_turn_rate_rad_s))
+        return Request(op, v=_number(message.get("v"), "v", 2 * config.drive.max_speed_m_s),
+                       omega=_number(message.get("omega"), "omega", 2 * config.drive.max_turn_rate_rad_s))
     if op == "jog":
         raw = message.get("rates")
         if not isinstance(raw, list) or len(raw) != 3:
             raise BadRequest("rates must be [boom, stick, bucket] joint rates in rad/s")
-        limit = 2 * (jog or JogSettings()).max_rate_rad_s
+        limit = 2 * config.jog.max_rate_rad_s
         a, b, c = (_number(r, "joint rate", limit) for r in raw)
         return Request(op, rates=(a, b, c))
     if op == "release" and message.get("confirm") is not True:
