@@ -73,6 +73,7 @@
       estop_repeat_s: 1.0        # an e-stop engage or release is sent again for this long ...
       estop_repeat_hz: 10.0      # ... this often, against packet loss
       stale_after_s: 0.5         # the station marks data older than this stale and stops driving
+      contact_full_scale_n: 5000.0  # the soil force on the bucket at which the gamepad rumbles at full strength
 
 excavator_plant:
   ros__parameters:
@@ -100,6 +101,7 @@ excavator_plant:
       initial_stick_rad: -2.1290
       initial_bucket_rad: -0.0049
       status_period_s: 0.1
+      wrench_period_s: 0.05      # the soil's force on the bucket (for the operator's contact feedback)
     soil:                        # (11)-(13) at the bucket tip; see SoilParams for the sources
       specific_force_n_m2: 10000.0   # k1
       cut_width_m: 1.0               # b
@@ -124,6 +126,24 @@ excavator_plant:
       boom_kd_nms_rad: 1.2e+6
       stick_kd_nms_rad: 2.1e+5
       bucket_kd_nms_rad: 2.5e+4
+
+camera:
+  ros__parameters:
+    camera:                      # the cab camera: its view rendered from the model and the plant's samples
+      rate_hz: 10.0              # frames per second
+      width_px: 320
+      height_px: 240
+      hfov_rad: 1.6              # horizontal field of view
+      mount_x_m: -0.8            # where it sits on base_link (x forward, y left, z up): the cab, left of the boom
+      mount_y_m: 1.0
+      mount_z_m: 2.3
+      pitch_rad: 0.35            # looking down by this much
+      yaw_rad: 0.0
+      jpeg_quality: 70           # 1-100 (libjpeg-turbo)
+      renderer: raster           # 'raster' (Pillow, the default) or 'vtk' (VTK offscreen, pip install vtk)
+    authority:
+      state_publishers: [excavator_plant]
+      mission_publishers: [network_emulator]
 
 velocity_controller:
   ros__parameters:
@@ -203,7 +223,8 @@ arm_controller:
 network_emulator:
   ros__parameters:
     uplink:                      # machine -> remote
-      topics: [odom, joint_states, arm_status, base_status]
+      topics: [odom, joint_states, arm_status, base_status, bucket_wrench, camera/image_raw/compressed,
+               camera/camera_info]
       channel:
         model: netem
         delay_s: 0.005
@@ -211,7 +232,7 @@ network_emulator:
         loss_probability: 0.02
         seed: 1
     downlink:                    # remote -> machine
-      topics: [cmd_vel, estop, arm_torque_cmd, arm_goal, arm_jog]
+      topics: [cmd_vel, estop, arm_torque_cmd, arm_goal, arm_jog, mission]
       channel:
         model: netem
         delay_s: 0.005

@@ -9,7 +9,7 @@ import textwrap
 
 from conftest import REPO
 
-PURE = ("excavator_common", "excavator_plant", "excavator_base_control", "excavator_arm_control",
+PURE = ("excavator_common", "excavator_plant", "excavator_camera", "excavator_base_control", "excavator_arm_control",
         "network_emulator", "excavator_sides", "excavator_bags", "excavator_batch", "excavator_campaign",
         "operator_console")
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import http.server
 import json
+import math
 import os
 import pty
 import shutil
@@ -158,9 +159,32 @@ def _drive_from_a_terminal(stack: Stack) -> tuple[float, float]:
     return first, last
 
 
+def _start_web_console(stack: Stack, port: int) -> tuple[subprocess.Popen[bytes], str]:
+    """``excavator-console web`` beside the stack; the process and the address it printed."""
+    with open(stack.logs / "web_console.log", "wb") as log:
+        web = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "web", "--port", str(port),
+                                "--ros-args", "--params-file", str(REPO / "config" / "excavator.yaml")],
+                               env=stack.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    deadline = time.monotonic() + 30
+    while "operator station: " not in (stack.logs / "web_console.log").read_text():
+        assert time.monotonic() < deadline and web.poll() is None, (stack.logs / "web_console.log").read_text()
+        time.sleep(0.1)
+    return web, (stack.logs / "web_console.log").read_text().split("operator station: ")[1].split()[0]
+
+
+def _click_map(page, x_m: float, y_m: float) -> None:
+    """A click on the map at (x, y) [m], at its default view (the origin in the middle, 40 px/m)."""
+    box = page.locator("#map").bounding_box()
+    assert box is not None
+    page.mouse.click(box["x"] + box["width"] / 2 + 40 * x_m, box["y"] + box["height"] / 2 - 40 * y_m)
+
+
+CHROMIUM_NEEDED = pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get install chromium; "
+                                                              "scripts/test does it when run as root)")
+
+
 @pytest.mark.integration
-@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get install chromium; scripts/test does "
-                                              "it when run as root)")
+@CHROMIUM_NEEDED
 def test_the_operator_station_in_a_browser(tmp_path):
     from playwright.sync_api import sync_playwright
 
@@ -170,15 +194,7 @@ def test_the_operator_station_in_a_browser(tmp_path):
     figures: dict[str, float] = {}
     try:
         stack.start()
-        with open(stack.logs / "web_console.log", "wb") as log:
-            web = subprocess.Popen([str(REPO / ".venv" / "bin" / "excavator-console"), "web", "--port", str(port),
-                                    "--ros-args", "--params-file", str(REPO / "config" / "excavator.yaml")],
-                                   env=stack.env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-        deadline = time.monotonic() + 30
-        while "operator station: " not in (stack.logs / "web_console.log").read_text():
-            assert time.monotonic() < deadline and web.poll() is None, (stack.logs / "web_console.log").read_text()
-            time.sleep(0.1)
-        url = (stack.logs / "web_console.log").read_text().split("operator station: ")[1].split()[0]
+        web, url = _start_web_console(stack, port)
         token = url.split("token=")[1]
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
@@ -198,9 +214,16 @@ def test_the_operator_station_in_a_browser(tmp_path):
                 page.close()
             finally:
                 evil.shutdown()
-            page = browser.new_page(viewport={"width": 1240, "height": 1000})
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
             page.goto(url)
             _wait_for(page, stack, "window.excavator.metrics.frames > 30 && window.excavator.state.frame.pose")
+            # The station fits a 1280 x 800 screen: map, camera, e-stop, state and drive without scrolling.
+            assert page.evaluate("[document.documentElement.scrollWidth, document.documentElement.scrollHeight]") \
+                == [1280, 800]
+            for element in ("#map", "#camera", "#estop", "#machine", "#stick"):
+                box = page.locator(element).bounding_box()
+                assert box is not None and box["x"] >= 0 and box["y"] >= 0 and box["x"] + box["width"] <= 1280 \
+                    and box["y"] + box["height"] <= 800, (element, box)
             assert "token" not in page.url, "the token stays in the address bar"
             metrics = page.evaluate("window.excavator.metrics")
             figures["first_frame_ms"] = metrics["firstFrameAt"] - metrics["loadedAt"]
@@ -212,8 +235,8 @@ def test_the_operator_station_in_a_browser(tmp_path):
             from websockets.sync.client import connect
             with connect(f"ws://127.0.0.1:{port}/ws?token={token}", origin=f"http://127.0.0.1:{port}",
                          open_timeout=10) as watcher:
-                watcher.send(json.dumps({"op": "drive", "v": 0.3, "omega": 0.0}))
-                notices = [m for m in (watcher.recv(timeout=5) for _ in range(40)) if "notice" in m]
+                watcher.send(json.dumps({"op": "drive", "forward": 1.0, "turn": 0.0}))
+                notices = [m for m in (watcher.recv(timeout=5) for _ in range(60)) if isinstance(m, str) and "notice" in m]
                 assert notices and "take control first" in notices[0]
                 watcher.send("{not json")
                 with pytest.raises(ConnectionClosed) as closed:
@@ -221,11 +244,9 @@ def test_the_operator_station_in_a_browser(tmp_path):
                         watcher.recv(timeout=5)
                 assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
 
-            # Three waypoints placed by clicking (40 px per metre around the origin), then sent.
-            box = page.locator("#map").bounding_box()
-            assert box is not None
+            # Three waypoints placed by clicking, then sent.
             for x, y in ((1.0, 0.0), (1.5, 0.5), (2.0, 0.5)):
-                page.mouse.click(box["x"] + 380 + 40 * x, box["y"] + 280 - 40 * y)
+                _click_map(page, x, y)
             assert page.text_content("#pending") == "3 waypoint(s) placed"
             page.click("#send")
             _wait_for(page, stack, "window.excavator.state.frame.mission.state === 'running'", 10_000)
@@ -235,11 +256,13 @@ def test_the_operator_station_in_a_browser(tmp_path):
             end = page.evaluate("window.excavator.state.frame.pose")
             assert np.hypot(end[0] - start[0], end[1] - start[1]) > 1.0, "the machine's marker did not move"
 
-            # Hold W for 2 s: the base drives forward; release: it stops.
+            # Hold Shift+W (turbo: the whole speed limit) for 2 s: the base drives forward; release: it stops.
+            page.keyboard.down("Shift")
             page.keyboard.down("KeyW")
             time.sleep(2.0)
             page.screenshot(path=str(tmp_path / "driving.png"))
             page.keyboard.up("KeyW")
+            page.keyboard.up("Shift")
             released = time.time()
             time.sleep(1.5)
             # Drive again, and close the page while driving.
@@ -249,13 +272,15 @@ def test_the_operator_station_in_a_browser(tmp_path):
             page.close()
             time.sleep(1.5)
             # A second browser: the e-stop on the Space key.
-            page = browser.new_page(viewport={"width": 1240, "height": 1000})
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
             page.goto(url)
             _wait_for(page, stack, "window.excavator.metrics.frames > 5")
-            # Hold the boom key for 1 s: the boom rises; release: it holds.
+            # Hold Shift+R (turbo) for 1 s: the boom rises; release: it holds.
+            page.keyboard.down("Shift")
             page.keyboard.down("KeyR")
             time.sleep(1.0)
             page.keyboard.up("KeyR")
+            page.keyboard.up("Shift")
             time.sleep(1.5)
             terminal = _drive_from_a_terminal(stack)
             page.keyboard.press("Space")
@@ -324,3 +349,156 @@ def test_the_operator_station_in_a_browser(tmp_path):
     assert "sent a bad message and is disconnected: not JSON" in log
     missions = list(read_messages(stack.bag, {topics.MISSION}))
     assert [len(m.poses) for _, _, m in missions][:1] == [3]
+
+
+# A gamepad for the page: navigator.getGamepads returns it while connected; its rumble actuator
+# records every effect. Tests set its buttons and axes and connect or disconnect it.
+FAKE_GAMEPAD = """
+(() => {
+  const button = () => ({ pressed: false, touched: false, value: 0 });
+  const pad = { id: "Test pad (STANDARD GAMEPAD)", index: 0, connected: false, mapping: "standard", timestamp: 0,
+                axes: [0, 0, 0, 0], buttons: Array.from({ length: 17 }, button), effects: [],
+                vibrationActuator: {
+                  playEffect(type, p) {
+                    pad.effects.push({ at: performance.timeOrigin + performance.now(), type, strength: p.strongMagnitude });
+                    return Promise.resolve("complete");
+                  },
+                  reset() {
+                    pad.effects.push({ at: performance.timeOrigin + performance.now(), type: "reset", strength: 0 });
+                    return Promise.resolve("complete");
+                  } } };
+  navigator.getGamepads = () => [pad.connected ? pad : null, null, null, null];
+  const announce = (name) => { const e = new Event(name); e.gamepad = pad; window.dispatchEvent(e); };
+  window.testPad = {
+    pad,
+    connect() { pad.connected = true; announce("gamepadconnected"); },
+    disconnect() { pad.connected = false; announce("gamepaddisconnected"); },
+    set(buttons, axes) {
+      Object.entries(buttons).forEach(([i, on]) => { pad.buttons[i].pressed = on; pad.buttons[i].value = on ? 1 : 0; });
+      if (axes) pad.axes = axes;
+    },
+  };
+})();
+"""
+
+
+def _epoch_ms() -> float:
+    return time.time() * 1000.0
+
+
+@pytest.mark.integration
+@CHROMIUM_NEEDED
+def test_camera_stale_view_and_gamepad_in_a_browser(tmp_path):
+    from playwright.sync_api import sync_playwright
+
+    stack = Stack(tmp_path)
+    port = _free_port()
+    web = None
+    marks: dict[str, float] = {}
+    try:
+        stack.start()
+        web, url = _start_web_console(stack, port)
+        with sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+            page = browser.new_page(viewport={"width": 1280, "height": 800})
+            page.add_init_script(FAKE_GAMEPAD)
+            page.goto(url)
+            # The camera's frames come through and are shown with their age and rate.
+            _wait_for(page, stack, "window.excavator.metrics.camera.frames > 20 && window.excavator.state.stale === null")
+            assert "frames/s" in page.text_content("#camera-fps") and "ms old" in page.text_content("#age-camera")
+            still = page.locator("#camera").screenshot()
+            page.evaluate("window.testPad.connect()")
+            assert "gamepad" in page.text_content("#pad-state")
+            page.click("#dig")                          # the arm moves: the view changes; the pad feels the soil
+            marks["dig"] = _epoch_ms()
+            time.sleep(3.0)
+            assert page.locator("#camera").screenshot() != still, "the camera view did not change while the arm moved"
+            _wait_for(page, stack, "window.excavator.state.frame.arm_status.state === 'done'", 60_000)
+            marks["dig_done"] = _epoch_ms()
+            frames_shown = page.evaluate("window.excavator.metrics.camera.frames")
+
+            # The stick deflected without the enable button: nothing moves.
+            page.evaluate("window.testPad.set({}, [0, -1, 0, 0])")
+            marks["deflected"] = _epoch_ms()
+            time.sleep(1.0)
+            # LB held: the base drives; LB released (stick still deflected): it stops.
+            page.evaluate("window.testPad.set({4: true})")
+            marks["enabled"] = _epoch_ms()
+            time.sleep(2.0)
+            page.evaluate("window.testPad.set({4: false})")
+            marks["released"] = _epoch_ms()
+            time.sleep(1.5)
+            # Driving again, then the pad disconnects: it stops.
+            page.evaluate("window.testPad.set({4: true})")
+            time.sleep(1.5)
+            page.evaluate("window.testPad.disconnect()")
+            marks["disconnected"] = _epoch_ms()
+            time.sleep(1.5)
+
+            # The link freezes (the emulator stopped): stale within 0.6 s, and no driving meanwhile.
+            page.evaluate("window.testPad.connect(); window.testPad.set({4: true}, [0, 0, 0, 0])")
+            time.sleep(0.5)
+            emulator = stack.node_pid("network_emulator")
+            marks["frozen"] = _epoch_ms()
+            os.kill(emulator, signal.SIGSTOP)
+            try:
+                _wait_for(page, stack, "window.excavator.state.stale !== null", 5_000)
+                page.screenshot(path=str(tmp_path / "stale.png"))
+                assert "no data from the machine for" in page.text_content("#stale-banner")
+                page.evaluate("window.testPad.set({4: true}, [0, -1, 0, 0])")     # tries to drive while stale
+                time.sleep(1.0)
+            finally:
+                marks["resumed"] = _epoch_ms()
+                os.kill(emulator, signal.SIGCONT)
+            _wait_for(page, stack, "window.excavator.state.stale === null", 5_000)
+            page.evaluate("window.testPad.set({4: false}, [0, 0, 0, 0])")
+            time.sleep(0.5)
+            metrics = page.evaluate("window.excavator.metrics")
+            effects = page.evaluate("window.testPad.pad.effects")
+            browser.close()
+    finally:
+        if web is not None and web.poll() is None:
+            web.terminate()
+            web.wait(timeout=10)
+        stack.stop()
+        stack.kill_everything()
+
+    figures: dict[str, float] = {}
+    changes = metrics["staleChanges"]
+    went_stale = next(c["at"] for c in changes if c["stale"] and c["at"] > marks["frozen"])
+    cleared = next(c["at"] for c in changes if not c["stale"] and c["at"] > marks["resumed"])
+    figures["stale_after_freeze_s"] = (went_stale - marks["frozen"]) / 1000
+    figures["clear_after_resume_s"] = (cleared - marks["resumed"]) / 1000
+    # While stale the page sent no request to move, though the pad asked for one.
+    assert not [d for d in metrics["drives"] if went_stale < d["at"] < cleared and d["forward"] != 0], metrics["drives"]
+
+    drives = [(t / 1e6, m.twist.linear.x) for _, t, m in read_messages(stack.bag, {topics.DRIVE})]
+    moving = [t for t, v in drives if v > 0]
+    assert not [t for t in moving if marks["deflected"] < t < marks["enabled"]], "drove without the enable button"
+    assert [t for t in moving if marks["enabled"] < t < marks["released"]], "did not drive with the enable button held"
+    speeds = _speeds(stack.bag)
+    for event in ("released", "disconnected"):
+        figures[f"{event}_to_stop_s"] = _stop_times(speeds, marks[event] / 1000)[0]
+    held = [v for t, v in speeds if marks["enabled"] / 1000 + 1.0 < t < marks["released"] / 1000 - 0.2]
+    assert held and min(held) > 0.15, f"the base did not drive while LB was held: {held[:5]}"
+
+    # The rumble follows the soil's force on the bucket, as it came through to the remote side.
+    contact = [(t / 1e6, math.hypot(m.wrench.force.x, m.wrench.force.z))
+               for _, t, m in read_messages(stack.bag, {topics.remote(topics.BUCKET_WRENCH)})
+               if marks["dig"] < t / 1e6 < marks["dig_done"]]
+    strength_at = lambda t: next((e["strength"] for e in reversed(effects) if e["at"] <= t), 0.0)
+    touching = [t for t, f in contact if f > 500.0]
+    free = [t for t, f in contact if f == 0.0]
+    assert touching and free, "the dig cycle never touched the soil, or never left it"
+    figures["rumble_in_contact"] = sum(strength_at(t + 300) > 0 for t in touching) / len(touching)
+    figures["rumble_out_of_contact"] = sum(strength_at(t + 300) > 0 for t in free) / len(free)
+    figures["rumble_max"] = max(e["strength"] for e in effects)
+    print("station figures: " + ", ".join(f"{k} {v:.3f}" for k, v in figures.items()))
+    assert figures["stale_after_freeze_s"] <= 0.6 and figures["clear_after_resume_s"] <= 0.5, figures
+    assert figures["released_to_stop_s"] <= 0.6 and figures["disconnected_to_stop_s"] <= 0.6, figures
+    assert figures["rumble_in_contact"] > 0.9 and figures["rumble_out_of_contact"] < 0.1, figures
+    assert 0.3 < figures["rumble_max"] <= 1.0
+    # Every frame the page showed came through the link; the bag holds both sides.
+    sent = len(list(read_messages(stack.bag, {topics.machine(topics.CAMERA_IMAGE)})))
+    delivered = len(list(read_messages(stack.bag, {topics.remote(topics.CAMERA_IMAGE)})))
+    assert 0 < frames_shown <= delivered <= sent

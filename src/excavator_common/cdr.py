@@ -157,7 +157,8 @@ def _twist_stamped_layout(frame_id: str) -> tuple[bytes, int, int]:
 
 
 def twist_stamped(t_ns: int, frame_id: str, twist: Sequence[float]) -> bytes:
-    """geometry_msgs/TwistStamped: ``twist`` (vx, vy, vz, wx, wy, wz)."""
+    """geometry_msgs/TwistStamped: ``twist`` (vx, vy, vz, wx, wy, wz); also geometry_msgs/WrenchStamped
+    (force, torque), whose layout is the same: a header and two Vector3."""
     if len(twist) != 6:
         raise ValueError(f"a twist has 6 values, got {len(twist)}")
     template, stamp, twist_at = _twist_stamped_layout(frame_id)
@@ -205,6 +206,16 @@ def tf_message(transforms: Sequence[tuple[int, str, str, Sequence[float]]]) -> b
     template, stamps, poses = _tf_layout(tuple((parent, child) for _, parent, child, _ in transforms))
     return _fill(template, [(at, t[0]) for at, t in zip(stamps, transforms)],
                  [(at, t[3]) for at, t in zip(poses, transforms)])
+
+
+def compressed_image(t_ns: int, frame_id: str, image_format: str, data: bytes) -> bytes:
+    """sensor_msgs/CompressedImage: header, format, the encoded bytes (uint8[])."""
+    w = CdrWriter()
+    w.header(t_ns, frame_id)
+    w.string(image_format)
+    w.count(len(data))
+    w.buf += data
+    return w.finish()
 
 
 def diagnostic_array(t_ns: int, frame_id: str,
@@ -358,8 +369,20 @@ def read_odometry(data: bytes | memoryview) -> tuple[int, str, str, tuple[float,
     return t_ns, frame_id, child, pose, twist
 
 
+def read_compressed_image(data: bytes | memoryview) -> tuple[int, str, str, bytes]:
+    """sensor_msgs/CompressedImage as (stamp [ns], frame_id, format, data)."""
+    r = CdrReader(data)
+    t_ns, frame_id = r.header()
+    image_format = r.string()
+    n = r.count()
+    if n > len(data) - r.pos:
+        raise Unreadable("image data longer than the message")
+    return t_ns, frame_id, image_format, bytes(data[r.pos:r.pos + n])
+
+
 def read_twist_stamped(data: bytes | memoryview) -> tuple[int, str, tuple[float, ...]]:
-    """geometry_msgs/TwistStamped as (stamp [ns], frame_id, (vx, vy, vz, wx, wy, wz))."""
+    """geometry_msgs/TwistStamped as (stamp [ns], frame_id, (vx, vy, vz, wx, wy, wz)); also
+    geometry_msgs/WrenchStamped (force, torque)."""
     r = CdrReader(data)
     t_ns, frame_id = r.header()
     return t_ns, frame_id, r.doubles(6)

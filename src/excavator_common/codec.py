@@ -28,17 +28,23 @@ from excavator_common.values import (
     NS,
     ArmGoal,
     ArmJog,
+    CameraModel,
     Drive,
+    ImageFrame,
     JointSample,
     PathValue,
     PoseSample,
     Status,
     TorqueCommand,
     VelocityCommand,
+    Wrench,
 )
 
 ODOM_FRAME = "odom"
 BASE_FRAME = "base_link"
+CAMERA_FRAME = "camera_optical"
+IMAGE_FORMATS = ("jpeg",)     # what CompressedImage receivers accept (image_transport's compressed names)
+MAX_IMAGE_PX = 4096           # a camera model wider or taller than this is refused
 MAX_PATH_POINTS = 2000        # a mission or planned path with more poses is refused before decoding
 MAX_TRAJECTORY_POINTS = 200   # an arm goal with more key poses is refused before decoding
 
@@ -438,6 +444,81 @@ class TrajectoryCodec(_Bounded[ArmGoal]):
         return ArmGoal(stamp_ns(msg.header.stamp), tuple(poses))
 
 
+# -- geometry_msgs/WrenchStamped ---------------------------------------------------------------------
+
+class WrenchCodec(_Bounded[Wrench]):
+    """:class:`Wrench` in ``base_link`` (the layout of TwistStamped: a header and two Vector3)."""
+
+    typename = t.WRENCH_STAMPED
+
+    def example(self) -> Wrench:
+        return Wrench(0, (0.0, 0.0, 0.0))
+
+    def encode(self, value: Wrench) -> bytes:
+        return cdr.twist_stamped(value.stamp_ns, BASE_FRAME, tuple(map(float, (*value.force, *value.torque))))
+
+    def decode(self, data: bytes | memoryview) -> Wrench:
+        t_ns, _, six = self._fields(data, cdr.read_twist_stamped,
+                                    lambda msg: (stamp_ns(msg.header.stamp), msg.header.frame_id,
+                                                 _vector(msg.wrench.force) + _vector(msg.wrench.torque)))
+        return Wrench(t_ns, (six[0], six[1], six[2]), (six[3], six[4], six[5]))
+
+
+# -- sensor_msgs/CompressedImage, sensor_msgs/CameraInfo ----------------------------------------------
+
+class CompressedImageCodec(_Bounded[ImageFrame]):
+    """:class:`ImageFrame` in the camera's optical frame; a format other than
+    :data:`IMAGE_FORMATS` is refused (what the bytes hold is checked by the receiver)."""
+
+    typename = t.COMPRESSED_IMAGE
+
+    def example(self) -> ImageFrame:
+        return ImageFrame(0, "jpeg", b"\xff\xd8\xff\xd9")
+
+    def encode(self, value: ImageFrame) -> bytes:
+        return cdr.compressed_image(value.stamp_ns, CAMERA_FRAME, value.format, value.data)
+
+    def decode(self, data: bytes | memoryview) -> ImageFrame:
+        t_ns, _, image_format, image = self._fields(
+            data, cdr.read_compressed_image,
+            lambda msg: (stamp_ns(msg.header.stamp), msg.header.frame_id, msg.format, bytes(msg.data)))
+        if image_format not in IMAGE_FORMATS:
+            raise MessageError(f"compressed image format {image_format[:20]!r} is not one of {list(IMAGE_FORMATS)}")
+        return ImageFrame(t_ns, image_format, image)
+
+
+_CameraInfo, _RegionOfInterest = _T[t.CAMERA_INFO_TYPE], _T["sensor_msgs/msg/RegionOfInterest"]
+
+
+class CameraInfoCodec(_Bounded[CameraModel]):
+    """:class:`CameraModel` as CameraInfo (plumb_bob with zero distortion, no rectification)."""
+
+    typename = t.CAMERA_INFO_TYPE
+
+    def example(self) -> CameraModel:
+        return CameraModel(0, 320, 240, 160.0, 160.0, 160.0, 120.0)
+
+    def encode(self, value: CameraModel) -> bytes:
+        v = value
+        k = np.array([v.fx, 0.0, v.cx, 0.0, v.fy, v.cy, 0.0, 0.0, 1.0])
+        p = np.array([v.fx, 0.0, v.cx, 0.0, 0.0, v.fy, v.cy, 0.0, 0.0, 0.0, 1.0, 0.0])
+        msg = _CameraInfo(header=header(v.stamp_ns, CAMERA_FRAME), height=v.height_px, width=v.width_px,
+                          distortion_model="plumb_bob", d=np.zeros(5), k=k, r=np.eye(3).ravel(), p=p, binning_x=0,
+                          binning_y=0, roi=_RegionOfInterest(x_offset=0, y_offset=0, height=0, width=0,
+                                                             do_rectify=False))
+        return serialize(msg, self.typename)
+
+    def decode(self, data: bytes | memoryview) -> CameraModel:
+        msg = self._message(data)
+        width, height = int(msg.width), int(msg.height)
+        if not (0 < width <= MAX_IMAGE_PX and 0 < height <= MAX_IMAGE_PX):
+            raise MessageError(f"camera info of {width} x {height} px is not within 1..{MAX_IMAGE_PX}")
+        if len(msg.k) != 9:
+            raise MessageError("camera info has no 3 x 3 camera matrix k")
+        return CameraModel(stamp_ns(msg.header.stamp), width, height, float(msg.k[0]), float(msg.k[4]),
+                           float(msg.k[2]), float(msg.k[5]))
+
+
 # -- which codec for which topic -----------------------------------------------------------------------
 
 _ODOM, _STATUS, _PATHS = OdometryCodec(), DiagnosticsCodec(), PathCodec()
@@ -447,13 +528,14 @@ _BY_NAME: dict[str, Codec[Any]] = {
     t.ARM_TORQUE_CMD: JointStateCodec(TorqueCommand, t.ARM_JOINTS),
     t.ARM_REFERENCE: JointStateCodec(JointSample, t.ARM_JOINTS),
     t.ARM_JOG: JointStateCodec(ArmJog, t.ARM_JOINTS), t.ARM_GOAL: TrajectoryCodec(t.ARM_JOINTS),
-    t.ARM_STATUS: _STATUS, t.BASE_STATUS_NAME: _STATUS,
+    t.ARM_STATUS: _STATUS, t.BASE_STATUS_NAME: _STATUS, t.BUCKET_WRENCH: WrenchCodec(),
+    t.CAMERA_IMAGE: CompressedImageCodec(), t.CAMERA_INFO: CameraInfoCodec(), t.MISSION_NAME: _PATHS,
 }
 CODECS: dict[str, Codec[Any]] = {
     **{f"{ns}/{name}": codec for name, codec in _BY_NAME.items() for ns in (t.MACHINE_NS, t.REMOTE_NS)},
     t.WHEEL_STATES: JointStateCodec(JointSample, t.WHEEL_JOINTS),
     t.WHEEL_TORQUE_CMD: JointStateCodec(TorqueCommand, t.WHEEL_JOINTS),
-    t.ARM_HOLD_STATUS: _STATUS, t.MISSION: _PATHS, t.PLANNED_PATH: _PATHS, t.DRIVE: TwistCodec(Drive),
+    t.ARM_HOLD_STATUS: _STATUS, t.CAMERA_STATUS: _STATUS, t.PLANNED_PATH: _PATHS, t.DRIVE: TwistCodec(Drive),
     t.MISSION_STATUS: _STATUS, t.BASE_REFERENCE: _ODOM, t.NETWORK_STATISTICS: _STATUS, t.DIAGNOSTICS: _STATUS,
     t.ROBOT_DESCRIPTION: StringCodec(),
 }

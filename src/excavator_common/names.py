@@ -1,6 +1,7 @@
 """Node names: the parameter-file sections and the ROS node names of the stack."""
 
 PLANT = "excavator_plant"
+CAMERA = "camera"
 VELOCITY_CONTROLLER = "velocity_controller"
 POSITION_CONTROLLER = "position_controller"
 ARM_CONTROLLER = "arm_controller"

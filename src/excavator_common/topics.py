@@ -21,17 +21,22 @@ ARM_TORQUE_CMD = "arm_torque_cmd"  # sensor_msgs/JointState (effort), the arm co
 ARM_GOAL = "arm_goal"              # trajectory_msgs/JointTrajectory, operator goal (latched)
 ARM_JOG = "arm_jog"                # sensor_msgs/JointState (velocity), operator's held jog keys
 ARM_REFERENCE = "arm_reference"    # sensor_msgs/JointState, the reference of each arm command
-UPLINK = (ODOM, JOINT_STATES, ARM_STATUS, BASE_STATUS_NAME)
-DOWNLINK = (CMD_VEL, ESTOP, ARM_TORQUE_CMD, ARM_GOAL, ARM_JOG)
+BUCKET_WRENCH = "bucket_wrench"    # geometry_msgs/WrenchStamped, the soil's force on the bucket tip (20 Hz)
+CAMERA_IMAGE = "camera/image_raw/compressed"   # sensor_msgs/CompressedImage (JPEG), the cab camera (10 Hz)
+CAMERA_INFO = "camera/camera_info"             # sensor_msgs/CameraInfo, with every frame
+MISSION_NAME = "mission"           # nav_msgs/Path, the operator's waypoints (latched; the camera shows them)
+UPLINK = (ODOM, JOINT_STATES, ARM_STATUS, BASE_STATUS_NAME, BUCKET_WRENCH, CAMERA_IMAGE, CAMERA_INFO)
+DOWNLINK = (CMD_VEL, ESTOP, ARM_TORQUE_CMD, ARM_GOAL, ARM_JOG, MISSION_NAME)
 
 # Machine-local topics.
 WHEEL_STATES = f"{MACHINE_NS}/wheel_states"          # sensor_msgs/JointState, 100 Hz
 WHEEL_TORQUE_CMD = f"{MACHINE_NS}/wheel_torque_cmd"  # sensor_msgs/JointState (effort)
 BASE_STATUS = f"{MACHINE_NS}/{BASE_STATUS_NAME}"      # diagnostic_msgs/DiagnosticArray (also sent up the link)
 ARM_HOLD_STATUS = f"{MACHINE_NS}/arm_hold_status"    # diagnostic_msgs/DiagnosticArray
+CAMERA_STATUS = f"{MACHINE_NS}/camera_status"        # diagnostic_msgs/DiagnosticArray, frames and their cost
 
 # Remote-local topics.
-MISSION = f"{REMOTE_NS}/mission"                     # nav_msgs/Path, operator waypoints (latched)
+MISSION = f"{REMOTE_NS}/{MISSION_NAME}"              # nav_msgs/Path, operator waypoints (latched)
 DRIVE = f"{REMOTE_NS}/drive"                         # geometry_msgs/TwistStamped, live driving (deadman)
 MISSION_STATUS = f"{REMOTE_NS}/mission_status"       # diagnostic_msgs/DiagnosticArray
 BASE_REFERENCE = f"{REMOTE_NS}/base_reference"       # nav_msgs/Odometry, reference used per command
@@ -59,26 +64,32 @@ DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 PATH = "nav_msgs/msg/Path"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 MARKER_ARRAY = "visualization_msgs/msg/MarkerArray"
+WRENCH_STAMPED = "geometry_msgs/msg/WrenchStamped"
+COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
+CAMERA_INFO_TYPE = "sensor_msgs/msg/CameraInfo"
 
 _LINK_TYPES = {ODOM: ODOMETRY, CMD_VEL: TWIST_STAMPED, ESTOP: BOOL, JOINT_STATES: JOINT_STATE,
                ARM_TORQUE_CMD: JOINT_STATE, ARM_GOAL: JOINT_TRAJECTORY, ARM_JOG: JOINT_STATE,
-               ARM_STATUS: DIAGNOSTIC_ARRAY, ARM_REFERENCE: JOINT_STATE, BASE_STATUS_NAME: DIAGNOSTIC_ARRAY}
+               ARM_STATUS: DIAGNOSTIC_ARRAY, ARM_REFERENCE: JOINT_STATE, BASE_STATUS_NAME: DIAGNOSTIC_ARRAY,
+               BUCKET_WRENCH: WRENCH_STAMPED, CAMERA_IMAGE: COMPRESSED_IMAGE, CAMERA_INFO: CAMERA_INFO_TYPE,
+               MISSION_NAME: PATH}
 KNOWN_TYPES: dict[str, str] = {
     **{f"{ns}/{name}": t for name, t in _LINK_TYPES.items() for ns in (MACHINE_NS, REMOTE_NS)},
     WHEEL_STATES: JOINT_STATE, WHEEL_TORQUE_CMD: JOINT_STATE, ARM_HOLD_STATUS: DIAGNOSTIC_ARRAY,
-    MISSION: PATH, DRIVE: TWIST_STAMPED, MISSION_STATUS: DIAGNOSTIC_ARRAY, BASE_REFERENCE: ODOMETRY,
+    CAMERA_STATUS: DIAGNOSTIC_ARRAY,
+    DRIVE: TWIST_STAMPED, MISSION_STATUS: DIAGNOSTIC_ARRAY, BASE_REFERENCE: ODOMETRY,
     PLANNED_PATH: PATH, NETWORK_STATISTICS: DIAGNOSTIC_ARRAY, DIAGNOSTICS: DIAGNOSTIC_ARRAY,
     ROBOT_DESCRIPTION: STRING, TF: TF_MESSAGE, TF_STATIC: TF_MESSAGE, SCENE_MARKERS: MARKER_ARRAY,
 }
 """Type of every topic the stack publishes (the recorder subscribes to these from the start)."""
-LATCHED_TOPICS = frozenset({MISSION, MISSION_STATUS, PLANNED_PATH, ROBOT_DESCRIPTION, TF_STATIC, SCENE_MARKERS,
-                            *(f"{ns}/{n}" for ns in (MACHINE_NS, REMOTE_NS) for n in (ARM_GOAL, ARM_STATUS))})
+LATCHED_TOPICS = frozenset({MISSION_STATUS, PLANNED_PATH, ROBOT_DESCRIPTION, TF_STATIC, SCENE_MARKERS,
+                            *(f"{ns}/{n}" for ns in (MACHINE_NS, REMOTE_NS) for n in (ARM_GOAL, ARM_STATUS, MISSION_NAME))})
 
 # The largest message a receiver accepts, by type [bytes]; larger ones are dropped before they are
 # decoded. The stack's own messages are far below these (a 3-joint JointState is under 200 bytes).
 MAX_BYTES = {ODOMETRY: 4096, TWIST_STAMPED: 1024, BOOL: 64, STRING: 1 << 20, JOINT_STATE: 4096,
              JOINT_TRAJECTORY: 1 << 18, DIAGNOSTIC_ARRAY: 1 << 16, PATH: 1 << 20, TF_MESSAGE: 1 << 16,
-             MARKER_ARRAY: 1 << 22}
+             MARKER_ARRAY: 1 << 22, WRENCH_STAMPED: 1024, COMPRESSED_IMAGE: (1 << 21) + 1024, CAMERA_INFO_TYPE: 4096}
 
 
 def machine(name: str) -> str:

@@ -114,6 +114,39 @@ class ArmJog:
     rates: tuple[float, ...]
 
 
+@dataclass(frozen=True, slots=True)
+class Wrench:
+    """A force [N] and torque [N m] (geometry_msgs/WrenchStamped) in ``base_link``: the soil's
+    reaction on the bucket tip, zero while the bucket is out of the soil."""
+
+    stamp_ns: int
+    force: tuple[float, float, float]
+    torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class ImageFrame:
+    """A compressed camera image (sensor_msgs/CompressedImage), stamped at its capture: ``format``
+    as image_transport's compressed transport names it (``jpeg``) and the encoded bytes."""
+
+    stamp_ns: int
+    format: str
+    data: bytes
+
+
+@dataclass(frozen=True, slots=True)
+class CameraModel:
+    """A pinhole camera without distortion (sensor_msgs/CameraInfo) [px], stamped as its frame."""
+
+    stamp_ns: int
+    width_px: int
+    height_px: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+
 def for_diagnostics(node_name: str, status: Status) -> Status:
     """``status`` as a ``/diagnostics`` array: its lines named ``<node>: <line>``, levels kept."""
     return Status(status.stamp_ns, tuple((f"{node_name}: {name}", level, message, values)

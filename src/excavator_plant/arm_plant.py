@@ -6,7 +6,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from excavator_plant.arm_model import ArmModel, ArmModelError, SoilParams, rk4_steps, soil_torque
+from excavator_plant.arm_model import ArmModel, ArmModelError, SoilParams, rk4_steps, soil_force, soil_torque
 from excavator_plant.integration import GridIntegrator
 
 
@@ -77,6 +77,10 @@ class ArmPlant:
         """F_L at the current state [N m]."""
         return soil_torque(self.model, self.soil, self.q, self.dq)
 
+    def tip_force(self) -> tuple[float, float]:
+        """The soil's reaction at the bucket tip O4 now, (11)-(12), in the arm plane (x, y up) [N]."""
+        return soil_force(self.model, self.soil, self.q, self.dq)
+
 
 @dataclass(frozen=True)
 class ArmPlantSettings:
@@ -88,10 +92,11 @@ class ArmPlantSettings:
     initial_stick_rad: float = -2.1290
     initial_bucket_rad: float = -0.0049
     status_period_s: float = 0.1
+    wrench_period_s: float = 0.05       # the soil's force on the bucket, sampled this often
     enabled: bool = True                # False: a base-only machine (batch runs of the base mission)
 
     def __post_init__(self) -> None:
-        for name in ("integration_step_s", "sample_period_s", "status_period_s"):
+        for name in ("integration_step_s", "sample_period_s", "status_period_s", "wrench_period_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ArmModelError(f"arm plant setting {name} must be finite and > 0, got {value!r}")

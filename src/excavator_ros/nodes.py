@@ -1,6 +1,7 @@
 """The stack's nodes, each a :class:`StepperNode` around one stepper, and their entry points.
 
     excavator-plant                 PlantSide: base and arm in real time, samples on a clock
+    excavator-camera                CameraSide: the cab's view as JPEG frames on a clock
     excavator-velocity-controller   VelocityLoop: the PI loop (14)-(19) behind its supervisor
     excavator-position-controller   PositionControllerSide: backstepping (20)-(22) per state packet
     excavator-arm-controller        ArmController: CTC (23) or RC (24)-(35) per joint sample
@@ -11,14 +12,16 @@ machine's plants numba): a node starts about 0.7 s of CPU sooner than with all o
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from excavator_common import names, topics
 from excavator_common.values import NS
 from excavator_ros.runtime import (
+    PRIORITY_CAMERA,
     PRIORITY_MACHINE_LOOP,
     PRIORITY_PLANNING,
     PRIORITY_PLANT,
+    StartupError,
     exit_process,
     now_ns,
     restart_count,
@@ -28,6 +31,7 @@ from excavator_ros.stepper_node import StepperNode
 
 if TYPE_CHECKING:
     from excavator_sides.arm import ArmControllerConfig
+    from excavator_sides.camera import CameraConfig
     from excavator_sides.machine import PlantConfig, VelocityLoopConfig  # noqa: F401 - PlantConfig: the string base below
     from excavator_sides.remote import PositionControllerConfig
 
@@ -71,6 +75,36 @@ class PlantNode(StepperNode["PlantConfig"]):
         self.publish_outputs()
 
 
+class CameraNode(StepperNode["CameraConfig"]):
+    """The camera renders on its own clock: a timer at the frame period, the frames on its grid.
+    Its renderer is tried once at start: one that cannot run here refuses to start, naming it."""
+
+    def __init__(self) -> None:
+        import time
+
+        from excavator_camera.render import RendererError
+        from excavator_camera.view import CameraError
+        from excavator_sides.camera import CameraConfig, CameraSide
+
+        def build(config: CameraConfig, log: Any, started: int) -> CameraSide:
+            try:
+                return CameraSide(config, log, clock=time.perf_counter)
+            except (RendererError, CameraError, OSError, ValueError) as exc:
+                raise StartupError(f"camera: {exc}") from exc
+        super().__init__(names.CAMERA, CameraConfig, build)
+        self.camera: CameraSide = self.stepper  # type: ignore[assignment]
+        period_ns = round(NS / self.config.camera.rate_hz)
+        self._timer = self.create_timer(period_ns / NS, self._tick)
+        self._timer.timer_period_ns = period_ns
+        t = now_ns(self)
+        self.camera.start(t, first_ns=t + self._timer.time_until_next_call())   # the frames on the timer's phase
+        self.ready(self.camera.describe())
+
+    def _tick(self) -> None:
+        self.camera.tick(now_ns(self))
+        self.publish_outputs()
+
+
 def velocity_node() -> StepperNode[VelocityLoopConfig]:
     from excavator_sides.machine import VelocityLoop, VelocityLoopConfig
     node = StepperNode(names.VELOCITY_CONTROLLER, VelocityLoopConfig,
@@ -105,6 +139,10 @@ def arm_node() -> StepperNode[ArmControllerConfig]:
 
 def plant_main(args: list[str] | None = None) -> int:
     return exit_process(spin_node(PlantNode, args, priority=PRIORITY_PLANT))
+
+
+def camera_main(args: list[str] | None = None) -> int:
+    return exit_process(spin_node(CameraNode, args, priority=PRIORITY_CAMERA))
 
 
 def velocity_main(args: list[str] | None = None) -> int:

@@ -153,6 +153,7 @@ PRIORITY_MACHINE_LOOP = 44   # the velocity loop and the arm controller (100 Hz)
 PRIORITY_FORWARDING = 40     # the emulator's executor, DDS receive and ns-3 threads
 PRIORITY_PLANNING = 40       # the position controller (20 Hz)
 PRIORITY_PLAYBACK = 30       # the bag player's publishing thread
+PRIORITY_CAMERA = 25         # the camera: video is the lowest class of the link, and of the machine's CPU
 PRIORITY_RECORDING = 20      # the recorder: ahead of ordinary load, behind every control thread
 
 

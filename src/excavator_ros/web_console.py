@@ -37,7 +37,7 @@ import operator_console
 from excavator_base_control.mission import MAX_WAYPOINTS
 from excavator_common import codec, names, topics
 from excavator_common.guards import Refusals, TokenBucket
-from excavator_common.values import ArmJog, Drive
+from excavator_common.values import ArmJog, Drive, ImageFrame
 from excavator_ros import qos
 from excavator_ros.runtime import StartupError, declare_config, log_sink, message_class, now_ns
 from operator_console import core
@@ -64,7 +64,7 @@ class WebConsoleNode(Node):
         self.refusals = Refusals(log_sink(self), "browser request")
         self.config = declare_config(self, core.ConsoleConfig)
         self.lock = threading.Lock()
-        self.state = LiveState(workspace=self.config.workspace)
+        self.state = LiveState(arm=self.config.arm, workspace=self.config.workspace, operator=self.config.operator)
         self.control = Control()
         self._driving: int | None = None           # the client whose drive (or jog) request was not zero
         self._jogging: int | None = None
@@ -80,10 +80,13 @@ class WebConsoleNode(Node):
                                (topics.remote(topics.BASE_STATUS_NAME), s.on_machine_status),
                                (topics.remote(topics.ARM_STATUS), s.on_arm_status),
                                (topics.NETWORK_STATISTICS, s.on_network),
-                               (topics.remote(topics.JOINT_STATES), lambda j: s.on_joints(j.position))):
+                               (topics.remote(topics.JOINT_STATES), s.on_joints),
+                               (topics.remote(topics.BUCKET_WRENCH), s.on_wrench),
+                               (topics.remote(topics.CAMERA_IMAGE), self._on_image)):
             self._subscribe(topic, handler)
         self._pages = {path: ((STATIC / name).read_bytes(), kind) for path, (name, kind) in PAGES.items()}
         self._browsers: dict[int, ServerConnection] = {}
+        self._sending_image: dict[int, asyncio.Future[None]] = {}
         self._ids = itertools.count(1)
         self._loop = asyncio.new_event_loop()
         self._server: Server | None = None
@@ -106,12 +109,29 @@ class WebConsoleNode(Node):
         def receive(data: bytes) -> None:
             try:
                 value = codec.decode(topic, data)
-            except codec.MessageError:
-                return                        # shown as nothing new; the receivers report it
+            except codec.MessageError as exc:
+                self.refusals(now_ns(self), exc.kind, f"{topic}: {exc}")
+                return
             with self.lock:
                 handler(value)
         self.create_subscription(message_class(topics.KNOWN_TYPES[topic]), topic, receive, qos.for_topic(topic),
                                  raw=True)
+
+    def _on_image(self, image: ImageFrame) -> None:
+        """A camera frame that came through: checked, then to every browser at once (under the lock)."""
+        reason = self.state.on_image(image)
+        if reason is not None:
+            self.refusals(now_ns(self), "malformed", f"{topics.remote(topics.CAMERA_IMAGE)}: {reason}")
+            return
+        head = json.dumps({"stamp_ns": image.stamp_ns, "received_ns": now_ns(self)}).encode()
+        self._loop.call_soon_threadsafe(self._push_image, len(head).to_bytes(4, "big") + head + image.data)
+
+    def _push_image(self, payload: bytes) -> None:
+        """A frame to every browser not still busy with the one before (a late frame is worth nothing)."""
+        for client, connection in list(self._browsers.items()):
+            if client in self._sending_image and not self._sending_image[client].done():
+                continue
+            self._sending_image[client] = asyncio.ensure_future(self._send(connection, payload))
 
     def _publish(self, topic: str, value: Any) -> None:
         self._pubs[topic].publish(codec.encode(topic, value))
@@ -121,6 +141,9 @@ class WebConsoleNode(Node):
         if not self.control.allows(client, request.op):
             return "watching: take control first"
         stamp = now_ns(self)
+        stale = self.state.freshness.stale(stamp) if request.moves else None
+        if stale is not None:                # the page sends none while stale; a second line here
+            return f"not sent: {stale}"
         if request.op == "mission":
             self._publish(topics.MISSION, core.mission(stamp, request.waypoints))
         elif request.op == "cancel":
@@ -130,11 +153,13 @@ class WebConsoleNode(Node):
             for offset_s in core.estop_offsets_s(self.config.operator):
                 self._loop.call_later(offset_s, self._publish, topics.remote(topics.ESTOP), engage)
         elif request.op == "drive":
-            self._driving = client if (request.v, request.omega) != (0.0, 0.0) else None
-            self._publish(topics.DRIVE, Drive(stamp, request.v, request.omega))
+            self._driving = client if request.moves else None
+            self._publish(topics.DRIVE, core.drive_request(self.config, stamp, request.forward, request.turn,
+                                                           request.turbo))
         elif request.op == "jog":
-            self._jogging = client if any(request.rates) else None
-            self._publish(topics.remote(topics.ARM_JOG), ArmJog(stamp, request.rates))
+            self._jogging = client if request.moves else None
+            self._publish(topics.remote(topics.ARM_JOG),
+                          ArmJog(stamp, core.jog_request(self.config, request.axes, request.turbo)))
         elif request.op == "dig":
             self._publish(topics.remote(topics.ARM_GOAL), core.arm_goal(stamp, core.dig_key_poses(self.config)))
         elif request.op == "take_control":
@@ -199,6 +224,7 @@ class WebConsoleNode(Node):
         self.get_logger().info(f"browser {client} connected from {connection.remote_address[0]}")
         bucket = TokenBucket(MESSAGES_PER_S, MESSAGES_PER_S)
         try:
+            await connection.send(json.dumps({"settings": core.page_settings(self.config)}))   # the first frame
             async for text in connection:
                 if not bucket.take(time.monotonic_ns()):
                     self.get_logger().warning(f"browser {client}: more than {MESSAGES_PER_S:g} messages/s; disconnected")
@@ -218,6 +244,7 @@ class WebConsoleNode(Node):
             pass
         finally:
             self._browsers.pop(client, None)
+            self._sending_image.pop(client, None)
             with self.lock:
                 had_control = self.control.disconnected(client)
                 if client in (self._driving, self._jogging):
@@ -238,7 +265,7 @@ class WebConsoleNode(Node):
                 sending[client] = asyncio.ensure_future(self._send(connection, frame))
 
     @staticmethod
-    async def _send(connection: ServerConnection, frame: str) -> None:
+    async def _send(connection: ServerConnection, frame: str | bytes) -> None:
         try:
             await connection.send(frame)
         except ConnectionClosed:

@@ -1,12 +1,13 @@
 """The machine side: the plant with its local fallbacks, and the velocity loop with its supervisor.
 
 :class:`PlantSide` integrates the base and the arm and samples them on a clock (base pose every
-0.05 s, wheel and arm joint states every 10 ms, each stamped with its sample instant); torque
-commands apply on arrival. :class:`VelocityLoop` runs the PI loop (14)-(19) on every wheel sample
-toward the setpoint its supervisor allows. Both refuse, before anything is applied, a command
-that is stale or from the future (its stamp is the machine's own sample it answers, so the age
-is the true round trip), malformed, or from a sender that is not authorised; the velocity loop
-also clamps and slews every setpoint to the machine's own limits.
+0.05 s, wheel and arm joint states every 10 ms, the soil's force on the bucket every 0.05 s,
+each stamped with its sample instant); torque commands apply on arrival. :class:`VelocityLoop`
+runs the PI loop (14)-(19) on every wheel sample toward the setpoint its supervisor allows. Both
+refuse, before anything is applied, a command that is stale or from the future (its stamp is the
+machine's own sample it answers, so the age is the true round trip), malformed, or from a sender
+that is not authorised; the velocity loop also clamps and slews every setpoint to the machine's
+own limits.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from excavator_common.values import (
     Status,
     TorqueCommand,
     VelocityCommand,
+    Wrench,
     entry,
 )
 from excavator_plant.arm_actuator import RUNNING as ARM_RUNNING
@@ -104,7 +106,7 @@ class PlantSide(Stepper):
                        Port(topics.machine(topics.ARM_TORQUE_CMD), self.on_arm_torque, authority=True,
                             max_rate_hz=1000.0))
         self.outputs = (topics.WHEEL_STATES, topics.machine(topics.ODOM), topics.machine(topics.JOINT_STATES),
-                        topics.ARM_HOLD_STATUS)
+                        topics.ARM_HOLD_STATUS, topics.machine(topics.BUCKET_WRENCH))
 
     # -- clock ------------------------------------------------------------------------------------
     @property
@@ -112,7 +114,8 @@ class PlantSide(Stepper):
         """The greatest common divisor of the sample periods [ns]: every sample instant is the first
         one plus a whole number of these (10 ms with Table 3's periods)."""
         s = self.config.plant
-        periods = [s.wheel_period_s, s.pose_period_s] + ([self.config.arm_plant.sample_period_s] if self.arm_enabled else [])
+        a = self.config.arm_plant
+        periods = [s.wheel_period_s, s.pose_period_s] + ([a.sample_period_s, a.wrench_period_s] if self.arm_enabled else [])
         return math.gcd(*(round(p * NS) for p in periods))
 
     def start(self, now_ns: int, phase_ns: int = 0) -> int:
@@ -125,6 +128,7 @@ class PlantSide(Stepper):
         self._clocks = {"wheel": SampleClock(s.wheel_period_s, first), "pose": SampleClock(s.pose_period_s, first)}
         if self.arm_enabled:
             self._clocks["arm"] = SampleClock(self.config.arm_plant.sample_period_s, first)
+            self._clocks["wrench"] = SampleClock(self.config.arm_plant.wrench_period_s, first)
         return first
 
     @property
@@ -139,13 +143,15 @@ class PlantSide(Stepper):
         return min(c.next_ns for c in self._clocks.values()) if self._clocks else None
 
     def tick(self, now_ns: int) -> None:
-        """Take every sample due up to ``now_ns``, in time order (wheels, then pose, then arm)."""
+        """Take every sample due up to ``now_ns``, in time order (wheels, then pose, then arm, then
+        the bucket's force)."""
         clocks = self._clocks
         if not clocks:
             return
-        wheel, pose, arm = clocks["wheel"], clocks["pose"], clocks.get("arm")
+        wheel, pose, arm, wrench = clocks["wheel"], clocks["pose"], clocks.get("arm"), clocks.get("wrench")
         while True:
-            t_next = min(wheel.next_ns, pose.next_ns, arm.next_ns if arm is not None else wheel.next_ns)
+            t_next = min(wheel.next_ns, pose.next_ns, arm.next_ns if arm is not None else wheel.next_ns,
+                         wrench.next_ns if wrench is not None else wheel.next_ns)
             if t_next > now_ns:
                 return
             if wheel.next_ns == t_next:
@@ -154,6 +160,8 @@ class PlantSide(Stepper):
                 self._pose_sample(pose.take())
             if arm is not None and arm.next_ns == t_next:
                 self._arm_sample(arm.take())
+            if wrench is not None and wrench.next_ns == t_next:
+                self._wrench_sample(wrench.take())
 
     def _wheel_sample(self, t_ns: int) -> None:
         t_s = self._time(t_ns)
@@ -193,6 +201,12 @@ class PlantSide(Stepper):
             self.emit(topics.ARM_HOLD_STATUS, Status(t_ns, (entry("arm", level, state, {
                 "state": state, **self.refusals.summary()}),)))
         self._arm_state = state
+
+    def _wrench_sample(self, t_ns: int) -> None:
+        """The soil's reaction on the bucket tip, (11)-(12), in ``base_link`` (x forward, z up)."""
+        self.arm.advance_to(self._time(t_ns))
+        fx, fz = self.arm.tip_force()
+        self.emit(topics.machine(topics.BUCKET_WRENCH), Wrench(t_ns, (fx, 0.0, fz)))
 
     # -- commands -----------------------------------------------------------------------------------
     def _refused(self, now_ns: int, cmd: TorqueCommand, n: int, authority: Authority, source: Source,
@@ -264,7 +278,7 @@ class VelocityLoopConfig:
 
 
 def base_status_entry(state: SupervisorState, setpoint: tuple[float, float], measured: tuple[float, float],
-                      counts: dict[str, int]) -> Entry:
+                      counts: dict[str, object]) -> Entry:
     """The machine's supervision status line; stops for an e-stop, a lost link or a refused sender are
     errors, waiting for the operator's release a warning."""
     level = ERROR if state in (SupervisorState.ESTOP, SupervisorState.COMM_LOST, SupervisorState.UNAUTHORIZED) \
@@ -294,6 +308,7 @@ class VelocityLoop(Stepper):
         self.wheel_authority = Authority.of(config.authority.wheel_state_publishers)
         self.clamped = 0
         self.unfollowed = 0                 # wheel samples whose applied torque was not the loop's
+        self.command_age_ns: int | None = None  # the last accepted command's age at arrival: the loop's round trip
         self._sent: deque[tuple[float, float]] = deque(maxlen=3)
         self._last_sample_ns: int | None = None
         self._state = SupervisorState.WAITING
@@ -319,6 +334,7 @@ class VelocityLoop(Stepper):
         v, omega = self.shaper.clamp(cmd.v, cmd.omega)
         if (v, omega) != (cmd.v, cmd.omega):
             self.clamped += 1
+        self.command_age_ns = now_ns - cmd.stamp_ns
         self.supervisor.on_command(now_ns / NS, v, omega)
 
     def _denied(self, now_ns: int, source: Source, what: str) -> bool:
@@ -382,7 +398,9 @@ class VelocityLoop(Stepper):
         self.emit(topics.WHEEL_TORQUE_CMD, TorqueCommand(sample.stamp_ns, tau))
         if sample.stamp_ns >= self._next_status_ns or state is not self._state:
             self._next_status_ns = sample.stamp_ns + round(loop.status_period_s * NS)
-            counts = {**self.refusals.summary(), "clamped": self.clamped, "unfollowed": self.unfollowed}
+            counts: dict[str, object] = {**self.refusals.summary(), "clamped": self.clamped, "unfollowed": self.unfollowed}
+            if self.command_age_ns is not None:
+                counts["command_age_ms"] = f"{self.command_age_ns / 1e6:.1f}"
             self.emit(topics.BASE_STATUS, Status(sample.stamp_ns, (base_status_entry(state, setpoint, measured,
                                                                                      counts),)))
         self._state = state

@@ -29,13 +29,15 @@ DEFAULT_SENDERS: dict[str, tuple[str, ...]] = {
     topics.ODOM: (names.PLANT,), topics.JOINT_STATES: (names.PLANT,), topics.ARM_STATUS: (names.ARM_CONTROLLER,),
     topics.BASE_STATUS_NAME: (names.VELOCITY_CONTROLLER,), topics.CMD_VEL: (names.POSITION_CONTROLLER,),
     topics.ESTOP: CONSOLES, topics.ARM_TORQUE_CMD: (names.ARM_CONTROLLER,), topics.ARM_GOAL: CONSOLES,
-    topics.ARM_JOG: CONSOLES,
+    topics.ARM_JOG: CONSOLES, topics.BUCKET_WRENCH: (names.PLANT,), topics.CAMERA_IMAGE: (names.CAMERA,),
+    topics.CAMERA_INFO: (names.CAMERA,), topics.MISSION_NAME: CONSOLES,
 }
 """Who may send on each flow by default (node names); flows not listed admit any sender."""
 DEFAULT_RATE_LIMITS_HZ: dict[str, float] = {
     topics.ODOM: 200.0, topics.JOINT_STATES: 1000.0, topics.ARM_STATUS: 50.0, topics.BASE_STATUS_NAME: 50.0,
     topics.CMD_VEL: 200.0, topics.ESTOP: 50.0, topics.ARM_TORQUE_CMD: 1000.0, topics.ARM_GOAL: 20.0,
-    topics.ARM_JOG: 100.0,
+    topics.ARM_JOG: 100.0, topics.BUCKET_WRENCH: 200.0, topics.CAMERA_IMAGE: 100.0, topics.CAMERA_INFO: 100.0,
+    topics.MISSION_NAME: 20.0,
 }
 """Packets per second a flow may carry by default: ten times the stack's own rate, at least 20/s."""
 URGENT: dict[str, Callable[[Any], bool]] = {topics.ESTOP: lambda engage: engage is True}

@@ -36,10 +36,11 @@ class OperatorSettings:
     estop_repeat_s: float = 1.0     # an e-stop engage or release is sent again for this long ...
     estop_repeat_hz: float = 10.0   # ... this often, against packet loss
     stale_after_s: float = 0.5      # a view whose newest data is older is shown stale, and driving stops
+    contact_full_scale_n: float = 5000.0   # the soil force at which the pad's rumble is at full strength
 
     def __post_init__(self) -> None:
         require_positive(self, "normal_fraction", "request_period_s", "estop_repeat_s", "estop_repeat_hz",
-                         "stale_after_s")
+                         "stale_after_s", "contact_full_scale_n")
         if self.normal_fraction > 1.0:
             raise ValueError(f"normal_fraction must be in (0, 1], got {self.normal_fraction!r}")
 
@@ -55,6 +56,48 @@ class ConsoleConfig:
     jog: JogSettings = field(default_factory=JogSettings)
     arm: ArmParams = field(default_factory=ArmParams)
     operator: OperatorSettings = field(default_factory=OperatorSettings)
+
+
+VIEWS = ("pose", "camera", "machine", "arm")
+"""What the station shows, each with the machine's stamp of its newest data: the map (base pose),
+the camera, the machine's state (its supervision status) and the arm (joint states)."""
+
+
+class Freshness:
+    """The machine's stamp of the newest data of every view, their ages, and whether the station
+    is stale: the pose older than ``stale_after_s``, or a camera that has sent frames and stopped.
+    Ages are taken on the station's clock against the machine's stamps: on one host exact, across
+    hosts as good as their clock synchronisation (chrony, PTP)."""
+
+    def __init__(self, settings: OperatorSettings) -> None:
+        self.stale_after_ns = round(settings.stale_after_s * 1e9)
+        self.stamps: dict[str, int] = {}
+
+    def seen(self, view: str, stamp_ns: int) -> None:
+        """Data of ``view`` stamped ``stamp_ns`` arrived (an older stamp than the newest changes nothing)."""
+        if stamp_ns > self.stamps.get(view, -1):
+            self.stamps[view] = stamp_ns
+
+    def ages_ms(self, now_ns: int) -> dict[str, float | None]:
+        """Each view's age [ms] at ``now_ns`` (None: no data yet)."""
+        return {view: (now_ns - self.stamps[view]) / 1e6 if view in self.stamps else None for view in VIEWS}
+
+    def stale(self, now_ns: int) -> str | None:
+        """Why the station is stale (driving stops), or None."""
+        if "pose" not in self.stamps:
+            return "no data from the machine yet"
+        for view, what in (("pose", "data"), ("camera", "camera frames")):
+            stamp = self.stamps.get(view)
+            if stamp is not None and now_ns - stamp > self.stale_after_ns:
+                return f"no {what} from the machine for {(now_ns - stamp) / 1e9:.1f} s"
+        return None
+
+
+def contact_strength(settings: OperatorSettings, force_n: float) -> float:
+    """The pad's rumble strength (0-1) for the soil's force on the bucket [N]: zero out of contact."""
+    if not math.isfinite(force_n) or force_n <= 0.0:
+        return 0.0
+    return min(1.0, force_n / settings.contact_full_scale_n)
 
 
 def estop_offsets_s(settings: OperatorSettings) -> list[float]:
@@ -109,4 +152,4 @@ def page_settings(config: ConsoleConfig) -> dict[str, Any]:
     return {"max_speed_m_s": config.drive.max_speed_m_s, "max_turn_rate_rad_s": config.drive.max_turn_rate_rad_s,
             "max_jog_rad_s": config.jog.max_rate_rad_s, "normal_fraction": o.normal_fraction,
             "request_period_ms": o.request_period_s * 1e3, "stale_after_ms": o.stale_after_s * 1e3,
-            "deadman_ms": config.drive.deadman_s * 1e3}
+            "deadman_ms": config.drive.deadman_s * 1e3, "contact_full_scale_n": o.contact_full_scale_n}

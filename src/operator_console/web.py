@@ -4,16 +4,17 @@ has control.
 Every WebSocket text message from a browser is one JSON object with an ``op`` (:func:`parse`):
 ``mission`` (``waypoints`` [[x, y], ...] in metres, checked against the workspace as the CLI
 checks a mission file), ``cancel``, ``estop``, ``release`` (with ``"confirm": true``), ``drive``
-(``v`` [m/s], ``omega`` [rad/s], sent every 50 ms while held; the remote side clamps and ramps
-them), ``jog`` (``rates`` [boom, stick, bucket] in rad/s, held the same way; the arm controller
-clamps and ramps them), ``dig`` (the default dig cycle) and ``take_control``. Anything else (not JSON, unknown
-ops or fields, numbers that are not finite or beyond twice the limits, more than
-:data:`MAX_MESSAGE_BYTES`) is a :class:`BadRequest`, and the server drops the connection. A
-browser can ask for nothing the CLI console could not send.
+(``forward`` and ``turn`` deflections in [-1, 1], ``turbo``; sent every 50 ms while held), ``jog``
+(``axes``: boom, stick, bucket deflections in [-1, 1], ``turbo``), ``dig`` (the default dig
+cycle) and ``take_control``. The server turns deflections into requests by the operator core
+(:func:`~operator_console.core.drive_request`), as the CLI does: the page knows no limits.
+Anything else (not JSON, unknown ops or fields, numbers that are not finite or out of range,
+more than :data:`MAX_MESSAGE_BYTES`) is a :class:`BadRequest`, and the server drops the
+connection. A browser can ask for nothing the CLI console could not send.
 
 :class:`LiveState` gathers the decoded ROS values into the frame the page draws (JSON, sent at
-:data:`FRAME_RATE_HZ`); :class:`Control` gives control to one connection at a time: the first to
-connect, until another one takes it explicitly.
+:data:`FRAME_RATE_HZ`, with the age of every view); :class:`Control` gives control to one
+connection at a time: the first to connect, until another one takes it explicitly.
 """
 
 from __future__ import annotations
@@ -26,16 +27,18 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from excavator_base_control.mission import MissionError, Workspace, validate_waypoints
-from excavator_common.values import PathValue, PoseSample, Status
+from excavator_camera.render import jpeg_size
+from excavator_common.codec import MAX_IMAGE_PX
+from excavator_common.values import ImageFrame, JointSample, PathValue, PoseSample, Status, Wrench
 from excavator_plant.arm_model import ArmModel, ArmParams
-from operator_console.core import ConsoleConfig
+from operator_console.core import ConsoleConfig, Freshness, OperatorSettings, contact_strength
 
 MAX_MESSAGE_BYTES = 8192
 FRAME_RATE_HZ = 15.0
 MESSAGES_PER_S = 60.0               # per connection: drive requests at 20 Hz and clicks, with room
 TRAIL_POINTS = 600
-OPS = {"mission": {"waypoints"}, "cancel": set(), "estop": set(), "release": {"confirm"}, "drive": {"v", "omega"},
-       "jog": {"rates"}, "dig": set(), "take_control": set()}
+OPS = {"mission": {"waypoints"}, "cancel": set(), "estop": set(), "release": {"confirm"},
+       "drive": {"forward", "turn", "turbo"}, "jog": {"axes", "turbo"}, "dig": set(), "take_control": set()}
 
 
 class BadRequest(ValueError):
@@ -48,9 +51,15 @@ class Request:
 
     op: str
     waypoints: tuple[tuple[float, float], ...] = ()
-    v: float = 0.0
-    omega: float = 0.0
-    rates: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    forward: float = 0.0
+    turn: float = 0.0
+    axes: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    turbo: bool = False
+
+    @property
+    def moves(self) -> bool:
+        """Whether it asks the base or the arm to move."""
+        return self.op == "drive" and (self.forward, self.turn) != (0.0, 0.0) or self.op == "jog" and any(self.axes)
 
 
 def _number(value: Any, name: str, limit: float) -> float:
@@ -86,16 +95,18 @@ def parse(text: str | bytes, config: ConsoleConfig, max_waypoints: int) -> Reque
         except MissionError as exc:
             raise BadRequest(str(exc)) from exc
         return Request(op, waypoints=tuple(waypoints))
+    turbo = message.get("turbo", False)
+    if not isinstance(turbo, bool):
+        raise BadRequest("turbo must be true or false")
     if op == "drive":
-        return Request(op, v=_number(message.get("v"), "v", 2 * config.drive.max_speed_m_s),
-                       omega=_number(message.get("omega"), "omega", 2 * config.drive.max_turn_rate_rad_s))
+        return Request(op, forward=_number(message.get("forward"), "forward", 1.0),
+                       turn=_number(message.get("turn"), "turn", 1.0), turbo=turbo)
     if op == "jog":
-        raw = message.get("rates")
+        raw = message.get("axes")
         if not isinstance(raw, list) or len(raw) != 3:
-            raise BadRequest("rates must be [boom, stick, bucket] joint rates in rad/s")
-        limit = 2 * config.jog.max_rate_rad_s
-        a, b, c = (_number(r, "joint rate", limit) for r in raw)
-        return Request(op, rates=(a, b, c))
+            raise BadRequest("axes must be [boom, stick, bucket] deflections in [-1, 1]")
+        a, b, c = (_number(r, "jog axis", 1.0) for r in raw)
+        return Request(op, axes=(a, b, c), turbo=turbo)
     if op == "release" and message.get("confirm") is not True:
         raise BadRequest('release needs "confirm": true (the page asks the operator first)')
     return Request(op)
@@ -135,10 +146,13 @@ def _status_values(status: Status) -> dict[str, Any]:
 
 @dataclass
 class LiveState:
-    """The latest of everything the page shows, from the remote side's topics."""
+    """The latest of everything the page shows, from the remote side's topics, with the machine's
+    stamp of each view's newest data (:class:`~operator_console.core.Freshness`)."""
 
     arm: ArmParams = field(default_factory=ArmParams)
     workspace: Workspace = field(default_factory=Workspace)
+    operator: OperatorSettings = field(default_factory=OperatorSettings)
+    freshness: Freshness = field(default_factory=lambda: Freshness(OperatorSettings()))
     pose: tuple[float, float, float] | None = None
     speed: tuple[float, float] = (0.0, 0.0)
     trail: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=TRAIL_POINTS))
@@ -150,8 +164,14 @@ class LiveState:
     arm_status: dict[str, Any] = field(default_factory=dict)
     links: dict[str, dict[str, Any]] = field(default_factory=dict)
     joints: tuple[float, ...] = ()
+    contact_n: float = 0.0                      # the soil's force on the bucket [N]
+    image_refusals: int = 0
+
+    def __post_init__(self) -> None:
+        self.freshness = Freshness(self.operator)
 
     def on_pose(self, sample: PoseSample) -> None:
+        self.freshness.seen("pose", sample.stamp_ns)
         self.pose = (sample.x, sample.y, sample.theta)
         self.speed = (sample.v, sample.omega)
         if not self.trail or math.dist(self.trail[-1], (sample.x, sample.y)) >= 0.01:
@@ -171,6 +191,7 @@ class LiveState:
         self.mission = _status_values(status).get("mission", {})
 
     def on_machine_status(self, status: Status) -> None:
+        self.freshness.seen("machine", status.stamp_ns)
         self.machine = _status_values(status).get("base", {})
 
     def on_arm_status(self, status: Status) -> None:
@@ -183,8 +204,28 @@ class LiveState:
                 self.links[name[5:]] = {k: values.get(k) for k in ("message", "sent", "delivered", "dropped",
                                                                    "delay_p50_ms", "delay_p95_ms")}
 
-    def on_joints(self, position: tuple[float, ...]) -> None:
-        self.joints = position
+    def on_joints(self, sample: JointSample) -> None:
+        if len(sample.position) == 3 and all(map(math.isfinite, sample.position)):
+            self.freshness.seen("arm", sample.stamp_ns)
+            self.joints = sample.position
+
+    def on_wrench(self, wrench: Wrench) -> None:
+        force = math.hypot(*wrench.force)
+        self.contact_n = force if math.isfinite(force) else 0.0
+
+    def on_image(self, image: ImageFrame) -> str | None:
+        """A camera frame that came through: None if the browsers get it, else why it is refused
+        (not a JPEG, or one of an implausible size)."""
+        try:
+            width, height = jpeg_size(image.data)
+        except ValueError as exc:
+            self.image_refusals += 1
+            return str(exc)
+        if not (0 < width <= MAX_IMAGE_PX and 0 < height <= MAX_IMAGE_PX):
+            self.image_refusals += 1
+            return f"a {width} x {height} px frame is beyond {MAX_IMAGE_PX} px"
+        self.freshness.seen("camera", image.stamp_ns)
+        return None
 
     def frame(self, now_ns: int, control: Mapping[str, Any]) -> str:
         """The JSON frame the page draws."""
@@ -197,4 +238,7 @@ class LiveState:
             "t_ns": now_ns, "pose": self.pose, "speed": self.speed, "trail": list(self.trail),
             "reference": self.reference, "planned": self.planned, "waypoints": self.waypoints,
             "workspace": [w.x_min, w.x_max, w.y_min, w.y_max], "mission": self.mission, "machine": self.machine,
-            "arm": arm, "arm_status": self.arm_status, "links": self.links, "control": dict(control)})
+            "arm": arm, "arm_status": self.arm_status, "links": self.links, "control": dict(control),
+            "ages_ms": self.freshness.ages_ms(now_ns), "stale": self.freshness.stale(now_ns),
+            "contact": {"force_n": self.contact_n, "rumble": contact_strength(self.operator, self.contact_n)},
+            "image_refusals": self.image_refusals})
