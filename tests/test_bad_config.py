@@ -30,6 +30,8 @@ BIN = REPO / ".venv" / "bin"
      "network_emulator:\n  ros__parameters:\n    uplink:\n      channel: {model: manet, data_rate_mbps: 3.0}\n",
      "data_rate_mbps"),
     ("excavator-arm-controller", "arm_controller:\n  ros__parameters:\n    controller: pid\n", "controller must be one of"),
+    ("excavator-camera", "camera:\n  ros__parameters:\n    camera: {rate_hz: 100.0}\n", "rate_hz must be in (0, 60]"),
+    ("excavator-camera", "camera:\n  ros__parameters:\n    camera: {width_px: 5000}\n", "width_px must be an integer"),
 ])
 def test_nodes_refuse_bad_parameter_files(tmp_path, executable, overlay, names):
     bad = tmp_path / "bad.yaml"
@@ -54,6 +56,20 @@ def test_bad_command_lines_are_refused_by_name(tmp_path, command, text):
                             text=True, timeout=120, cwd=REPO)
     assert result.returncode == 2, result.stdout + result.stderr
     assert text in result.stderr and "Traceback" not in result.stderr, result.stderr
+
+
+def test_a_camera_whose_renderer_cannot_start_refuses_to_start_naming_it(tmp_path):
+    blocked = tmp_path / "blocked"
+    (blocked / "vtk").mkdir(parents=True)
+    (blocked / "vtk" / "__init__.py").write_text("raise ImportError('VTK is not installed here')\n")
+    overlay = tmp_path / "vtk.yaml"
+    overlay.write_text("camera:\n  ros__parameters:\n    camera: {renderer: vtk}\n")
+    env = isolated_env(tmp_path) | {"PYTHONPATH": str(blocked)}
+    result = subprocess.run([str(BIN / "excavator-camera"), "--ros-args", "--params-file", str(overlay)], env=env,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert "camera renderer 'vtk' cannot start: VTK is not installed here" in result.stderr
+    assert "Traceback" not in result.stderr
 
 
 def test_batch_refuses_a_bad_parameter_file_naming_it(tmp_path):

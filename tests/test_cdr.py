@@ -79,6 +79,22 @@ def test_twist_stamped_bytes_equal_rosbags(t_ns, frame, twist):
 
 
 @SETTINGS
+@given(stamps, texts, st.lists(floats, min_size=6, max_size=6))
+def test_wrench_stamped_bytes_equal_rosbags(t_ns, frame, wrench):
+    msg = _T["geometry_msgs/msg/WrenchStamped"](header=header(t_ns, frame), wrench=_T["geometry_msgs/msg/Wrench"](
+        force=vector3(wrench[:3]), torque=vector3(wrench[3:])))
+    assert cdr.twist_stamped(t_ns, frame, wrench) == serialize(msg, "geometry_msgs/msg/WrenchStamped")
+
+
+@SETTINGS
+@given(stamps, texts, texts, st.binary(max_size=300))
+def test_compressed_image_bytes_equal_rosbags(t_ns, frame, image_format, data):
+    msg = _T["sensor_msgs/msg/CompressedImage"](header=header(t_ns, frame), format=image_format,
+                                                data=codec.np.frombuffer(data, dtype=codec.np.uint8))
+    assert cdr.compressed_image(t_ns, frame, image_format, data) == serialize(msg, "sensor_msgs/msg/CompressedImage")
+
+
+@SETTINGS
 @given(stamps, texts, st.lists(st.tuples(st.integers(-128, 127), texts, texts, texts,
                                          st.lists(st.tuples(texts, texts), max_size=3)), max_size=3))
 def test_diagnostic_array_bytes_equal_rosbags(t_ns, frame, statuses):
@@ -143,8 +159,13 @@ def _joint_fields(m: Any) -> Any:
             tuple(m.effort))
 
 
+def _image_fields(m: Any) -> Any:
+    return stamp_ns(m.header.stamp), m.header.frame_id, m.format, bytes(m.data)
+
+
 READERS: dict[str, tuple[Callable[[bytes], Any], Callable[[Any], Any]]] = {
     "nav_msgs/msg/Odometry": (cdr.read_odometry, _odometry_fields),
+    "sensor_msgs/msg/CompressedImage": (cdr.read_compressed_image, _image_fields),
     "geometry_msgs/msg/TwistStamped": (cdr.read_twist_stamped, _twist_fields),
     "sensor_msgs/msg/JointState": (cdr.read_joint_state, _joint_fields),
 }
@@ -157,6 +178,8 @@ def _messages(typename: str) -> st.SearchStrategy[bytes]:
                          st.lists(floats, min_size=6, max_size=6))
     if typename == "geometry_msgs/msg/TwistStamped":
         return st.builds(cdr.twist_stamped, stamps, texts, st.lists(floats, min_size=6, max_size=6))
+    if typename == "sensor_msgs/msg/CompressedImage":
+        return st.builds(cdr.compressed_image, stamps, texts, texts, st.binary(max_size=200))
     return st.builds(cdr.joint_state, stamps, texts, st.lists(texts, max_size=4), double_lists, double_lists,
                      double_lists)
 

@@ -135,9 +135,9 @@ def ros_context():
 def nodes(ros_context):
     """``nodes("plant")``: the node under test, built once per module in this process."""
     from excavator_ros.console import Operator
-    from excavator_ros.nodes import PlantNode, arm_node, position_node, velocity_node
+    from excavator_ros.nodes import CameraNode, PlantNode, arm_node, position_node, velocity_node
     builders = {"plant": PlantNode, "velocity": velocity_node, "position": position_node, "arm": arm_node,
-                "console": Operator}
+                "console": Operator, "camera": CameraNode}
     made: dict[str, object] = {}
 
     def get(name: str) -> object:
@@ -237,6 +237,26 @@ def test_arm_controller_inputs(nodes, msgs):
     good = codec.encode(side.inputs[0].topic, JointSample(now_ns(node), (0.9, -2.1, 0.0), (0.0, 0.0, 0.0), ()))
     _feed(node, side.inputs[0].topic, good, names.NETWORK_EMULATOR)
     assert side.tracking.q == pytest.approx((0.9, -2.1, 0.0))
+
+
+@FUZZ
+@given(st.lists(st.one_of(st.tuples(st.just("odom"), st.one_of(odometries(), garbage)),
+                          st.tuples(st.just("joints"), st.one_of(joint_states(), garbage)),
+                          st.tuples(st.just("mission"), st.one_of(paths(), garbage))), min_size=1, max_size=8))
+def test_camera_inputs(nodes, msgs):
+    node = nodes("camera")
+    camera = node.camera
+    topic = {"odom": topics.machine(topics.ODOM), "joints": topics.machine(topics.JOINT_STATES),
+             "mission": topics.machine(topics.MISSION_NAME)}
+    for kind, data in msgs:
+        _feed(node, topic[kind], data, names.NETWORK_EMULATOR if kind == "mission" else names.PLANT)
+    frames = camera.frames
+    camera._frames.next_ns = now_ns(node)               # a frame is due: made from whatever was accepted
+    node._tick()
+    assert camera.frames == frames + (camera._pose is not None)
+    good = codec.encode(topics.machine(topics.ODOM), PoseSample(now_ns(node), 0.5, 0.25, 0.1, 0.0, 0.0))
+    _feed(node, topics.machine(topics.ODOM), good, names.PLANT)
+    assert (camera._pose.x, camera._pose.y) == (0.5, 0.25)
 
 
 @FUZZ

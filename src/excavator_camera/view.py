@@ -235,7 +235,8 @@ class MachineView:
     # -- the frame -----------------------------------------------------------------------------------------
     def frame(self, base_pose: tuple[float, float, float], q: Sequence[float],
               waypoints: Sequence[tuple[float, float]]) -> Frame:
-        """What the camera sees with the machine at ``base_pose`` [m, m, rad] and the arm at ``q`` [rad]."""
+        """What the camera sees with the machine at ``base_pose`` [m, m, rad] and the arm at ``q`` [rad]
+        (no arm for ``q = ()``: no joint sample yet)."""
         rot, position = camera_pose(self.settings, base_pose, self.wheel_radius_m)
         cx, cy = float(position[0]), float(position[1])
         ground = []
@@ -262,7 +263,7 @@ class MachineView:
         ends = np.concatenate([ends, np.zeros((*ends.shape[:2], 1))], axis=2)
         lines = [(segment, GRID) for segment in self._segments(rot, position, ends)]
         solids: list[Polygon] = []
-        points = self.arm_points(base_pose, q)
+        points = self.arm_points(base_pose, q) if len(q) == 3 else []
         for a, b in zip(points, points[1:]):
             self._solid(solids, rot, position, _box(a, b, lateral, ARM_LINK_THICKNESS_M, ARM_LINK_THICKNESS_M), ARM)
         for wx, wy in waypoints:

@@ -101,7 +101,10 @@ class CameraNode(StepperNode["CameraConfig"]):
         self.ready(self.camera.describe())
 
     def _tick(self) -> None:
-        self.camera.tick(now_ns(self))
+        try:
+            self.camera.tick(now_ns(self))
+        except Exception as exc:  # noqa: BLE001 - a frame that cannot be made must not stop the camera
+            self._failed("making a camera frame", exc, "frame skipped")
         self.publish_outputs()
 
 

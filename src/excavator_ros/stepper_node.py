@@ -86,19 +86,20 @@ class StepperNode(Node, Generic[C]):
         try:
             port.handler(now, value, source)
         except Exception as exc:  # noqa: BLE001 - a message must never stop the node
-            self._failed(port.topic, exc)
+            self._failed(f"handling a message on {port.topic}", exc, "message dropped")
 
     def _release(self, held: tuple[Port, Any], source: Source) -> None:
         port, value = held
         self._handle(port, now_ns(self), value, source)
         self.publish_outputs()
 
-    def _failed(self, topic: str, exc: Exception) -> None:
+    def _failed(self, doing: str, exc: Exception, outcome: str) -> None:
+        """An internal error while ``doing`` something, logged at most once a second, with ``outcome``."""
         if time.monotonic() - self._last_failure >= 1.0:
             self._last_failure = time.monotonic()
             where = traceback.extract_tb(exc.__traceback__)[-1]
-            self.get_logger().error(bounded(f"internal error handling a message on {topic}: {type(exc).__name__}: "
-                                            f"{exc} (at {where.filename}:{where.lineno}); message dropped"))
+            self.get_logger().error(bounded(f"internal error {doing}: {type(exc).__name__}: "
+                                            f"{exc} (at {where.filename}:{where.lineno}); {outcome}"))
 
     def publish_outputs(self) -> None:
         for topic, value in self.stepper.take_outputs():

@@ -29,6 +29,7 @@ from excavator_sides.stepper import Port, Stepper
 
 STATUS_PERIOD_NS = NS
 MAX_PREDICTION_S = 0.2        # a pose older than this is drawn where it was, not carried further
+MAX_POSITION_M = 1e5          # a pose or waypoint further from the origin is refused as implausible
 
 
 @dataclass(frozen=True)
@@ -90,15 +91,16 @@ class CameraSide(Stepper):
     def on_pose(self, now_ns: int, sample: PoseSample, source: Source) -> None:
         if self._refused(now_ns, self._state_authority, source, "pose"):
             return
-        if not all(math.isfinite(v) for v in (sample.x, sample.y, sample.theta, sample.v, sample.omega)):
-            self.refusals(now_ns, "malformed", f"pose {sample!r} is not finite")
+        if not all(math.isfinite(v) for v in (sample.x, sample.y, sample.theta, sample.v, sample.omega)) \
+                or max(abs(sample.x), abs(sample.y)) > MAX_POSITION_M:
+            self.refusals(now_ns, "malformed", f"pose {sample!r} is not finite or not plausible")
             return
         self._pose = sample
 
     def on_joints(self, now_ns: int, sample: JointSample, source: Source) -> None:
         if self._refused(now_ns, self._state_authority, source, "joint state"):
             return
-        if len(sample.position) != 3 or not all(math.isfinite(v) for v in (*sample.position, *sample.velocity)):
+        if len(sample.position) != 3 or not all(abs(v) < 1e3 for v in (*sample.position, *sample.velocity)):
             self.refusals(now_ns, "malformed", f"joint state needs three finite positions, got {sample.position!r}")
             return
         self._joints = sample
@@ -106,8 +108,8 @@ class CameraSide(Stepper):
     def on_mission(self, now_ns: int, mission: PathValue, source: Source) -> None:
         if self._refused(now_ns, self._mission_authority, source, "mission"):
             return
-        if not all(math.isfinite(x) and math.isfinite(y) for x, y, _ in mission.points):
-            self.refusals(now_ns, "malformed", "mission with waypoints that are not finite")
+        if not all(abs(x) <= MAX_POSITION_M and abs(y) <= MAX_POSITION_M for x, y, _ in mission.points):
+            self.refusals(now_ns, "malformed", "mission with waypoints that are not finite or not plausible")
             return
         self._waypoints = tuple((x, y) for x, y, _ in mission.points)
 
