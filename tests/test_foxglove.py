@@ -98,3 +98,15 @@ def test_foxglove_receives_the_topics_and_the_machine_in_3d(ros, tmp_path):
     assert {"boom", "stick", "bucket"} <= arm
     urdf = STORE.deserialize_cdr(received["/robot_description"][-1], "std_msgs/msg/String").data
     assert "<robot name=\"excavator\">" in urdf and "boom_joint" in urdf
+
+
+def test_the_layout_shows_topics_the_stack_publishes():
+    """Every topic the shipped Foxglove layout names is one the stack publishes, the camera's among them."""
+    import json
+    import re
+
+    from excavator_common import topics
+    layout = json.loads((REPO / "config" / "foxglove" / "excavator.json").read_text())
+    named = set(re.findall(r'"(/(?:machine|remote|network)/[^".\[]+)', json.dumps(layout)))
+    assert topics.remote(topics.CAMERA_IMAGE) in named and named <= set(topics.KNOWN_TYPES), named - set(topics.KNOWN_TYPES)
+    assert layout["configById"]["Image!camera"]["imageMode"]["imageTopic"] == topics.remote(topics.CAMERA_IMAGE)
