@@ -9,6 +9,7 @@ through ``simplejpeg``.
 
 from __future__ import annotations
 
+import os
 from typing import Any, Protocol
 
 import numpy as np
@@ -52,9 +53,11 @@ class RasterRenderer:
 
 
 class VtkRenderer:
-    """The frame's polygons as a 2D scene in VTK's offscreen render window (OpenGL through EGL)."""
+    """The frame's polygons in VTK's offscreen render window (OpenGL, through EGL where there is no
+    display): three 2D layers drawn in order, the ground, the lines on it, the solids."""
 
     def __init__(self, settings: CameraSettings) -> None:
+        os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")   # no X server needed
         try:
             import vtk
             from vtk.util.numpy_support import vtk_to_numpy
@@ -66,18 +69,18 @@ class VtkRenderer:
         self._window = vtk.vtkRenderWindow()
         self._window.SetOffScreenRendering(1)
         self._window.SetSize(*self.size)
-        self._renderer = vtk.vtkRenderer()
-        self._renderer.SetBackground(*(c / 255.0 for c in SKY))
-        self._window.AddRenderer(self._renderer)
-        self._polys = vtk.vtkPolyData()
-        mapper = vtk.vtkPolyDataMapper2D()
-        mapper.SetInputData(self._polys)
-        coordinate = vtk.vtkCoordinate()
-        coordinate.SetCoordinateSystemToDisplay()
-        mapper.SetTransformCoordinate(coordinate)
-        actor = vtk.vtkActor2D()
-        actor.SetMapper(mapper)
-        self._renderer.AddActor2D(actor)
+        renderer = vtk.vtkRenderer()
+        renderer.SetBackground(*(c / 255.0 for c in SKY))
+        self._window.AddRenderer(renderer)
+        self._layers = []
+        for _ in range(3):
+            polys = vtk.vtkPolyData()
+            mapper = vtk.vtkPolyDataMapper2D()
+            mapper.SetInputData(polys)
+            actor = vtk.vtkActor2D()
+            actor.SetMapper(mapper)
+            renderer.AddViewProp(actor)
+            self._layers.append(polys)
         self._grab = vtk.vtkWindowToImageFilter()
         self._grab.SetInput(self._window)
         self._grab.ReadFrontBufferOff()
@@ -86,36 +89,33 @@ class VtkRenderer:
         except Exception as exc:  # whatever the OpenGL stack raises
             raise RendererError(f"camera renderer 'vtk' cannot render offscreen: {exc}") from exc
 
-    def draw(self, frame: Frame) -> np.ndarray:
+    def _layer(self, polys: Any, shapes: Any, lines: bool) -> None:
         vtk = self._vtk
         points, cells, colours = vtk.vtkPoints(), vtk.vtkCellArray(), vtk.vtkUnsignedCharArray()
         colours.SetNumberOfComponents(3)
         height = self.size[1]
-        lines = vtk.vtkCellArray()
-
-        def add(vertices: Any) -> list[int]:
-            return [points.InsertNextPoint(float(u), float(height - v), 0.0) for u, v in vertices]
-
-        for polygon in (*frame.ground, *frame.solids):
-            cells.InsertNextCell(len(polygon.points), add(polygon.points))
-        for segment, _ in frame.lines:
-            lines.InsertNextCell(2, add(segment))
-        for polygon in frame.ground:
-            colours.InsertNextTuple3(*polygon.colour)
-        for _, colour in frame.lines:
+        for vertices, colour in shapes:
+            ids = [points.InsertNextPoint(float(u), float(height - v), 0.0) for u, v in vertices]
+            cells.InsertNextCell(len(ids), ids)
             colours.InsertNextTuple3(*colour)
-        for polygon in frame.solids:
-            colours.InsertNextTuple3(*polygon.colour)
-        self._polys.SetPoints(points)
-        self._polys.SetPolys(cells)
-        self._polys.SetLines(lines)
-        self._polys.GetCellData().SetScalars(colours)
+        polys.SetPoints(points)
+        if lines:
+            polys.SetLines(cells)
+        else:
+            polys.SetPolys(cells)
+        polys.GetCellData().SetScalars(colours)
+
+    def draw(self, frame: Frame) -> np.ndarray:
+        ground, lines, solids = self._layers
+        self._layer(ground, [(p.points, p.colour) for p in frame.ground], lines=False)
+        self._layer(lines, frame.lines, lines=True)
+        self._layer(solids, [(p.points, p.colour) for p in frame.solids], lines=False)
         self._window.Render()
         self._grab.Modified()
         self._grab.Update()
         image = self._grab.GetOutput()
-        pixels = self._to_numpy(image.GetPointData().GetScalars()).reshape(height, self.size[0], -1)[::-1, :, :3]
-        return np.ascontiguousarray(pixels)
+        pixels = self._to_numpy(image.GetPointData().GetScalars()).reshape(self.size[1], self.size[0], -1)
+        return np.ascontiguousarray(pixels[::-1, :, :3])
 
 
 def make_renderer(settings: CameraSettings) -> Renderer:
