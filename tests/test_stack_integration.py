@@ -47,7 +47,7 @@ def test_mission_through_the_launch_scripts(stack):
     # Every thread of the stack's nodes runs real-time where a process here may (the emulator's
     # release thread above the rest), each node at its place in the order of runtime.py.
     expected = {"plant": {45}, "velocity_controller": {44}, "position_controller": {40},
-                "network_emulator": {40, 50}, "recorder": {20}}
+                "network_emulator": {40, 50}, "recorder": {20}, "camera": {25}}
     for node, priorities in expected.items():
         stack.wait_for_log(node, "scheduling: ", 10.0)
         threads = thread_priorities(stack.node_pid(node))
@@ -61,7 +61,7 @@ def test_mission_through_the_launch_scripts(stack):
     assert "done" in result.stdout
     pids = stack.started_pids()
     stack.stop()
-    assert len(pids) == 6 and not any(alive(p) for p in pids), "a node outlived its launch script"
+    assert len(pids) == 7 and not any(alive(p) for p in pids), "a node outlived its launch script"
 
     summary = summarize_bag(stack.bag)
     counts = summary["message_counts"]

@@ -182,15 +182,15 @@ def test_the_running_station_refuses_foreign_pages_and_publishes_nothing_for_the
         assert refused.value.response.status_code == 403
         spin(node, 1.5)
         assert received == [], f"a refused handshake made the station publish on {sorted(set(received))}"
-        # The station's own page (its Origin, its token) drives: the probe would have seen the others.
+        # The station's own page (its Origin, its token) gets through: the probe would have seen the others.
+        # (No machine runs here, so it may not drive, stale; an e-stop and a cancel need no machine.)
         with connect(f"ws://127.0.0.1:{port}/ws?token={token}", origin=f"http://127.0.0.1:{port}",
                      open_timeout=5) as browser:
             browser.send('{"op": "take_control"}')
-            for _ in range(10):
-                browser.send('{"op": "drive", "v": 0.1, "omega": 0.0}')
-                spin(node, 0.05)
-            spin(node, 2.0, until=lambda: topics.DRIVE in received)
-        assert topics.DRIVE in received
+            browser.send('{"op": "cancel"}')
+            browser.send('{"op": "estop"}')
+            spin(node, 3.0, until=lambda: {topics.MISSION, topics.remote(topics.ESTOP)} <= set(received))
+        assert {topics.MISSION, topics.remote(topics.ESTOP)} <= set(received)
     finally:
         proc.terminate()
         proc.wait(timeout=10)
@@ -220,7 +220,7 @@ def test_the_station_serves_https_and_wss_with_a_certificate(ros, tmp_path):
         authority.configure_trust(client)
         with connect(f"wss://127.0.0.1:{port}/ws?token={TOKEN}", origin=f"https://127.0.0.1:{port}", ssl=client,
                      open_timeout=5) as browser:
-            assert '"control"' in str(browser.recv(timeout=5))
+            assert '"settings"' in str(browser.recv(timeout=5)) and '"control"' in str(browser.recv(timeout=5))
         status, _ = _handshake(port, f"/ws?token={TOKEN}", {"Host": f"127.0.0.1:{port}",
                                                             "Origin": f"http://127.0.0.1:{port}"}, tls=True)
         assert status == 403           # the plain-http origin of a TLS station is not its own
