@@ -2,7 +2,7 @@
 
     .venv/bin/python bench/ns3_reference.py [--only mobile_ray] [--workers 2]
 
-For each trace in ``../shared/reference/ns3-traces`` (scenario, rate, seed in its name) runs the
+For each trace in ``tests/data/ns3-traces`` (scenario, rate, seed in its name) runs the
 engine with the same settings (``network_emulator.ns3_engine``, one child process per run) and
 reports whether the per-packet records are identical, the largest difference otherwise, and the
 wall time per run. Needs ``pip install '.[ns3]'``.
@@ -20,8 +20,8 @@ from pathlib import Path
 from network_emulator.ns3_engine import Ns3Params, simulate
 from network_emulator.traces import PacketTrace, load_trace
 
-REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ns3-traces"
-NAME = re.compile(r"(?P<scenario>mobile_ray|mobile_ld|fixed30_ray)_n3_arpstatic_r(?P<rate>[\d.]+)_s(?P<seed>\d+)\.csv")
+REFERENCE = Path(__file__).resolve().parents[1] / "tests" / "data" / "ns3-traces"
+NAME = re.compile(r"(?P<scenario>mobile_ray|mobile_ld|fixed30_ray)_n3_arpstatic_r(?P<rate>[\d.]+)_s(?P<seed>\d+)\.csv\.gz")
 
 
 def params_of(path: Path) -> Ns3Params:
@@ -52,7 +52,7 @@ def main() -> None:
     parser.add_argument("--only", default="", help="only traces whose name contains this")
     parser.add_argument("--workers", type=int, default=2)
     options = parser.parse_args()
-    paths = sorted(p for p in REFERENCE.glob("*.csv") if options.only in p.name)
+    paths = sorted(p for p in REFERENCE.glob("*.csv.gz") if options.only in p.name)
 
     def one(path: Path) -> tuple[Path, float, float]:
         started = time.perf_counter()

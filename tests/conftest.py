@@ -7,6 +7,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+REFERENCE_TRACES = REPO / "tests" / "data" / "ns3-traces"
+"""The packet-level reference runs of ns-3 (60 traces, gzip-compressed; SHA256SUMS of the CSV texts)."""
 
 
 @pytest.fixture

@@ -1,5 +1,5 @@
 """The 802.11b/DSR MANET channel model against the packet-level reference figures of the paper's
-scenario (../shared/spec/network-reference.md), plus its mechanics and its input checks."""
+scenario (the ns-3 runs in tests/data/ns3-traces), plus its mechanics and its input checks."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from conftest import REFERENCE_TRACES
 from excavator_batch.data_rates import manet_overrides, run_rates, table
 from network_emulator.channels import ChannelConfigError
 from network_emulator.factory import make_channel, make_channels
@@ -275,14 +276,12 @@ def test_data_rate_experiment_runs_the_mission_at_every_rate(repo):
     assert manet_overrides(2.0, 7, "none")["network_emulator"]["uplink.channel.seed"] == 7
 
 
-REFERENCE_TRACES = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ns3-traces"
 
 
-@pytest.mark.skipif(not REFERENCE_TRACES.is_dir(), reason="reference traces not found")
 def test_the_reference_figures_above_are_the_reference_traces():
     stems = {("mobile", "rayleigh"): "mobile_ray", ("mobile", "none"): "mobile_ld", ("fixed", "rayleigh"): "fixed30_ray"}
     for (scenario, fading, rate), ((state_min, median), round_trip_min, loss) in REFERENCE.items():
-        traces = [load_trace(REFERENCE_TRACES / f"{stems[scenario, fading]}_n3_arpstatic_r{rate:g}_s{seed}.csv")
+        traces = [load_trace(REFERENCE_TRACES / f"{stems[scenario, fading]}_n3_arpstatic_r{rate:g}_s{seed}.csv.gz")
                   for seed in SEEDS]
         got = trace_figures(traces)
         assert (round(got.state_ms[0], 2), round(got.state_ms[1], 2)) == pytest.approx((state_min, median), abs=0.011)
@@ -302,13 +301,12 @@ def test_a_track_moves_in_straight_lines_between_its_course_changes(tmp_path):
     assert read_movements(tmp_path / "m.json") == movements
 
 
-@pytest.mark.skipif(not REFERENCE_TRACES.is_dir(), reason="reference traces not found")
 @pytest.mark.parametrize("stem, scenario, fading", [("mobile_ray", "mobile", "rayleigh"), ("mobile_ld", "mobile", "none")])
 def test_replayed_movements_give_the_reference_runs_distances(stem, scenario, fading):
     for seed in SEEDS:
         network = ManetNetwork(paper_scenario(11.0, fading=fading, scenario=scenario, seed=seed),
                                ns3_movements(scenario, fading, seed))
-        records = load_trace(REFERENCE_TRACES / f"{stem}_n3_arpstatic_r11_s{seed}.csv").records
+        records = load_trace(REFERENCE_TRACES / f"{stem}_n3_arpstatic_r11_s{seed}.csv.gz").records
         assert max(abs(network.distance(0, 1, r.state_send) - r.dist_m) for r in records) < 1e-3
 
 

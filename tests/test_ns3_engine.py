@@ -9,12 +9,12 @@ from pathlib import Path
 
 import pytest
 
+from conftest import REFERENCE_TRACES
 from network_emulator import ns3_engine, ns3_live, trace_cli
 from network_emulator.channels import ChannelConfigError
 from network_emulator.factory import make_channels, parameters
-from network_emulator.traces import load_trace
+from network_emulator.traces import load_trace, read_trace_text
 
-REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ns3-traces"
 needs_ns3 = pytest.mark.skipif(not ns3_engine.available(), reason="ns-3 not installed: pip install '.[ns3]'")
 
 
@@ -27,7 +27,6 @@ def _overlay(tmp_path: Path, **channel: object) -> Path:
 
 
 @needs_ns3
-@pytest.mark.skipif(not REFERENCE.is_dir(), reason="reference traces not found")
 def test_the_engine_reproduces_the_reference_traces_packet_by_packet(tmp_path, capsys):
     # Mobile with fading, the hardest case (all 60 reference traces: bench/ns3_reference.py).
     stem = "mobile_ray_n3_arpstatic_r5.5_s{seed}"
@@ -39,7 +38,7 @@ def test_the_engine_reproduces_the_reference_traces_packet_by_packet(tmp_path, c
     for seed in (1, 2):
         name = stem.format(seed=seed) + ".csv"
         ours = (tmp_path / name).read_text()
-        assert ours == (REFERENCE / name).read_text(), f"{name} differs from the reference"
+        assert ours == read_trace_text(REFERENCE_TRACES / f"{name}.gz"), f"{name} differs from the reference"
         assert len(load_trace(tmp_path / name).records) == 2400
 
 

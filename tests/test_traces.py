@@ -2,32 +2,38 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import pytest
 
+from conftest import REFERENCE_TRACES
 from excavator_base_control.mission import Workspace
 from excavator_base_control.position_controller import MissionState
 from excavator_batch.config import load_stack_config
 from excavator_batch.runner import BatchRun
 from network_emulator.channels import NetemChannel, NetemParams
 from network_emulator.factory import make_channel
-from network_emulator.traces import TraceError, load_trace, record_trace, write_trace
+from network_emulator.traces import TraceError, load_trace, read_trace_text, record_trace, write_trace
 from operator_console.mission import load_mission
-
-TRACES = "shared/reference/ns3-traces"
 
 
 @pytest.fixture
-def reference(repo):
-    folder = repo.parent / TRACES
-    if not folder.is_dir():
-        pytest.skip(f"reference traces not found at {folder}")
-    return folder
+def reference():
+    return REFERENCE_TRACES
+
+
+def test_the_reference_traces_are_the_ones_ns3_wrote():
+    digests = dict(line.split()[::-1] for line in (REFERENCE_TRACES / "SHA256SUMS").read_text().splitlines())
+    assert len(digests) == 60
+    for name, digest in digests.items():
+        text = read_trace_text(REFERENCE_TRACES / f"{name}.gz")
+        assert hashlib.sha256(text.encode()).hexdigest() == digest, name
 
 
 @pytest.mark.parametrize("name", ["mobile_ray_n3_arpstatic_r11_s1", "mobile_ld_n3_arpstatic_r2_s3",
                                   "fixed30_ray_n3_arpstatic_r1_s2"])
 def test_replay_reproduces_a_reference_trace_exactly(reference, name):
-    path = reference / f"{name}.csv"
+    path = reference / f"{name}.csv.gz"
     trace = load_trace(path)
     up = make_channel({"model": "trace", "trace_file": str(path), "flow": "state", "loop": False})
     down = make_channel({"model": "trace", "trace_file": str(path), "flow": "control", "loop": False})
@@ -69,7 +75,7 @@ def test_trace_loops_or_loses_after_its_end(tmp_path):
 
 
 def test_base_mission_over_a_reference_trace(repo, reference):
-    path = str(reference / "fixed30_ray_n3_arpstatic_r11_s1.csv")
+    path = str(reference / "fixed30_ray_n3_arpstatic_r11_s1.csv.gz")
     config = load_stack_config([repo / "config" / "excavator.yaml"], {"network_emulator": {
         "uplink.topics": ["odom"], "downlink.topics": ["cmd_vel"],
         "uplink.channel.model": "trace", "uplink.channel.trace_file": path, "uplink.channel.flow": "state",

@@ -5,7 +5,7 @@
 with q = (th2, th3, th4): boom angle from the horizontal, stick relative to boom, bucket relative
 to stick [rad]; SI units throughout. The transcribed paper mixes two forms (its C, G, Gamma and
 F_L are premultiplied by Gamma = [[1, -1, 0], [0, 1, -1], [0, 0, 1]], its D is not); this is the
-self-consistent relative form with Gamma = I of the project's model notes: D is the paper's (6)
+self-consistent relative form with Gamma = I (``docs/models.md``): D is the paper's (6)
 exactly, C is the Christoffel form (so D' - 2C is skew-symmetric), G is the gradient of the
 potential energy. The swing joint th1 (about a vertical axis, G1 = 0) is not modelled.
 

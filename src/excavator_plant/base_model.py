@@ -7,7 +7,7 @@ The plant follows the ``f(t, x, u, params)`` convention. State (SI units)::
 
 Input ``u = (tau_R, tau_L)`` [N m], the right and left wheel torques.
 
-Corrections to the transcribed paper (see the project's model notes, section 1):
+Corrections to the transcribed paper (``docs/models.md``):
 
 * the half-track ``R = L / 2``;
 * the Coriolis matrix is the skew form ``C_c = [[0, c], [-c, 0]]`` with

@@ -1,8 +1,9 @@
 """The real ns-3 as a network engine: the paper's scenario (Table 3) simulated packet by packet.
 
 The scenario is C++ (``ns3_scenario.cc``, compiled at run time through the ``ns3`` wheel's cppyy
-bindings, since the simulator cannot call back into Python) and follows
-``shared/spec/network-reference.md``: 802.11b DSSS ad hoc (data at ``data_rate_mbps``, ACKs and
+bindings, since the simulator cannot call back into Python) and builds the scenario of the
+packet-level reference runs (``docs/network.md``; their traces are ``tests/data/ns3-traces``),
+which it reproduces byte for byte: 802.11b DSSS ad hoc (data at ``data_rate_mbps``, ACKs and
 broadcasts at 1 Mbps), ``ConstantRateWifiManager``, log-distance path loss, Nakagami fading with
 m0 = m1 = m2 = ``nakagami_m`` (``rayleigh`` is m = 1), random way-point over a
 ``RandomRectanglePositionAllocator``, DSR with ns-3's defaults, pre-filled ARP caches,

@@ -1,7 +1,7 @@
 """``excavator-trace``: record a per-packet trace from any channel model, or summarise a trace.
 
     excavator-trace record --params-file config/excavator.yaml --packets 2400 -o my.csv
-    excavator-trace info ../shared/reference/ns3-traces/fixed30_ray_n3_arpstatic_r11_s*.csv
+    excavator-trace info tests/data/ns3-traces/fixed30_ray_n3_arpstatic_r11_s*.csv.gz
 
 ``record`` runs the reference protocol (a state packet every 0.05 s from t = 1 s, answered at once
 by a control packet) through the emulator's uplink and downlink channels as configured in the

@@ -14,6 +14,7 @@ scenario the controller answers each arriving state packet at once.
 from __future__ import annotations
 
 import csv
+import gzip
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -68,13 +69,22 @@ def _time(text: str, where: str, column: str) -> float | None:
     return value
 
 
-def load_trace(path: Path | str) -> PacketTrace:
-    """Read and check a trace CSV."""
+def read_trace_text(path: Path | str) -> str:
+    """A trace file's text; ``.gz`` files are decompressed (traces compress about 5x)."""
     path = Path(path)
     try:
-        lines = path.read_text().splitlines()
+        if path.suffix == ".gz":
+            with gzip.open(path, "rt") as handle:
+                return handle.read()
+        return path.read_text()
     except OSError as exc:
-        raise TraceError(f"cannot read trace {path}: {exc.strerror}") from exc
+        raise TraceError(f"cannot read trace {path}: {exc.strerror or exc}") from exc
+
+
+def load_trace(path: Path | str) -> PacketTrace:
+    """Read and check a trace CSV (or a gzip-compressed one, ``.csv.gz``)."""
+    path = Path(path)
+    lines = read_trace_text(path).splitlines()
     reader = csv.reader(lines)
     header = next(reader, None)
     if header is None or tuple(h.strip() for h in header[:5]) != COLUMNS[:5]:
