@@ -1,4 +1,5 @@
-"""Every command's --help is clean text: a description, and help for every argument and option."""
+"""Every command's --help is clean text (a description, help for every argument and option) and
+starts nothing; an option a command does not know is refused, before anything starts."""
 
 from __future__ import annotations
 
@@ -6,17 +7,18 @@ import contextlib
 import io
 import re
 import sys
-from importlib.metadata import entry_points
+import tomllib
+from importlib.metadata import distribution, entry_points
 
 import pytest
 
-COMMANDS = [["excavator-bag", *sub] for sub in ([], ["info"], ["play"], ["recover"], ["report"], ["compare"], ["export"])]
-COMMANDS += [["excavator-trace", *sub] for sub in ([], ["record"], ["info"])]
-COMMANDS += [["excavator-console", *sub] for sub in ([], *([c] for c in (
-    "mission", "dig", "arm-goal", "link", "estop", "release", "cancel", "drive", "web")))]
-COMMANDS += [[c] for c in ("excavator-data-rates", "excavator-batch", "excavator-record", "excavator-arm-compare",
-                           "excavator-bag-summary", "excavator-foxglove", "excavator-sweep")]
-COMMANDS += [["excavator-sweep", "report"]]
+from conftest import REPO
+
+ENTRY_POINTS = sorted(e.name for e in distribution("excavator-teleop").entry_points if e.group == "console_scripts")
+SUBCOMMANDS = {"excavator-bag": ["info", "play", "recover", "report", "compare", "export"],
+               "excavator-trace": ["record", "info"], "excavator-sweep": ["report"],
+               "excavator-console": ["mission", "dig", "arm-goal", "link", "estop", "release", "cancel", "drive", "web"]}
+COMMANDS = [[name] for name in ENTRY_POINTS] + [[name, sub] for name, subs in SUBCOMMANDS.items() for sub in subs]
 
 
 def _problems(text: str) -> list[str]:
@@ -34,15 +36,21 @@ def _problems(text: str) -> list[str]:
     return problems
 
 
-def _help(command: list[str]) -> tuple[object, str]:
-    """(exit code, stdout) of ``command --help``, through its installed entry point, in this process
-    (the commands' imports are shared: a subprocess each took 20 s)."""
+def _run(command: list[str], *extra: str) -> tuple[object, str, str]:
+    """(exit code, stdout, stderr) of ``command extra``, through its installed entry point, in this
+    process (the commands' imports are shared: a subprocess each took 20 s). It must exit through
+    its argument parser: a command that started something instead would not return here."""
     script = next(e for e in entry_points(group="console_scripts") if e.name == command[0])
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out), pytest.raises(SystemExit) as exited:
-        sys.argv = [command[0], *command[1:], "--help"]
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), pytest.raises(SystemExit) as exited:
+        sys.argv = [command[0], *command[1:], *extra]
         script.load()()
-    return exited.value.code, out.getvalue()
+    return exited.value.code, out.getvalue(), err.getvalue()
+
+
+def _help(command: list[str]) -> tuple[object, str]:
+    code, out, _ = _run(command, "--help")
+    return code, out
 
 
 def test_every_help_is_clean(monkeypatch):
@@ -52,6 +60,17 @@ def test_every_help_is_clean(monkeypatch):
     assert all(code == 0 for code, _ in outputs.values()), {c: code for c, (code, _) in outputs.items() if code != 0}
     found = {cmd: _problems(text) for cmd, (_, text) in outputs.items() if _problems(text)}
     assert not found, found
+
+
+def test_every_entry_point_is_covered_and_refuses_an_unknown_option(monkeypatch):
+    monkeypatch.setattr(sys, "argv", list(sys.argv))
+    nodes = {"excavator-plant", "excavator-camera", "excavator-velocity-controller", "excavator-position-controller",
+             "excavator-arm-controller", "excavator-network-emulator"}
+    declared = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]
+    assert set(ENTRY_POINTS) == set(declared) and nodes <= set(ENTRY_POINTS)
+    for command in COMMANDS:                    # refused by its parser (exit 2, with its usage), nothing started
+        code, _, err = _run(command, "--no-such-option")
+        assert code == 2 and "usage:" in err and "error:" in err, (command, code, err)
 
 
 @pytest.mark.parametrize("text, problem", [("usage: x\n\ndoes `things`\n", "reST backticks"),

@@ -1,10 +1,15 @@
-"""What the command-line tools share: their ``--help`` description from a module docstring."""
+"""What the command-line tools share: their ``--help`` description from a module docstring, the
+split of a command line at ``--ros-args``, and the command line of a node."""
 
 from __future__ import annotations
 
 import argparse
 import re
+import sys
+from collections.abc import Sequence
 from typing import Any
+
+from excavator_common.params import parameter_fields
 
 
 def description(doc: str | None) -> str:
@@ -16,6 +21,32 @@ def description(doc: str | None) -> str:
     text = text.replace("``", "").replace("`", "")
     text = re.sub(r"^[\w-]+( [A-Z]+)*\s*:\s+", "", text)          # "excavator-x BAG: does ..." -> "does ..."
     return text[:1].upper() + text[1:] if text else text
+
+
+def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """(the command's own arguments after the program name, ``--ros-args`` and what follows)."""
+    argv = list(argv)
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        return argv[1:i], argv[i:]
+    return argv[1:], []
+
+
+def node_command_line(prog: str, doc: str | None, config: type[Any] | None, argv: Sequence[str] | None = None,
+                      parameters: str = "") -> list[str]:
+    """The arguments for rclpy of a node started as ``prog``: ``--help`` answered (exit 0), and an
+    option of its own that it does not know refused (exit 2), before anything starts. Its help
+    names the parameter groups of ``config`` (or ``parameters``, for a node without one)."""
+    argv = list(sys.argv if argv is None else argv)
+    own, ros = split_ros_args(argv)
+    if config is not None:
+        groups = sorted({name.split(".")[0] for name, _, _ in parameter_fields(config)})
+        parameters = "its parameter groups: " + ", ".join(groups) + " (config/excavator.yaml lists every one)"
+    parser = argparse.ArgumentParser(prog=prog, description=description(doc), epilog=(
+        "ROS arguments follow --ros-args, e.g. --ros-args --params-file config/excavator.yaml -p NAME:=VALUE; "
+        + parameters + ". The launch scripts in scripts/ start it with the stack's parameter files."))
+    parser.parse_args(own)
+    return [argv[0], *ros]
 
 
 def subcommand(subparsers: Any, name: str, text: str) -> argparse.ArgumentParser:

@@ -43,7 +43,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from excavator_arm_control.trajectory import ArmTrajectoryError
 from excavator_base_control.mission import MissionError
 from excavator_common import codec, names, topics
-from excavator_common.cli import subcommand
+from excavator_common.cli import split_ros_args, subcommand
 from excavator_common.values import ArmJog, Drive, Status
 from excavator_ros import qos
 from excavator_ros.runtime import StartupError, declare_config, exit_process, message_class, now_ns, spin_node
@@ -294,13 +294,6 @@ class Operator:
             self._executor.spin_once(timeout_sec=0.0)
 
 
-def _split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
-        return argv[1:i], argv[i:]
-    return argv[1:], []
-
-
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="excavator-console", description="Operator console of the excavator.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -358,7 +351,7 @@ def _station_access(options: argparse.Namespace) -> tuple[StationAccess, ssl.SSL
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
-    own, ros_args = _split_ros_args(argv)
+    own, ros_args = split_ros_args(argv)
     options = _parser().parse_args(own)
     if options.command == "mission" and (options.file is None) == (options.waypoints is None):
         print("error: give a mission file or --waypoints, not both or neither", file=sys.stderr)

@@ -33,6 +33,7 @@ from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy
 
 from excavator_common import codec, names, topics
+from excavator_common.cli import node_command_line
 from excavator_common.guards import Refusals, Source, SourceQuery
 from excavator_common.params import ParameterFileError
 from excavator_common.values import ERROR, OK, WARN, Entry, Status, entry, for_diagnostics
@@ -357,6 +358,10 @@ class NetworkEmulatorNode(Node):
 def main(args: list[str] | None = None) -> int:
     # The release thread must get the interpreter promptly when a packet is due, not after the
     # default 5 ms switch interval of a busy subscription thread.
+    args = node_command_line("excavator-network-emulator", __doc__, None, args, parameters=(
+        "its parameters: uplink.topics, uplink.channel.* (model: ideal, netem, manet, ns3, trace, and the model's own), "
+        "uplink.rate_limit_hz.FLOW, uplink.senders.FLOW, the same for downlink, statistics_period_s; "
+        "uplink.channel.* and downlink.channel.* can change while it runs (excavator-console link)"))
     sys.setswitchinterval(RELEASE_SWITCH_INTERVAL_S)
     # Every other thread is real-time too: one holding the interpreter lock is then not preempted
     # by the machine's ordinary processes while the release thread waits for it.

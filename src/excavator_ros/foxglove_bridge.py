@@ -25,7 +25,7 @@ from rclpy.node import Node
 from excavator_bags.scene import Record, Scene
 from excavator_batch.config import load_stack_config, scene_of
 from excavator_common import names, topics
-from excavator_common.cli import description
+from excavator_common.cli import description, split_ros_args
 from excavator_common.codec import STORE
 from excavator_common.params import ParameterFileError
 from excavator_ros import qos
@@ -91,8 +91,7 @@ class FoxgloveBridgeNode(Node):
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
-    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
-    own = argv[1:len(argv) - len(ros_args)]
+    own, ros_args = split_ros_args(argv)
     parser = argparse.ArgumentParser(prog="excavator-foxglove", description=description(__doc__))
     parser.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1: this machine only)")
     parser.add_argument("--port", type=int, default=8765, help="port (default 8765, Foxglove's default)")

@@ -12,9 +12,11 @@ machine's plants numba): a node starts about 0.7 s of CPU sooner than with all o
 
 from __future__ import annotations
 
+import importlib
 from typing import TYPE_CHECKING, Any, TypeVar
 
 from excavator_common import names, topics
+from excavator_common.cli import node_command_line
 from excavator_common.values import NS
 from excavator_ros.runtime import (
     PRIORITY_CAMERA,
@@ -140,21 +142,33 @@ def arm_node() -> StepperNode[ArmControllerConfig]:
                                 lambda config, log, started: ArmController(config, log, started)))
 
 
+def _command_line(prog: str, side: str, stepper: str, config: str, args: list[str] | None) -> list[str]:
+    """A node's command line (``--help`` answered before anything starts), described by its stepper."""
+    module = importlib.import_module(f"excavator_sides.{side}")
+    return node_command_line(prog, getattr(module, stepper).__doc__, getattr(module, config), args)
+
+
 def plant_main(args: list[str] | None = None) -> int:
+    args = _command_line("excavator-plant", "machine", "PlantSide", "PlantConfig", args)
     return exit_process(spin_node(PlantNode, args, priority=PRIORITY_PLANT))
 
 
 def camera_main(args: list[str] | None = None) -> int:
+    args = _command_line("excavator-camera", "camera", "CameraSide", "CameraConfig", args)
     return exit_process(spin_node(CameraNode, args, priority=PRIORITY_CAMERA))
 
 
 def velocity_main(args: list[str] | None = None) -> int:
+    args = _command_line("excavator-velocity-controller", "machine", "VelocityLoop", "VelocityLoopConfig", args)
     return exit_process(spin_node(velocity_node, args, priority=PRIORITY_MACHINE_LOOP))
 
 
 def position_main(args: list[str] | None = None) -> int:
+    args = _command_line("excavator-position-controller", "remote", "PositionControllerSide",
+                         "PositionControllerConfig", args)
     return exit_process(spin_node(position_node, args, priority=PRIORITY_PLANNING))
 
 
 def arm_main(args: list[str] | None = None) -> int:
+    args = _command_line("excavator-arm-controller", "arm", "ArmController", "ArmControllerConfig", args)
     return exit_process(spin_node(arm_node, args, priority=PRIORITY_MACHINE_LOOP))

@@ -32,7 +32,7 @@ from excavator_bags.scene import Scene
 from excavator_bags.writer import BagWriter
 from excavator_batch.config import load_stack_config, scene_of
 from excavator_common import names, topics
-from excavator_common.cli import description
+from excavator_common.cli import description, split_ros_args
 from excavator_common.params import ParameterFileError
 from excavator_ros.qos import LATCHED_STATE
 from excavator_ros.runtime import PRIORITY_RECORDING, StartupError, exit_process, message_class, spin_node
@@ -186,8 +186,7 @@ def _scene(ros_args: list[str]) -> Scene:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
-    ros_args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
-    own = argv[1:len(argv) - len(ros_args)]
+    own, ros_args = split_ros_args(argv)
     parser = argparse.ArgumentParser(prog="excavator-record", description=description(__doc__))
     parser.add_argument("-o", "--output", type=Path, default=None,
                         help="bag folder to create (default: bags/run-YYYYmmdd-HHMMSS)")

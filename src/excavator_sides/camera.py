@@ -52,7 +52,8 @@ class CameraConfig:
 
 
 class CameraSide(Stepper):
-    """Renders and encodes the cab's view at ``camera.rate_hz``; ``clock`` [s] times each frame."""
+    """The machine's camera: the cab's view, rendered from the plant's samples and encoded as JPEG at
+    ``camera.rate_hz``; ``clock`` [s] times each frame (the node's; a batch run gives none)."""
 
     node_name = names.CAMERA
 
