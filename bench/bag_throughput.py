@@ -3,7 +3,7 @@
     .venv/bin/python bench/bag_throughput.py [--seconds 3] [--skip-report]
 
 Throughput: the probe publishes ``std_msgs/UInt8MultiArray`` messages of 100 bytes and of 10 kB
-at stepped rates, reliable, for ``--seconds`` per step. The recorder (``excavator-record``) and
+at stepped rates, reliable, for ``--seconds`` per step. The recorder (``excavator-bag record``) and
 a bare counting rclpy subscriber listen side by side in processes of their own; the figure is
 what each received and their ratio (recorder / bare), plus what the bag holds. The highest step
 with nothing lost is the recorder's lossless throughput here.
@@ -72,7 +72,7 @@ def throughput(seconds: float) -> None:
             with tempfile.TemporaryDirectory() as tmp:
                 topic = f"/bench/bytes_{size}_{rate}"
                 pub = node.create_publisher(UInt8MultiArray, topic, SENSOR_STREAM)
-                recorder = subprocess.Popen([str(BIN / "excavator-record"), "-o", f"{tmp}/bag", "--topics", topic],
+                recorder = subprocess.Popen([str(BIN / "excavator-bag"), "record", "-o", f"{tmp}/bag", "--topics", topic],
                                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 counter = subprocess.Popen([sys.executable, __file__, "--counter", topic, f"{tmp}/count"])
                 end = time.monotonic() + 30.0

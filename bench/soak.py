@@ -136,7 +136,7 @@ def stress(seconds: float) -> None:
                                  "-p", "network_emulator:uplink.senders.joint_states:=[stress_probe]",
                                  "-p", "network_emulator:downlink.senders.cmd_vel:=[stress_probe]"],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    recorder = subprocess.Popen([str(BIN / "excavator-record"), "-o", str(tmp / "bag"), "--regex",
+    recorder = subprocess.Popen([str(BIN / "excavator-bag"), "record", "-o", str(tmp / "bag"), "--regex",
                                  "^/(machine|remote)/(odom|joint_states|wheel_states|cmd_vel)$"],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     rclpy.init()

@@ -95,7 +95,7 @@ def run_demo(repo: Path, mode: str, mission: Path,
     observer = WriteLateness(domain)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.monotonic()
-    result = subprocess.run([str(repo / "scripts" / "demo"), "--mission", str(mission), "--bag", str(out / "bag")],
+    result = subprocess.run([str(repo / "scripts" / "demo"), "--mission", str(mission), "-o", str(out / "bag")],
                             env=env, capture_output=True, text=True)
     wall = time.monotonic() - started
     after = resource.getrusage(resource.RUSAGE_CHILDREN)

@@ -47,7 +47,7 @@ def test_nodes_refuse_bad_parameter_files(tmp_path, executable, overlay, names):
     (["scripts/network", "--link-qos", "fast"], "--link-qos must be 'reliable' or 'wireless'"),
     (["scripts/machine", "--params-file", "/nonexistent.yaml"], "--params-file needs an existing file"),
     (["scripts/demo", "--mission", "/nonexistent.yaml"], "mission file '/nonexistent.yaml' not found"),
-    ([".venv/bin/excavator-record", "--max-file-size", "-5"], "must be >= 0"),
+    ([".venv/bin/excavator-bag", "record", "--max-file-size", "-5"], "must be >= 0"),
     ([".venv/bin/excavator-bag", "play", "/nonexistent"], "does not exist"),
     ([".venv/bin/excavator-data-rates", "--rates", "3"], "not 802.11b data rates"),
 ])

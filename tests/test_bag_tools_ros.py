@@ -144,7 +144,7 @@ def test_a_bag_written_by_another_tool_plays(ros, tmp_path):
 
 
 def record(env, bag, *args):
-    return subprocess.Popen([str(BIN / "excavator-record"), "-o", str(bag), *args], env=env,
+    return subprocess.Popen([str(BIN / "excavator-bag"), "record", "-o", str(bag), *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
 
 

@@ -59,7 +59,7 @@ def test_the_demo_stops_everything_and_closes_the_bag(tmp_path, sig):
     with open(tmp_path / "demo.log", "wb") as log:
         demo = subprocess.Popen([str(REPO / "scripts" / "demo"), "--mission",
                                  str(REPO / "config" / "missions" / "short.yaml"),
-                                 "--bag", str(bag)], env=env, stdout=log, stderr=subprocess.STDOUT,
+                                 "-o", str(bag)], env=env, stdout=log, stderr=subprocess.STDOUT,
                                 start_new_session=True)
     logs = tmp_path / "logs" / "run"
     deadline = time.monotonic() + 120

@@ -15,7 +15,7 @@ import pytest
 from conftest import REPO
 
 ENTRY_POINTS = sorted(e.name for e in distribution("excavator-teleop").entry_points if e.group == "console_scripts")
-SUBCOMMANDS = {"excavator-bag": ["info", "play", "recover", "report", "compare", "export"],
+SUBCOMMANDS = {"excavator-bag": ["record", "info", "summary", "play", "recover", "report", "compare", "export"],
                "excavator-trace": ["record", "info"], "excavator-sweep": ["report"],
                "excavator-console": ["mission", "dig", "arm-goal", "link", "estop", "release", "cancel", "drive", "web"]}
 COMMANDS = [[name] for name in ENTRY_POINTS] + [[name, sub] for name, subs in SUBCOMMANDS.items() for sub in subs]

@@ -103,7 +103,7 @@ def test_cli_refuses_a_bad_file_with_exit_2_before_running_anything(tmp_path):
             params: [network_emulator/channel.delay_s]
             values: [0.01, -0.5]
         """)
-    result = run(str(path), "--out", str(tmp_path / "out"))
+    result = run(str(path), "-o", str(tmp_path / "out"))
     assert result.returncode == 2
     assert "run 1 (delay_s=-0.5)" in result.stderr and "delay" in result.stderr
     assert not (tmp_path / "out").exists()
@@ -154,7 +154,7 @@ def _rows(folder: Path) -> list[dict]:
 def local_results(tmp_path_factory) -> Path:
     """The small sweep (2 rates x 3 seeds) on the local pool."""
     folder = tmp_path_factory.mktemp("local")
-    result = run(str(sweep_file(folder, SMALL)), "--out", str(folder / "out"), "--workers", "2")
+    result = run(str(sweep_file(folder, SMALL)), "-o", str(folder / "out"), "--workers", "2")
     assert result.returncode == 0, result.stdout + result.stderr
     assert "6 runs of the base job over data_rate_mbps, seed; 0 done before, 6 to run, on the local pool, 2 workers" \
         in result.stdout
@@ -227,7 +227,7 @@ def ray_head():
 
 
 def test_ray_cluster_gives_the_same_table(tmp_path, local_results, ray_head):
-    result = run(str(sweep_file(tmp_path, SMALL)), "--out", str(tmp_path / "out"), "--ray", ray_head.address,
+    result = run(str(sweep_file(tmp_path, SMALL)), "-o", str(tmp_path / "out"), "--ray", ray_head.address,
                  env=ray_head.client_env)
     assert result.returncode == 0, result.stdout + result.stderr
     assert f"on the Ray cluster {ray_head.address}, 2 CPUs" in result.stdout
@@ -238,7 +238,7 @@ def test_ray_cluster_gives_the_same_table(tmp_path, local_results, ray_head):
 def test_a_driver_without_the_clusters_token_is_refused_and_runs_nothing(tmp_path, ray_head):
     wrong = tmp_path / "wrong_token"
     wrong.write_text(secrets.token_hex(32))
-    result = run(str(sweep_file(tmp_path, SMALL)), "--out", str(tmp_path / "out"), "--ray", ray_head.address,
+    result = run(str(sweep_file(tmp_path, SMALL)), "-o", str(tmp_path / "out"), "--ray", ray_head.address,
                  env=ray_head.client_env | {"RAY_AUTH_TOKEN_PATH": str(wrong)})
     assert result.returncode == 2, result.stdout + result.stderr
     assert "Authentication token is missing or incorrect" in result.stderr and "Traceback" not in result.stderr
@@ -248,7 +248,7 @@ def test_a_driver_without_the_clusters_token_is_refused_and_runs_nothing(tmp_pat
 def test_killed_sweep_resumes_with_only_the_missing_runs(tmp_path, local_results):
     spec = sweep_file(tmp_path, SMALL)
     out = tmp_path / "out"
-    sweep = subprocess.Popen([*SWEEP, str(spec), "--out", str(out), "--workers", "1"], stdout=subprocess.PIPE,
+    sweep = subprocess.Popen([*SWEEP, str(spec), "-o", str(out), "--workers", "1"], stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, cwd=REPO)
     log = out / "runs.jsonl"
     deadline = time.monotonic() + 120
@@ -260,7 +260,7 @@ def test_killed_sweep_resumes_with_only_the_missing_runs(tmp_path, local_results
     assert "interrupted: re-run the same command" in err
     finished = len(log.read_text().splitlines())
     assert 2 <= finished < 6
-    result = run(str(spec), "--out", str(out), "--workers", "2")
+    result = run(str(spec), "-o", str(out), "--workers", "2")
     assert result.returncode == 0, result.stdout + result.stderr
     assert f"{finished} done before, {6 - finished} to run" in result.stdout
     keys = [json.loads(line)["key"] for line in log.read_text().splitlines()]
@@ -281,7 +281,7 @@ def test_a_failed_run_is_a_row_and_is_retried_and_bags_are_kept(tmp_path):
             values: [ideal, trace, netem]
         """)
     out = tmp_path / "out"
-    first = run(str(spec), "--out", str(out), "--workers", "2", "--bags")
+    first = run(str(spec), "-o", str(out), "--workers", "2", "--bags")
     assert first.returncode == 1, first.stdout + first.stderr
     assert sorted(p.name for p in (out / "bags").iterdir() if (p / "metadata.yaml").exists()) == ["run-0000", "run-0002"]
     rows = _rows(out)
@@ -289,7 +289,7 @@ def test_a_failed_run_is_a_row_and_is_retried_and_bags_are_kept(tmp_path):
     assert "TraceError" in rows[1]["error"] and "expected a header" in rows[1]["error"]
     assert rows[1]["error_mean_m"] is None           # a failed run has no metrics
     assert rows[0]["base_state"] == rows[2]["base_state"] == "done"
-    second = run(str(spec), "--out", str(out), "--workers", "2")
+    second = run(str(spec), "-o", str(out), "--workers", "2")
     assert "2 done before, 1 to run (1 failed before: retried)" in second.stdout
     assert second.returncode == 1 and len(RunLog(out).rows) == 3
 
@@ -326,7 +326,7 @@ def test_cells_pool_the_seeds_and_count_failures():
 
 def test_report_writes_table_and_plot(local_results, tmp_path):
     result = subprocess.run([*SWEEP, "report", str(local_results), "--metric", "error_mean_m", "--metric",
-                             "odom_delay_p50_ms", "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+                             "odom_delay_p50_ms", "-o", str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     text = (tmp_path / "report.md").read_text()
     assert "### odom_delay_p50_ms against data_rate_mbps" in text and "over seed" in text

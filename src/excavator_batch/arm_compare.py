@@ -21,7 +21,7 @@ from typing import Any
 from excavator_batch.config import DEFAULT_PARAMS, REPO_ROOT, load_stack_config
 from excavator_batch.runner import ArmRun, BatchRun
 from excavator_common import names
-from excavator_common.cli import description
+from excavator_common.cli import add_output, description
 
 PAYLOAD_KG = 500.0
 PAPER_RC = {"rc.bound_form": "paper", "rc.boundary_layer": 0.0}
@@ -137,20 +137,21 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="excavator-arm-compare", description=description(__doc__))
     parser.add_argument("--params-file", type=Path, action="append",
                         help=f"ROS parameter file, repeatable (default {DEFAULT_PARAMS.relative_to(REPO_ROOT)})")
-    parser.add_argument("--out", type=Path, default=Path("reports") / "arm-compare", help="output folder")
+    add_output(parser, "output folder (default reports/arm-compare)", old=("--out",),
+               default=Path("reports") / "arm-compare")
     parser.add_argument("--no-plots", action="store_true", help="table and metrics only")
     options = parser.parse_args(argv)
-    options.out.mkdir(parents=True, exist_ok=True)
+    options.output.mkdir(parents=True, exist_ok=True)
     print("running the dig cycle (16.5 s simulated per case):")
     results = run_all(options.params_file or [DEFAULT_PARAMS])
     text = table(results)
-    (options.out / "table.md").write_text(text)
-    (options.out / "metrics.json").write_text(json.dumps(
+    (options.output / "table.md").write_text(text)
+    (options.output / "metrics.json").write_text(json.dumps(
         {s: {n: r.metrics for n, r in cases.items()} for s, cases in results.items()}, indent=2))
     print(text)
     if not options.no_plots:
-        paths = figures(results, options.out)
-        print(f"{len(paths)} figures in {options.out}")
+        paths = figures(results, options.output)
+        print(f"{len(paths)} figures in {options.output}")
     return 0
 
 

@@ -14,7 +14,7 @@ from excavator_base_control.mission import MissionError
 from excavator_base_control.trajectory import TrajectoryError
 from excavator_batch.config import DEFAULT_MISSION, DEFAULT_PARAMS, REPO_ROOT, load_stack_config
 from excavator_batch.runner import BatchRun
-from excavator_common.cli import description
+from excavator_common.cli import add_output, description
 from excavator_common.params import ParameterFileError
 from network_emulator.channels import ChannelConfigError
 from operator_console.mission import load_mission
@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dig", action="store_true", help="also run the arm's default dig cycle")
     parser.add_argument("--arm-at", choices=("machine", "remote"), default="machine",
                         help="where the arm controller runs (default machine)")
-    parser.add_argument("--bag", type=Path, help="write the run to this bag folder")
+    add_output(parser, "write the run to this bag folder", old=("--bag",))
     parser.add_argument("--max-duration", type=float, default=600.0, help="simulated seconds at most")
     options = parser.parse_args(argv)
     files = options.params_file or [DEFAULT_PARAMS]
@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
         config = load_stack_config(files)
         waypoints = load_mission(mission_file, config.position.workspace).waypoints if mission_file else None
         run = BatchRun(config, waypoints=waypoints, arm_goal="dig" if options.dig else None, arm_placement=options.arm_at,
-                       bag_path=options.bag, max_duration_s=options.max_duration)
+                       bag_path=options.output, max_duration_s=options.max_duration)
         started = time.perf_counter()
         result = run.run()
         wall = time.perf_counter() - started
@@ -46,8 +46,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(f"simulated {result.simulated_s:.2f} s in {wall:.2f} s wall ({result.simulated_s / wall:.0f}x real time)")
-    if options.bag:
-        print(format_summary(summarize_bag(options.bag)))
+    if options.output:
+        print(format_summary(summarize_bag(options.output)))
         return 0
     ok = True
     if result.status is not None:

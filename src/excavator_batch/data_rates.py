@@ -28,7 +28,7 @@ from excavator_batch.config import DEFAULT_MISSION, DEFAULT_PARAMS, REPO_ROOT, l
 from excavator_batch.metrics import flow_metrics
 from excavator_batch.runner import BatchResult, BatchRun
 from excavator_common import names, topics
-from excavator_common.cli import description
+from excavator_common.cli import add_output, description
 from excavator_common.params import ParameterFileError
 from network_emulator.channels import ChannelConfigError
 from network_emulator.manet import DATA_RATES_MBPS
@@ -148,8 +148,8 @@ def main(argv: list[str] | None = None) -> int:
                         help="small-scale fading of the radio links (default rayleigh)")
     parser.add_argument("--engine", choices=("manet", "ns3"), default="manet",
                         help="the fast model (default) or the real ns-3, co-simulated (pip install '.[ns3]')")
-    parser.add_argument("--out", type=Path, default=REPO_ROOT / "reports" / "data-rates",
-                        help="output folder for table.md, metrics.json and the figure (default reports/data-rates)")
+    add_output(parser, "output folder for table.md, metrics.json and the figure (default reports/data-rates)",
+               old=("--out",), default=REPO_ROOT / "reports" / "data-rates")
     options = parser.parse_args(argv)
     bad = [r for r in options.rates if r not in DATA_RATES_MBPS]
     if bad:
@@ -163,13 +163,13 @@ def main(argv: list[str] | None = None) -> int:
     except (ParameterFileError, MissionError, ChannelConfigError, TrajectoryError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    options.out.mkdir(parents=True, exist_ok=True)
+    options.output.mkdir(parents=True, exist_ok=True)
     text = table(runs)
-    (options.out / "table.md").write_text(text)
-    (options.out / "metrics.json").write_text(json.dumps([r.metrics() for r in runs], indent=2))
-    plot(runs, options.out / "trajectories.png")
+    (options.output / "table.md").write_text(text)
+    (options.output / "metrics.json").write_text(json.dumps([r.metrics() for r in runs], indent=2))
+    plot(runs, options.output / "trajectories.png")
     print(text)
-    print(f"wrote {options.out}/table.md, metrics.json, trajectories.png")
+    print(f"wrote {options.output}/table.md, metrics.json, trajectories.png")
     return 0
 
 

@@ -31,7 +31,7 @@ from excavator_campaign import report as reporting
 from excavator_campaign.execute import Executor, LocalPool, RayExecutor
 from excavator_campaign.results import SWEEP, ResultsError, RunLog, read_table, write_tables
 from excavator_campaign.spec import RunSpec, SweepSpec, SweepSpecError, load_spec, plan
-from excavator_common.cli import description
+from excavator_common.cli import add_output, description
 
 DEFAULT_OUT = REPO_ROOT / "reports" / "sweeps"
 
@@ -104,7 +104,7 @@ def describe(spec: SweepSpec, runs: Sequence[RunSpec]) -> dict[str, Any]:
 def run_sweep(options: argparse.Namespace) -> int:
     try:
         spec = load_spec(options.spec)
-        out: Path = options.out or DEFAULT_OUT / spec.name
+        out: Path = options.output or DEFAULT_OUT / spec.name
         if options.bags:
             spec = dataclasses.replace(spec, bags=True)
         runs = plan(spec, bags_dir=out / "bags")
@@ -179,7 +179,7 @@ def run_report(options: argparse.Namespace) -> int:
         known = sorted(c for c in columns if c not in ("key", "error"))
         print(f"error: {'; '.join(problems) or 'give --x AXIS'} in {options.results}; columns: {known}", file=sys.stderr)
         return 2
-    out: Path = options.out or (options.results if options.results.is_dir() else options.results.parent)
+    out: Path = options.output or (options.results if options.results.is_dir() else options.results.parent)
     out.mkdir(parents=True, exist_ok=True)
     pooled = reporting.pooled_axes(axes, x, by)
     texts = []
@@ -206,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
                             help="metric column, repeatable (default: the sweep file's report.metric)")
         parser.add_argument("--x", help="the axis along x (default: the sweep file's report.x, else the first axis)")
         parser.add_argument("--by", help="a second axis compared side by side (series and table columns)")
-        parser.add_argument("--out", type=Path, help="where report.md and the plots go (default: the results folder)")
+        add_output(parser, "where report.md and the plots go (default: the results folder)", old=("--out",))
         parser.add_argument("--interval", choices=reporting.INTERVALS, default="t",
                             help="Student t (default) or percentile bootstrap intervals of the mean")
         parser.add_argument("--no-plots", action="store_true", help="the table only")
@@ -214,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="excavator-sweep", description=description(__doc__),
                                      epilog="excavator-sweep report --help: the analysis of a results folder")
     parser.add_argument("spec", type=Path, help="sweep file (YAML; see config/sweeps)")
-    parser.add_argument("--out", type=Path, help="results folder (default reports/sweeps/NAME)")
+    add_output(parser, "results folder (default reports/sweeps/NAME)", old=("--out",))
     parser.add_argument("--workers", type=int, help="parallel runs (default: every core, or every CPU of the cluster)")
     parser.add_argument("--ray", metavar="ADDRESS",
                         help="run on a Ray cluster: auto, HOST:PORT, ray://HOST:10001, or local (pip install '.[cluster]')")

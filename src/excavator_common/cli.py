@@ -7,6 +7,7 @@ import argparse
 import re
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from excavator_common.params import parameter_fields
@@ -47,6 +48,24 @@ def node_command_line(prog: str, doc: str | None, config: type[Any] | None, argv
         + parameters + ". The launch scripts in scripts/ start it with the stack's parameter files."))
     parser.parse_args(own)
     return [argv[0], *ros]
+
+
+class _OldSpelling(argparse.Action):
+    """An option's former name: still accepted for one release, with a warning naming the new one."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any,
+                 option_string: str | None = None) -> None:
+        print(f"warning: {option_string} is now -o/--output (the old spelling goes in the next release)",
+              file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
+def add_output(parser: argparse.ArgumentParser, help: str, old: Sequence[str] = (), **kwargs: Any) -> None:
+    """The one output option of every command, ``-o/--output PATH``; ``old`` spellings (``--out``,
+    ``--bag``) are still accepted, with a warning, and not shown in the help."""
+    parser.add_argument("-o", "--output", type=Path, help=help, **kwargs)
+    for name in old:
+        parser.add_argument(name, dest="output", type=Path, action=_OldSpelling, help=argparse.SUPPRESS)
 
 
 def subcommand(subparsers: Any, name: str, text: str) -> argparse.ArgumentParser:

@@ -1,7 +1,7 @@
 """Recorder node: topics of the run, as received, into a rosbag2 folder (MCAP storage).
 
-    excavator-record -o bags/run1 [--topics /a /b] [--regex '^/machine/'] [--exclude REGEX]
-                     [--compression zstd] [--max-file-size BYTES] [--max-file-duration S]
+    excavator-bag record -o bags/run1 [--topics /a /b] [--regex '^/machine/'] [--exclude REGEX]
+                         [--compression zstd] [--max-file-size BYTES] [--max-file-duration S]
 
 Without a topic list or regex every topic is recorded: the stack's own are subscribed at
 start-up so that nothing early is missed, any other is picked up by graph discovery. Messages
@@ -184,10 +184,10 @@ def _scene(ros_args: list[str]) -> Scene:
         return Scene()
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, prog: str = "excavator-bag record") -> int:
     argv = list(sys.argv if argv is None else argv)
     own, ros_args = split_ros_args(argv)
-    parser = argparse.ArgumentParser(prog="excavator-record", description=description(__doc__))
+    parser = argparse.ArgumentParser(prog=prog, description=description(__doc__))
     parser.add_argument("-o", "--output", type=Path, default=None,
                         help="bag folder to create (default: bags/run-YYYYmmdd-HHMMSS)")
     parser.add_argument("--topics", nargs="+", default=[], help="record only these topics (and --regex matches)")
