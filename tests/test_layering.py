@@ -11,7 +11,7 @@ from conftest import REPO
 
 PURE = ("excavator_common", "excavator_plant", "excavator_camera", "excavator_base_control", "excavator_arm_control",
         "network_emulator", "excavator_sides", "excavator_bags", "excavator_batch", "excavator_campaign",
-        "operator_console")
+        "operator_console", "excavator_results")
 
 BLOCKED_IMPORT = textwrap.dedent("""
     import importlib, importlib.abc, pkgutil, sys

@@ -37,7 +37,7 @@ def _stamp(msg: Any) -> int:
     return stamp_ns(msg.header.stamp)
 
 
-STAMPED_LINKS = ((topics.ODOM, "uplink"), (topics.JOINT_STATES, "uplink"),
+STAMPED_LINKS = ((topics.ODOM, "uplink"), (topics.JOINT_STATES, "uplink"), (topics.CAMERA_IMAGE, "uplink"),
                  (topics.CMD_VEL, "downlink"), (topics.ARM_TORQUE_CMD, "downlink"))
 
 
