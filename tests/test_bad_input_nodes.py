@@ -223,6 +223,15 @@ def test_live_link_reconfiguration_rejects_bad_values_and_applies_good_ones(ros,
         assert traffic(1.0) > 20, "one hop over the MANET model at 30 m should deliver"
         assert link("uplink.channel.model=ideal", "downlink.channel.model=ideal").returncode == 0
         assert traffic(1.0) > 20
+        bad_class = link("uplink.classes.odom=urgent")
+        assert bad_class.returncode == 2 and "uplink.classes.odom: 'urgent' is not a traffic class" in bad_class.stderr
+        bad_limit = link("uplink.queue_limits.video=0")
+        assert bad_limit.returncode == 2 and "queue_limits.video must be a whole number" in bad_limit.stderr
+        foreign = link("uplink.classes.no_such_flow=video")
+        assert foreign.returncode == 2 and "not among uplink.topics" in foreign.stderr
+        assert traffic(1.0) > 20, "a refused queue change disturbed the running link"
+        assert link("uplink.scheduling=fifo", "uplink.queue_limits.state=10").returncode == 0
+        assert traffic(1.0) > 20
         live_ns3 = link("uplink.channel.model=ns3", "downlink.channel.model=ns3")
         assert live_ns3.returncode == 2 and "chosen, with its parameters, when the emulator starts" in live_ns3.stderr
         assert traffic(1.0) > 20
@@ -231,3 +240,4 @@ def test_live_link_reconfiguration_rejects_bad_values_and_applies_good_ones(ros,
         emulator.wait(timeout=10)
         log.close()
     assert "uplink channel reconfigured" in (tmp_path / "emulator.log").read_text()
+    assert "uplink queueing reconfigured" in (tmp_path / "emulator.log").read_text()

@@ -29,7 +29,7 @@ def test_the_readme_is_short_and_its_links_resolve():
 
 
 def test_no_file_refers_to_a_path_outside_the_repository():
-    outside = re.compile(r"\.\./shared|shared/(spec|reference)|/work/|\.\./\.\./")
+    outside = re.compile(r"\.\./shared|shared/(spec|reference)|\.\./\.\./|" + re.escape(str(REPO.parent) + "/"))
     found = []
     for name in _tracked_text_files():
         try:

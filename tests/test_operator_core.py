@@ -38,8 +38,10 @@ def test_the_consoles_ask_by_the_limits_the_controllers_apply(repo, tmp_path):
     assert config.drive.max_speed_m_s == 0.1
     assert from_parameters(PositionControllerConfig, node_parameters(files, POSITION_CONTROLLER)).drive.max_speed_m_s == 0.1
     assert core.page_settings(config)["max_speed_m_s"] == 0.1
-    with pytest.raises(BadRequest, match="beyond 0.2"):
-        parse(json.dumps({"op": "drive", "v": 0.25, "omega": 0.0}), config, 50)
+    request = parse(json.dumps({"op": "drive", "forward": 1.0, "turn": 0.0, "turbo": True}), config, 50)
+    assert core.drive_request(config, 0, request.forward, request.turn, request.turbo).v == 0.1   # what the station sends
+    with pytest.raises(BadRequest, match="beyond 1"):
+        parse(json.dumps({"op": "drive", "forward": 1.5, "turn": 0.0}), config, 50)
     assert KeyboardTeleop.for_config(config).max_speed_m_s == 0.1
 
 

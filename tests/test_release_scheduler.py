@@ -7,7 +7,7 @@ import threading
 import time
 from types import SimpleNamespace
 
-from excavator_ros.emulator import Flow, ReleaseScheduler
+from excavator_ros.emulator import Outlet, ReleaseScheduler
 
 
 class Recorder:
@@ -21,10 +21,11 @@ class Recorder:
         self.log.append(("delivered", flow, delay_s >= 0.0, late_s is not None and late_s >= 0.0))
 
 
-def flow(log: list) -> Flow:
+def flow(log: list) -> Outlet:
     sink = Recorder(log)
-    return Flow(SimpleNamespace(delivered=sink.delivered), "odom", "/machine/odom", "/remote/odom",  # type: ignore[arg-type]
-                publisher=SimpleNamespace(publish=sink.publish))  # type: ignore[arg-type]
+    route = SimpleNamespace(link=SimpleNamespace(delivered=sink.delivered), flow="odom", source="/machine/odom",
+                            destination="/remote/odom")
+    return Outlet(route, publisher=SimpleNamespace(publish=sink.publish))  # type: ignore[arg-type]
 
 
 def test_a_due_packet_with_nothing_ahead_is_left_to_the_caller_and_counted():
@@ -52,6 +53,29 @@ def test_a_due_packet_behind_queued_ones_waits_for_the_thread_which_releases_in_
     time.sleep(0.1)
     scheduler.stop()
     assert [entry[1] for entry in log if entry[0] == "published"] == [b"due", b"\x01", b"\x02", b"\x00"]
+
+
+def test_the_thread_serves_the_relays_queues_when_their_turn_comes():
+    """The relay's queued packets are carried at their turn: the thread calls serve then, under the
+    statistics lock, and wakes again when serve says."""
+    log: list = []
+    lock = threading.Lock()
+    served: list[float] = []
+
+    def serve(now: float) -> float | None:
+        assert lock.locked()
+        served.append(now)
+        return now + 0.02 if len(served) < 3 else None
+
+    scheduler = ReleaseScheduler(lock, serve)
+    scheduler.start()
+    start = time.monotonic()
+    scheduler.serve_at(start + 0.02)
+    time.sleep(0.15)
+    scheduler.stop()
+    assert len(served) == 3 and served[0] >= start + 0.02
+    assert all(0.019 < b - a < 0.03 for a, b in zip(served, served[1:])), served
+    assert log == []
 
 
 def test_a_packet_is_released_on_time_while_the_statistics_are_being_read():

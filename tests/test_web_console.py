@@ -33,8 +33,11 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 @pytest.mark.parametrize("text, reason", [
     ("not json", "not JSON"), ("[]", "object with op"), ('{"op": "fly"}', "object with op"),
-    ('{"op": "drive", "v": 0.1}', "must be a finite number"), ('{"op": "drive", "v": 1e309, "omega": 0}', "finite"),
-    ('{"op": "drive", "v": 5, "omega": 0}', "beyond"), ('{"op": "drive", "v": true, "omega": 0}', "finite number"),
+    ('{"op": "drive", "forward": 0.1}', "must be a finite number"),
+    ('{"op": "drive", "forward": 1e309, "turn": 0}', "finite"), ('{"op": "drive", "forward": 1.5, "turn": 0}', "beyond"),
+    ('{"op": "drive", "forward": true, "turn": 0}', "finite number"),
+    ('{"op": "drive", "forward": 1, "turn": 0, "turbo": 1}', "turbo must be true or false"),
+    ('{"op": "drive", "v": 0.3, "omega": 0}', "drive takes"), ('{"op": "jog", "axes": [1, 0]}', "boom, stick, bucket"),
     ('{"op": "estop", "extra": 1}', "takes no fields"), ('{"op": "release"}', "confirm"),
     ('{"op": "mission", "waypoints": [[50, 0]]}', "outside the workspace"),
     ('{"op": "mission", "waypoints": [[1, 0], [1, 0]]}', "repeats waypoint"),

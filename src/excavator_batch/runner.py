@@ -37,13 +37,14 @@ from excavator_sides.machine import PlantSide, VelocityLoop
 from excavator_sides.remote import PositionControllerSide
 from excavator_sides.stepper import Port, Stepper
 from network_emulator.config import make_links
-from network_emulator.link import Link, is_urgent
+from network_emulator.link import Link
 from network_emulator.ns3_engine import EngineChannel, Ns3CoSimulation
+from network_emulator.relay import Packet, Relay, Route
 from network_emulator.statistics import FlowStatistics
 from operator_console import core
 
 STOPPED = frozenset(state.value for state in STOPPED_STATES)
-_Route = tuple[tuple[tuple[Stepper, Port], ...], tuple[Callable[[int, Any], None], ...], tuple[Link, str, str] | None]
+_Wiring = tuple[tuple[tuple[Stepper, Port], ...], tuple[Callable[[int, Any], None], ...], Route | None]
 
 
 class EventQueue:
@@ -86,34 +87,32 @@ class EventQueue:
 
 
 class Bus:
-    """Topic-wired delivery between steppers and across the two links, with an optional bag."""
+    """Topic-wired delivery between steppers and, through the network's relay, across the two links,
+    with an optional bag."""
 
     def __init__(self, queue: EventQueue, uplink: Link, downlink: Link, bag: BagWriter | None = None) -> None:
         self.queue = queue
         self.bag = bag
-        self.links = (uplink, downlink)
+        self.relay = Relay(uplink, downlink, self._released)
+        self._crossing = self.relay.routes
+        self._service_ns: int | None = None       # the event at which the relay next serves its queues
         self._ports: dict[str, list[tuple[Stepper, Port]]] = {}
-        self._crossing: dict[str, tuple[Link, str, str]] = {}
-        for link in self.links:
-            src, dst = (topics.machine, topics.remote) if link.direction == "uplink" else (topics.remote, topics.machine)
-            for flow in link.flows:
-                self._crossing[src(flow)] = (link, flow, dst(flow))
         self.probes: dict[str, list[Callable[[int, Any], None]]] = {}
         self.sides_stopped = False      # at the end: the links still deliver what is in flight, nobody answers
         self._ticks: dict[Stepper, int] = {}      # each stepper's scheduled tick [ns]
         self._sources: dict[str, Source] = {}
-        self._routes: dict[str, _Route] = {}      # per topic: ports, probes, crossing (built on first use)
+        self._wiring: dict[str, _Wiring] = {}     # per topic: ports, probes, crossing (built on first use)
 
     def add(self, stepper: Stepper) -> None:
         for port in stepper.inputs:
             self._ports.setdefault(port.topic, []).append((stepper, port))
-        self._routes.clear()
+        self._wiring.clear()
         self.drain(stepper, 0)
 
     def probe(self, topic: str, fn: Callable[[int, Any], None]) -> None:
         """Call ``fn(t_ns, value)`` for every value published on ``topic``."""
         self.probes.setdefault(topic, []).append(fn)
-        self._routes.clear()
+        self._wiring.clear()
 
     def _source(self, sender: str) -> Source:
         source = self._sources.get(sender)
@@ -121,17 +120,17 @@ class Bus:
             source = self._sources[sender] = Source.fixed(sender)
         return source
 
-    def _route(self, topic: str) -> _Route:
-        route = self._routes[topic] = (tuple(self._ports.get(topic, ())), tuple(self.probes.get(topic, ())),
-                                       self._crossing.get(topic))
-        return route
+    def _wire(self, topic: str) -> _Wiring:
+        wiring = self._wiring[topic] = (tuple(self._ports.get(topic, ())), tuple(self.probes.get(topic, ())),
+                                        self._crossing.get(topic))
+        return wiring
 
     def wanted(self, topic: str) -> bool:
         """Whether anything would take a value on ``topic`` (a port, a probe, a link or the bag)."""
         return self.bag is not None or topic in self._ports or topic in self.probes or topic in self._crossing
 
     def publish(self, t_ns: int, topic: str, value: Any, sender: str) -> None:
-        ports, probes, crossing = self._routes.get(topic) or self._route(topic)
+        ports, probes, crossing = self._wiring.get(topic) or self._wire(topic)
         data = None
         if self.bag is not None:
             data = codec.encode(topic, value)
@@ -145,19 +144,29 @@ class Bus:
             for stepper, port in ports:
                 self.queue.at(t_ns, self._deliver, stepper, port, value, source)
         if crossing is not None:
-            link, flow, destination = crossing
-            if link.admit(t_ns, flow, self._source(sender), is_urgent(flow, value)) is None:
-                if link.carries_machine_position(flow):
-                    link.place_machine(t_ns / NS, value.x, value.y)
-                size = len(data if data is not None else codec.encode(topic, value)) if link.channel.needs_size else 0
+            self.relay.admit(t_ns, crossing, Packet(topic, t_ns / NS, data, value), self._source(sender))
+            self._schedule_service()
 
-                def arrive(arrival_s: float) -> None:
-                    self.queue.at(max(t_ns, round(arrival_s * NS)), self._arrive, link, flow, destination, t_ns, value)
-                link.forward(t_ns / NS, flow, size, arrive)
+    def _released(self, route: Route, packet: Packet, arrival_s: float) -> None:
+        self.queue.at(max(round(packet.received_s * NS), round(arrival_s * NS)), self._arrive, route, packet)
 
-    def _arrive(self, t_ns: int, link: Link, flow: str, destination: str, sent_ns: int, value: Any) -> None:
-        link.delivered(flow, (t_ns - sent_ns) / NS)
-        self.publish(t_ns, destination, value, names.NETWORK_EMULATOR)
+    def _schedule_service(self) -> None:
+        """An event at the relay's next service time (once per time)."""
+        due = self.relay.next_service_s()
+        if due is not None and (self._service_ns is None or round(due * NS) < self._service_ns):
+            self._service_ns = round(due * NS)
+            self.queue.at(self._service_ns, self._serve, self._service_ns, due)
+
+    def _serve(self, t_ns: int, due_ns: int, due_s: float) -> None:
+        if self._service_ns != due_ns:
+            return
+        self._service_ns = None
+        self.relay.serve(due_s)           # the exact time the relay asked for (the event's is rounded to ns)
+        self._schedule_service()
+
+    def _arrive(self, t_ns: int, route: Route, packet: Packet) -> None:
+        self.relay.delivered(route, (t_ns - round(packet.received_s * NS)) / NS)
+        self.publish(t_ns, route.destination, packet.value, names.NETWORK_EMULATOR)
 
     def _deliver(self, t_ns: int, stepper: Stepper, port: Port, value: Any, source: Source) -> None:
         port.handler(t_ns, value, source)
@@ -429,7 +438,7 @@ class BatchRun:
                 cosim.advance(t_ns / NS + cosim.params.lost_after_s + 1e-3)
         while self.queue:
             t_ns, fn, args = self.queue.pop()
-            if fn == bus._arrive:
+            if fn in (bus._arrive, bus._serve):
                 fn(t_ns, *args)
                 end_ns = t_ns
         self._statistics(end_ns, bus)

@@ -530,6 +530,7 @@ _BY_NAME: dict[str, Codec[Any]] = {
     t.ARM_JOG: JointStateCodec(ArmJog, t.ARM_JOINTS), t.ARM_GOAL: TrajectoryCodec(t.ARM_JOINTS),
     t.ARM_STATUS: _STATUS, t.BASE_STATUS_NAME: _STATUS, t.BUCKET_WRENCH: WrenchCodec(),
     t.CAMERA_IMAGE: CompressedImageCodec(), t.CAMERA_INFO: CameraInfoCodec(), t.MISSION_NAME: _PATHS,
+    t.CAMERA_FEEDBACK: _STATUS,
 }
 CODECS: dict[str, Codec[Any]] = {
     **{f"{ns}/{name}": codec for name, codec in _BY_NAME.items() for ns in (t.MACHINE_NS, t.REMOTE_NS)},

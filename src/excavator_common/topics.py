@@ -25,8 +25,9 @@ BUCKET_WRENCH = "bucket_wrench"    # geometry_msgs/WrenchStamped, the soil's for
 CAMERA_IMAGE = "camera/image_raw/compressed"   # sensor_msgs/CompressedImage (JPEG), the cab camera (10 Hz)
 CAMERA_INFO = "camera/camera_info"             # sensor_msgs/CameraInfo, with every frame
 MISSION_NAME = "mission"           # nav_msgs/Path, the operator's waypoints (latched; the camera shows them)
+CAMERA_FEEDBACK = "camera/receiver_report"     # diagnostic_msgs/DiagnosticArray, what the remote side received
 UPLINK = (ODOM, JOINT_STATES, ARM_STATUS, BASE_STATUS_NAME, BUCKET_WRENCH, CAMERA_IMAGE, CAMERA_INFO)
-DOWNLINK = (CMD_VEL, ESTOP, ARM_TORQUE_CMD, ARM_GOAL, ARM_JOG, MISSION_NAME)
+DOWNLINK = (CMD_VEL, ESTOP, ARM_TORQUE_CMD, ARM_GOAL, ARM_JOG, MISSION_NAME, CAMERA_FEEDBACK)
 
 # Machine-local topics.
 WHEEL_STATES = f"{MACHINE_NS}/wheel_states"          # sensor_msgs/JointState, 100 Hz
@@ -72,7 +73,7 @@ _LINK_TYPES = {ODOM: ODOMETRY, CMD_VEL: TWIST_STAMPED, ESTOP: BOOL, JOINT_STATES
                ARM_TORQUE_CMD: JOINT_STATE, ARM_GOAL: JOINT_TRAJECTORY, ARM_JOG: JOINT_STATE,
                ARM_STATUS: DIAGNOSTIC_ARRAY, ARM_REFERENCE: JOINT_STATE, BASE_STATUS_NAME: DIAGNOSTIC_ARRAY,
                BUCKET_WRENCH: WRENCH_STAMPED, CAMERA_IMAGE: COMPRESSED_IMAGE, CAMERA_INFO: CAMERA_INFO_TYPE,
-               MISSION_NAME: PATH}
+               MISSION_NAME: PATH, CAMERA_FEEDBACK: DIAGNOSTIC_ARRAY}
 KNOWN_TYPES: dict[str, str] = {
     **{f"{ns}/{name}": t for name, t in _LINK_TYPES.items() for ns in (MACHINE_NS, REMOTE_NS)},
     WHEEL_STATES: JOINT_STATE, WHEEL_TORQUE_CMD: JOINT_STATE, ARM_HOLD_STATUS: DIAGNOSTIC_ARRAY,

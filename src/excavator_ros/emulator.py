@@ -23,7 +23,8 @@ import itertools
 import sys
 import threading
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from typing import Any, cast
 
 from rcl_interfaces.msg import SetParametersResult
@@ -53,67 +54,75 @@ from excavator_ros.runtime import (
     spin_node,
 )
 from network_emulator.channels import ChannelConfigError
-from network_emulator.config import LinkSpec, link_specs, make_links
+from network_emulator.config import link_specs, make_links, queue_spec
 from network_emulator.factory import DIRECTIONS, make_channels
-from network_emulator.link import URGENT, Link, is_urgent
+from network_emulator.link import link_entries
 from network_emulator.manet import ManetChannel
 from network_emulator.manet import warm_up as warm_up_manet
 from network_emulator.ns3_engine import EngineChannel
 from network_emulator.ns3_live import LAG_WARN_S, Ns3RealTime
-from network_emulator.statistics import flow_entries
+from network_emulator.relay import Packet, Relay, Route
 
 RELEASE_SWITCH_INTERVAL_S = 0.0002
 
 
 @dataclass
-class Flow:
-    """One topic of one link: where packets come from and where they are released."""
+class Outlet:
+    """Where one route's packets are released: its receiving side's publisher (bound once the
+    topic's type is known)."""
 
-    link: Link
-    name: str
-    source: str
-    destination: str
+    route: Route
     publisher: Publisher | None = None
 
 
 class ReleaseScheduler(threading.Thread):
-    """Publishes queued packets at their release times (``time.monotonic`` seconds). A packet due
-    already when nothing is queued or being published ahead of it (an ``ideal`` channel, a delay
-    the emulator's own processing has used up) is published by the thread that forwards it,
-    without waking this one: the same order, one thread hand-off less."""
+    """Publishes queued packets at their release times (``time.monotonic`` seconds), and runs the
+    relay's queues when a queued packet's turn comes (:meth:`serve_at`). A packet due already when
+    nothing is queued or being published ahead of it (an ``ideal`` channel, a delay the emulator's
+    own processing has used up) is published by the thread that forwards it, without waking this
+    one: the same order, one thread hand-off less."""
 
-    def __init__(self, lock: threading.Lock) -> None:
+    def __init__(self, lock: threading.Lock, serve: Callable[[float], float | None] = lambda now: None) -> None:
         super().__init__(name="packet-release", daemon=True)
         self.scheduling = "starting"
         self._stats_lock = lock
+        self._serve = serve
         self._cv = threading.Condition()
-        self._heap: list[tuple[float, int, Flow, bytes, float]] = []
+        self._heap: list[tuple[float, int, Outlet, bytes, float]] = []
         self._seq = itertools.count()
         self._running = True
         self._publishing = False              # a popped packet is being published
+        self._service_s: float | None = None  # when the relay's queues next need serving
 
-    def push(self, release_s: float, flow: Flow, data: bytes, received_s: float) -> bool:
+    def push(self, release_s: float, outlet: Outlet, data: bytes, received_s: float) -> bool:
         """Queue a packet; False (not queued) if it is due and the caller may publish it at once, in
         order (:meth:`release_now`)."""
         with self._cv:
             if self._running and not self._heap and not self._publishing and release_s <= time.monotonic():
                 return False
-            heapq.heappush(self._heap, (release_s, next(self._seq), flow, data, received_s))
+            heapq.heappush(self._heap, (release_s, next(self._seq), outlet, data, received_s))
             self._cv.notify()
             return True
 
+    def serve_at(self, due_s: float | None) -> None:
+        """Wake at ``due_s`` (monotonic) to serve the relay's queues (None: nothing waits)."""
+        with self._cv:
+            self._service_s = due_s
+            self._cv.notify()
+
     @staticmethod
-    def publish(release_s: float, flow: Flow, data: bytes, received_s: float) -> tuple[float, float]:
+    def publish(release_s: float, outlet: Outlet, data: bytes, received_s: float) -> tuple[float, float]:
         """Publish a packet; returns its delay since it was received and its lateness [s]."""
         late = time.monotonic() - release_s
-        assert flow.publisher is not None
-        flow.publisher.publish(data)
+        assert outlet.publisher is not None
+        outlet.publisher.publish(data)
         return time.monotonic() - received_s, late
 
     @classmethod
-    def release_now(cls, release_s: float, flow: Flow, data: bytes, received_s: float) -> None:
+    def release_now(cls, release_s: float, outlet: Outlet, data: bytes, received_s: float) -> None:
         """Publish a packet :meth:`push` left to its caller, who holds the statistics lock."""
-        flow.link.delivered(flow.name, *cls.publish(release_s, flow, data, received_s))
+        route = outlet.route
+        route.link.delivered(route.flow, *cls.publish(release_s, outlet, data, received_s))
 
     def stop(self, timeout_s: float = 1.0) -> int:
         """Stop releasing; returns how many packets were still queued. A packet being published
@@ -124,22 +133,36 @@ class ReleaseScheduler(threading.Thread):
             self._cv.wait_for(lambda: not self._publishing, timeout_s)
             return len(self._heap)
 
+    def _due(self) -> float | None:
+        heads = [t for t in ((self._heap[0][0] if self._heap else None), self._service_s) if t is not None]
+        return min(heads) if heads else None
+
     def run(self) -> None:
         self.scheduling = realtime_thread(PRIORITY_RELEASE)
         while True:
             with self._cv:
-                while self._running and (not self._heap or self._heap[0][0] > time.monotonic()):
-                    timeout = self._heap[0][0] - time.monotonic() if self._heap else None
-                    self._cv.wait(timeout)
+                while self._running and ((due := self._due()) is None or due > time.monotonic()):
+                    self._cv.wait(None if due is None else due - time.monotonic())
                 if not self._running:
                     return
-                release_s, _, flow, data, received_s = heapq.heappop(self._heap)
-                self._publishing = True
+                serving = self._service_s is not None and self._service_s <= time.monotonic()
+                if serving:
+                    service_s, self._service_s = self._service_s, None
+                else:
+                    release_s, _, outlet, data, received_s = heapq.heappop(self._heap)
+                    self._publishing = True
+            if serving:
+                with self._stats_lock:        # the relay's queues: releases come back through push
+                    after = self._serve(max(time.monotonic(), service_s or 0.0))
+                with self._cv:
+                    if after is not None and (self._service_s is None or after < self._service_s):
+                        self._service_s = after
+                continue
             # Published first, counted after: the lock is the statistics', not the publisher's
             # (while this thread publishes, ``_publishing`` keeps every other release waiting).
-            delay_s, late_s = self.publish(release_s, flow, data, received_s)
+            delay_s, late_s = self.publish(release_s, outlet, data, received_s)
             with self._stats_lock:
-                flow.link.delivered(flow.name, delay_s, late_s)
+                outlet.route.link.delivered(outlet.route.flow, delay_s, late_s)
             with self._cv:
                 self._publishing = False
                 self._cv.notify_all()
@@ -156,18 +179,16 @@ class NetworkEmulatorNode(Node):
         except (ChannelConfigError, ParameterFileError) as exc:
             raise StartupError(str(exc)) from exc
         self._lock = threading.Lock()
-        self.flows: list[Flow] = []
-        for direction, (src, dst) in (("uplink", (topics.machine, topics.remote)),
-                                      ("downlink", (topics.remote, topics.machine))):
+        self.relay = Relay(self.links["uplink"], self.links["downlink"], self._released)
+        self.outlets = {topic: Outlet(route) for topic, route in self.relay.routes.items()}
+        for direction in DIRECTIONS:
             spec = self.specs[direction]
-            for name in spec.topics:
-                self.flows.append(Flow(self.links[direction], name, src(name), dst(name)))
             self.get_logger().info(f"{direction}: {list(spec.topics)} over {spec.channel.get('model', 'ideal')} "
-                                   f"{spec.channel}")
+                                   f"{spec.channel}, {spec.queue.scheduling} queues")
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._t0 = time.monotonic()
         self._realtime_mode = realtime_mode()
-        self._scheduler = ReleaseScheduler(self._lock)
+        self._scheduler = ReleaseScheduler(self._lock, self._serve)
         self._scheduler.start()
         self._closing = False
         self._lag_warned = 0.0
@@ -188,26 +209,49 @@ class NetworkEmulatorNode(Node):
         self.create_timer(float(params.get("statistics_period_s", 1.0)), self._publish_statistics)
         self.create_timer(0.2, self._bind_discovered_topics)
         # The latest packet per flow whose sender the graph cannot name yet.
-        self.held: HeldForSender[tuple[Flow, bytes]] = HeldForSender(self, lambda held, source: self._forward(*held, source))
+        self.held: HeldForSender[tuple[Outlet, Packet]] = HeldForSender(
+            self, lambda held, source: self._forward(*held, source))
         self.refusals = Refusals(log_sink(self), names.NETWORK_EMULATOR)
         self._bind_discovered_topics()
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Live reconfiguration of a direction's channel (``uplink.channel.*``, ``downlink.channel.*``)."""
+        """Live reconfiguration of a direction's channel (``uplink.channel.*``, ``downlink.channel.*``)
+        and queueing (``<direction>.scheduling``, ``.classes.*``, ``.queue_limits.*``): everything is
+        built first, and a bad value is refused with the reason while the previous link keeps running."""
         channels = {d: dict(spec.channel) for d, spec in self.specs.items()}
+        queueing: dict[str, dict[str, Any]] = {d: {} for d in DIRECTIONS}
         for param in params:
-            direction, _, rest = param.name.partition(".channel.")
-            if direction not in channels or not rest:
-                return SetParametersResult(successful=False, reason=f"{param.name} cannot change while running; "
-                                                                    "only uplink.channel.* and downlink.channel.* can")
-            channels[direction][rest] = param.value
+            direction, _, rest = param.name.partition(".")
+            if direction in channels and rest.startswith("channel."):
+                channels[direction][rest[len("channel."):]] = param.value
+            elif direction in channels and (rest == "scheduling" or rest.startswith(("classes.", "queue_limits."))):
+                queueing[direction][param.name] = param.value
+            else:
+                return SetParametersResult(successful=False, reason=(
+                    f"{param.name} cannot change while running; only <direction>.channel.*, .scheduling, .classes.* "
+                    "and .queue_limits.* can (direction uplink or downlink)"))
+        queues = {}
+        for direction, changes in queueing.items():
+            if changes:
+                q = self.specs[direction].queue
+                flat = {f"{direction}.scheduling": q.scheduling,
+                        **{f"{direction}.classes.{k}": v for k, v in q.classes.items()},
+                        **{f"{direction}.queue_limits.{k}": v for k, v in q.limits.items()}, **changes}
+                try:
+                    queues[direction] = queue_spec(flat, direction, f"node {names.NETWORK_EMULATOR}")
+                except ParameterFileError as exc:
+                    return SetParametersResult(successful=False, reason=str(exc))
+                unknown = sorted(set(queues[direction].classes) - set(self.specs[direction].topics))
+                if unknown:
+                    return SetParametersResult(successful=False, reason=(
+                        f"{direction}.classes names {unknown}, which are not among {direction}.topics"))
         changed = [d for d in DIRECTIONS if channels[d] != self.specs[d].channel]
         if changed and (self.engine is not None or any(channels[d].get("model") == "ns3" for d in changed)):
             return SetParametersResult(successful=False, reason=(
                 "the live ns3 engine is chosen, with its parameters, when the emulator starts (ns-3 takes 10-20 s "
                 "to start and runs one simulation per process); restart the emulator with the new parameters"))
         try:
-            built = dict(zip(DIRECTIONS, make_channels(channels["uplink"], channels["downlink"])))
+            built = dict(zip(DIRECTIONS, make_channels(channels["uplink"], channels["downlink"]))) if changed else {}
         except ChannelConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         shared = any(getattr(c, "network", None) is not None for c in built.values())
@@ -216,10 +260,14 @@ class NetworkEmulatorNode(Node):
         with self._lock:
             for direction in DIRECTIONS if shared else changed:
                 self.links[direction].channel = built[direction]
+            for direction, spec in queues.items():
+                self.links[direction].set_queue(spec)
         for direction in changed:
-            self.specs[direction] = LinkSpec(direction, self.specs[direction].topics, channels[direction],
-                                             self.specs[direction].rate_limits_hz, self.specs[direction].senders)
+            self.specs[direction] = replace(self.specs[direction], channel=channels[direction])
             self.get_logger().info(f"{direction} channel reconfigured: {channels[direction]}")
+        for direction, spec in queues.items():
+            self.specs[direction] = replace(self.specs[direction], queue=spec)
+            self.get_logger().info(f"{direction} queueing reconfigured: {spec}")
         return SetParametersResult(successful=True)
 
     def _warm_up_manet(self) -> None:
@@ -231,77 +279,71 @@ class NetworkEmulatorNode(Node):
             self.get_logger().info(f"the MANET model's packet core compiled in {took:.0f} s (cached from now on)")
 
     def _bind_discovered_topics(self) -> None:
-        """Bind flows: the stack's own topics at once (known types), others once discovered."""
-        pending = [f for f in self.flows if f.publisher is None]
+        """Bind routes: the stack's own topics at once (known types), others once discovered."""
+        pending = [o for o in self.outlets.values() if o.publisher is None]
         if not pending:
             return
         graph = dict(self.get_topic_names_and_types())
-        for flow in pending:
-            type_name = topics.KNOWN_TYPES.get(flow.source) or next(iter(graph.get(flow.source) or []), None)
+        for outlet in pending:
+            route = outlet.route
+            type_name = topics.KNOWN_TYPES.get(route.source) or next(iter(graph.get(route.source) or []), None)
             if type_name is None:
                 continue
-            publishers = self.get_publishers_info_by_topic(flow.source)
-            latched = flow.source in topics.LATCHED_TOPICS or (bool(publishers) and all(
+            publishers = self.get_publishers_info_by_topic(route.source)
+            latched = route.source in topics.LATCHED_TOPICS or (bool(publishers) and all(
                 p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in publishers))
-            self._bind(flow, type_name, qos.LATCHED_STATE if latched else qos.stream())
+            self._bind(outlet, type_name, qos.LATCHED_STATE if latched else qos.stream())
 
-    def _bind(self, flow: Flow, type_name: str, profile: Any) -> None:
+    def _bind(self, outlet: Outlet, type_name: str, profile: Any) -> None:
         cls = message_class(type_name)
-        flow.publisher = self.create_publisher(cls, flow.destination, profile)
+        route = outlet.route
+        outlet.publisher = self.create_publisher(cls, route.destination, profile)
         holder: list[Any] = []
 
         def source() -> tuple[list[str], int]:
             return publisher_names(self, holder[0]), holder[0].get_publisher_count()
 
-        holder.append(self.create_subscription(cls, flow.source, lambda data: self._on_packet(flow, cast(bytes, data),
-                                                                                                source), profile, raw=True))
-        self.get_logger().info(f"forwarding {flow.source} -> {flow.destination} ({type_name})")
+        holder.append(self.create_subscription(cls, route.source, lambda data: self._on_packet(
+            outlet, cast(bytes, data), source), profile, raw=True))
+        self.get_logger().info(f"forwarding {route.source} -> {route.destination} ({type_name})")
 
-    def _on_packet(self, flow: Flow, data: bytes, query: SourceQuery) -> None:
+    def _on_packet(self, outlet: Outlet, data: bytes, query: SourceQuery) -> None:
         """Police first (a flood costs no graph query), then hold a packet whose sender the graph
-        cannot name yet, then the sender check and the channel."""
-        urgent = False
-        if flow.name in URGENT:
-            try:
-                urgent = is_urgent(flow.name, codec.decode(flow.source, data))
-            except codec.MessageError:
-                pass                     # not urgent; the receiver refuses it
+        cannot name yet, then the relay (sender check, queue, channel)."""
+        route = outlet.route
+        packet = Packet(route.source, time.monotonic() - self._t0, data)
+        urgent = self.relay.urgent(route, packet)
         with self._lock:
-            refused = flow.link.police(now_ns(self), flow.name, urgent)
+            refused = self.relay.police(now_ns(self), route, urgent)
         if refused is not None:
-            self.refusals(now_ns(self), refused[0], f"{flow.source}: {refused[1]}")
+            self.refusals(now_ns(self), refused[0], f"{route.source}: {refused[1]}")
             return
         source = Source(query)
-        if flow.link.needs_sender(flow.name, urgent) and not source.settled:
-            self.held.hold(flow.source, (flow, data), query)
+        if self.relay.needs_sender(route, urgent) and not source.settled:
+            self.held.hold(route.source, (outlet, packet), query)
             return
-        self._forward(flow, data, source, urgent)
+        self._forward(outlet, packet, source, urgent)
 
-    def _forward(self, flow: Flow, data: bytes, source: Source, urgent: bool = False) -> None:
-        received = time.monotonic()
-
-        def release(arrival_s: float) -> None:    # with the statistics lock held (here, or by the ns-3 pump)
-            if not self._scheduler.push(self._t0 + arrival_s, flow, data, received):
-                self._scheduler.release_now(self._t0 + arrival_s, flow, data, received)
-
+    def _forward(self, outlet: Outlet, packet: Packet, source: Source, urgent: bool = False) -> None:
         with self._lock:
-            refused = flow.link.authorize(flow.name, source, urgent)
-            if refused is None:
-                if flow.link.carries_machine_position(flow.name):
-                    self._place_machine(flow, received - self._t0, data)
-                flow.link.forward(received - self._t0, flow.name, len(data), release)
+            refused = self.relay.forward(time.monotonic() - self._t0, outlet.route, packet, source, urgent)
+            due = self.relay.next_service_s()
+        self._scheduler.serve_at(None if due is None else self._t0 + due)
         if refused is not None:
-            self.refusals(now_ns(self), refused[0], f"{flow.source}: {refused[1]}")
+            self.refusals(now_ns(self), refused[0], f"{outlet.route.source}: {refused[1]}")
 
-    @staticmethod
-    def _place_machine(flow: Flow, now_s: float, data: bytes) -> None:
-        """The machine's radio node to the base's position in an odometry packet (one that cannot
-        be read leaves it where it was; its receiver refuses it)."""
-        try:
-            pose = codec.decode(flow.source, data)
-        except codec.MessageError:
-            return
-        flow.link.place_machine(now_s, pose.x, pose.y)
+    def _released(self, route: Route, packet: Packet, arrival_s: float) -> None:
+        """A copy the channel delivers at ``arrival_s`` [s since start] (with the statistics lock held:
+        here, in the release thread's service, or by the ns-3 pump)."""
+        outlet, release_s, received_s = self.outlets[route.source], self._t0 + arrival_s, self._t0 + packet.received_s
+        if not self._scheduler.push(release_s, outlet, packet.data, received_s):
+            self._scheduler.release_now(release_s, outlet, packet.data, received_s)
+
+    def _serve(self, now_s: float) -> float | None:
+        """The relay's queues at ``now_s`` (monotonic), under the statistics lock; the next service time."""
+        self.relay.serve(now_s - self._t0)
+        due = self.relay.next_service_s()
+        return None if due is None else self._t0 + due
 
     def _pump_engine(self, engine: Ns3RealTime) -> None:
         """Hand out ns-3's reports (arrivals are released at once)."""
@@ -334,9 +376,11 @@ class NetworkEmulatorNode(Node):
         # A copy under the lock (about 0.2 ms a flow); the percentiles outside it (about 2 ms a
         # flow of 10 000 deliveries), where they hold up no packet's release or forwarding.
         with self._lock:
-            copies = [(link.direction, link.statistics()) for link in (self.links["uplink"], self.links["downlink"])]
+            copies = [(link.direction, link.queue.spec.scheduling, link.statistics())
+                      for link in (self.links["uplink"], self.links["downlink"])]
             engine = (self._engine_entry(self.engine),) if self.engine is not None else ()
-        entries = tuple(e for direction, flows in copies for e in flow_entries(direction, flows)) + engine
+        entries = tuple(e for direction, scheduling, (flows, classes) in copies
+                        for e in link_entries(direction, scheduling, flows, classes)) + engine
         entries += (entry("release thread", OK, self._scheduler.scheduling, {
             "scheduling": self._scheduler.scheduling, "realtime_mode": self._realtime_mode,
             "switch_interval_ms": f"{sys.getswitchinterval() * 1e3:g}"}),)

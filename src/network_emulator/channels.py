@@ -32,6 +32,11 @@ class ChannelModel(Protocol):
         """Delivery time [s] of a packet sent at ``send_time_s``, or ``None`` if it is lost."""
         ...
 
+    def free_after(self, start_s: float) -> float:
+        """When the sender may start its next packet, having just started one at ``start_s`` (a
+        channel of unlimited capacity: at once)."""
+        ...
+
 
 def deliveries(channel: ChannelModel, send_time_s: float, size_bytes: int) -> list[float]:
     """Delivery times of every copy of one packet: [] if lost, two if the channel duplicated it.
@@ -53,6 +58,9 @@ class IdealChannel:
 
     def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
         return send_time_s
+
+    def free_after(self, start_s: float) -> float:
+        return start_s
 
 
 _DISTRIBUTIONS = ("uniform", "normal", "pareto")
@@ -184,6 +192,10 @@ class NetemChannel:
             delivery = max(delivery, self._last_delivery_s)
             self._last_delivery_s = delivery
         return delivery
+
+    def free_after(self, start_s: float) -> float:
+        """With a rate limit, when the last packet has been serialised; else at once."""
+        return max(start_s, self._link_free_s) if self.params.rate_bps > 0.0 else start_s
 
     def transmit_copies(self, send_time_s: float, size_bytes: int) -> list[float]:
         """Delivery times of the packet and, with ``duplicate_probability``, of its duplicate."""

@@ -1,13 +1,15 @@
-"""A link: one direction of the network, with one channel model shared by all of its flows.
+"""A link: one direction of the network, with one transmitter and one channel model shared by all
+of its flows.
 
 As a netem qdisc shapes a whole interface, every topic (flow) of a direction goes through the same
-channel model: they share its loss process, its rate limit and, for a MANET, the radio medium.
-Per flow the link keeps statistics, polices the rate (a flood is cut at the link, before it
-reaches the other side) and admits only the senders allowed on the flow. The emulator node and
-the batch runner both drive links through :meth:`Link.admit`, :meth:`Link.send` (the batch runner
-through :meth:`Link.forward`, which also carries co-simulated channels) and :meth:`Link.delivered`;
-over a radio network whose machine node follows the simulated base, the uplink's odometry also
-places that node (:meth:`Link.carries_machine_position`, :meth:`Link.place_machine`).
+transmitter and channel model: they share its queue, its loss process, its rate limit and, for a
+MANET, the radio medium. A packet that finds the channel busy waits in its traffic class's queue
+(:mod:`network_emulator.queues`: strict priority, or one FIFO) and is carried when the channel is
+free again: a flow above the link's capacity builds a queue, delays the others and is dropped at
+its queue's limit. Per flow the link keeps statistics, polices the rate (a flood is cut at the
+link, before it reaches the other side) and admits only the senders allowed on the flow; per class
+the queue's length, waiting time and drops. The relay (:mod:`network_emulator.relay`) drives both
+directions' links, for the emulator node and the batch runner alike.
 """
 
 from __future__ import annotations
@@ -18,10 +20,11 @@ from typing import Any
 
 from excavator_common import names, topics
 from excavator_common.guards import Authority, Source, TokenBucket
-from excavator_common.values import Entry
+from excavator_common.values import OK, Entry, entry
 from network_emulator.channels import ChannelModel, deliveries
 from network_emulator.manet import ManetChannel
 from network_emulator.ns3_engine import EngineChannel
+from network_emulator.queues import ClassStatistics, QueueSpec, TransmitQueue
 from network_emulator.statistics import FlowStatistics, flow_entries
 
 CONSOLES = (names.OPERATOR_CONSOLE, names.WEB_CONSOLE)
@@ -57,10 +60,13 @@ class Link:
 
     def __init__(self, direction: str, channel: ChannelModel, flows: Sequence[str], *,
                  rate_limits_hz: Mapping[str, float] | None = None,
-                 senders: Mapping[str, Sequence[str]] | None = None) -> None:
+                 senders: Mapping[str, Sequence[str]] | None = None, queue: QueueSpec = QueueSpec()) -> None:
         self.direction = direction
         self.channel = channel
         self.flows = {flow: FlowStatistics() for flow in flows}
+        self.queue = TransmitQueue(queue)
+        self._classes = {flow: queue.class_of(flow) for flow in flows}
+        self._free_s = -math.inf            # when the channel may take the next packet
         limits = DEFAULT_RATE_LIMITS_HZ | dict(rate_limits_hz or {})
         self._buckets = {f: TokenBucket(limits[f], max(5.0, limits[f] / 2.0)) for f in flows if limits.get(f, 0.0) > 0}
         self._urgent_buckets = {f: TokenBucket(limits[f], max(5.0, limits[f] / 2.0)) for f in self._buckets if f in URGENT}
@@ -94,27 +100,63 @@ class Link:
             return "unauthorized", reason
         return None
 
-    def send(self, now_s: float, flow: str, size_bytes: int) -> list[float]:
-        """Delivery times [s] of every copy of one packet: [] if the channel lost it."""
+    def submit(self, now_s: float, flow: str, size_bytes: int, deliver: Callable[[float], None]) -> None:
+        """Hand one admitted packet to the transmitter at ``now_s`` [s]: carried at once when nothing
+        waits and the channel is free, else queued in its class (and carried by :meth:`serve`);
+        ``deliver(arrival_s)`` for every copy the channel delivers. A channel co-simulated in ns-3
+        queues the packet itself, in its access category, and counts the loss when it gives up."""
         stats = self.flows[flow]
         stats.on_sent()
-        copies = deliveries(self.channel, now_s, size_bytes)
+        if isinstance(self.channel, EngineChannel):
+            self.channel.submit(now_s, size_bytes, deliver, stats.on_dropped, self._classes[flow])
+            return
+        self.serve(now_s)
+        if not len(self.queue) and self._free_s <= now_s:
+            cls = self.queue.stats[self._classes[flow]]
+            cls.queued += 1
+            cls.on_waited(0.0)
+            self._carry(flow, now_s, size_bytes, deliver)
+            return
+        dropped = self.queue.push(now_s, flow, (size_bytes, deliver))
+        if dropped is not None:
+            self.flows[dropped.flow].on_dropped()
+
+    def set_queue(self, spec: QueueSpec) -> None:
+        """Queue by ``spec`` from now on; the packets waiting move to their new queues, in order."""
+        waiting = sorted(self.queue.entries(), key=lambda e: e.since_s)
+        stats = self.queue.stats
+        self.queue = TransmitQueue(spec)
+        self.queue.stats = stats
+        self._classes = {flow: spec.class_of(flow) for flow in self.flows}
+        for queued in waiting:
+            dropped = self.queue.push(queued.since_s, queued.flow, queued.item)
+            if dropped is not None:
+                self.flows[dropped.flow].on_dropped()
+
+    def next_start_s(self) -> float | None:
+        """When the transmitter next takes a queued packet (None: nothing waits)."""
+        return self.queue.next_start_s(self._free_s)
+
+    def serve(self, now_s: float) -> None:
+        """Carry every queued packet whose turn comes by ``now_s`` [s], in its turn."""
+        while True:
+            start = self.queue.next_start_s(self._free_s)
+            if start is None or start > now_s:
+                return
+            popped = self.queue.pop(self._free_s)
+            assert popped is not None
+            entry, start = popped
+            self._carry(entry.flow, start, *entry.item)
+
+    def _carry(self, flow: str, start_s: float, size_bytes: int, deliver: Callable[[float], None]) -> None:
+        copies = deliveries(self.channel, start_s, size_bytes)
+        self._free_s = self.channel.free_after(start_s)
+        stats = self.flows[flow]
         if not copies:
             stats.on_dropped()
         for _ in copies[1:]:
             stats.on_duplicated()
-        return copies
-
-    def forward(self, now_s: float, flow: str, size_bytes: int, deliver: Callable[[float], None]) -> None:
-        """Carry one packet: ``deliver(arrival_s)`` for every copy the channel delivers; at once for
-        a channel that decides when the packet enters (:meth:`send`), later for one co-simulated
-        in ns-3, which counts the loss when it gives up."""
-        if isinstance(self.channel, EngineChannel):
-            stats = self.flows[flow]
-            stats.on_sent()
-            self.channel.submit(now_s, size_bytes, deliver, stats.on_dropped)
-            return
-        for arrival_s in self.send(now_s, flow, size_bytes):
+        for arrival_s in copies:
             deliver(arrival_s)
 
     def _base_follower(self) -> ManetChannel | EngineChannel | None:
@@ -142,9 +184,17 @@ class Link:
             stats.on_released_late(late_s)
 
     def entries(self) -> list[Entry]:
-        """Status lines, one per flow, for /network/statistics."""
-        return flow_entries(self.direction, self.flows)
+        """Status lines, one per flow and one per traffic class, for /network/statistics."""
+        return link_entries(self.direction, self.queue.spec.scheduling, *self.statistics())
 
-    def statistics(self) -> dict[str, FlowStatistics]:
-        """A copy of every flow's statistics, for :func:`flow_entries` away from a lock."""
-        return {flow: stats.copy() for flow, stats in self.flows.items()}
+    def statistics(self) -> tuple[dict[str, FlowStatistics], dict[str, ClassStatistics]]:
+        """A copy of every flow's and every class's statistics, for :func:`link_entries` away from a lock."""
+        return ({flow: stats.copy() for flow, stats in self.flows.items()},
+                {name: stats.copy() for name, stats in self.queue.stats.items()})
+
+
+def link_entries(direction: str, scheduling: str, flows: Mapping[str, FlowStatistics],
+                 classes: Mapping[str, ClassStatistics]) -> list[Entry]:
+    """Status lines of one direction: each flow's, then each traffic class's queue."""
+    return flow_entries(direction, flows) + [entry(f"class {direction} {name}", OK, scheduling, stats.summary())
+                                             for name, stats in classes.items() if stats.queued or stats.dropped]

@@ -120,6 +120,7 @@ class ManetParams:
     maintenance_timeout_s: float = 0.1
     maintenance_retries: int = 2
     mac_queue_max_delay_s: float = 0.5
+    mtu_bytes: int = 2296               # the largest IP datagram a frame carries (ns-3's Wi-Fi MTU); more: fragments
     send_buffer_timeout_s: float = 30.0
     lost_after_s: float = 3.0
     seed: int = 0
@@ -157,6 +158,8 @@ class ManetParams:
                                      "payload_bytes >= 0")
         if not (1 <= self.cw_min <= self.cw_max):
             raise ChannelConfigError(f"manet needs 1 <= cw_min <= cw_max, got {self.cw_min}, {self.cw_max}")
+        if not 576 <= self.mtu_bytes <= 65535:
+            raise ChannelConfigError(f"manet mtu_bytes must be in 576..65535 (an IP datagram), got {self.mtu_bytes!r}")
 
     @property
     def range_m(self) -> float:
@@ -261,7 +264,8 @@ def _config(params: ManetParams) -> np.ndarray:
                           (p.nodes - 1) * p.retry_limit * (p.request_retries + p.maintenance_retries + 2)),
                          # how far one packet's work looks ahead: its discovery, then its delivery, with margin
                          (manet_core.CFG_LOOKAHEAD,
-                          p.send_buffer_timeout_s + p.max_request_period_s + p.lost_after_s + 10.0)):
+                          p.send_buffer_timeout_s + p.max_request_period_s + p.lost_after_s + 10.0),
+                         (manet_core.CFG_MTU, p.mtu_bytes)):
         cfg[index] = value
     return cfg
 
@@ -405,6 +409,7 @@ class ManetNetwork:
         self._searches = np.zeros((n, n, 4), np.int64)
         self._search_times = np.zeros((n, n, 2))
         self._heard = np.zeros((n, n, n), np.bool_)
+        self._sender = np.zeros(1)
         self._share_state()
         self._motion.on_grow = self._share_state
 
@@ -412,7 +417,8 @@ class ManetNetwork:
         """The arrays ``manet_core`` works on, in its argument order (again after one grew)."""
         m = self._motion
         self._state = (m.cfg, m.rng, m.motion, m.counts, m.kinds, self._medium, self._links, self._versions,
-                       self._paths, self._path_spans, self._searches, self._search_times, self._heard)
+                       self._paths, self._path_spans, self._searches, self._search_times, self._heard,
+                       self._sender)
 
     def distance(self, a: int, b: int, t: float) -> float:
         """Distance between nodes ``a`` and ``b`` at ``t`` [m]."""
@@ -428,16 +434,25 @@ class ManetNetwork:
         if delivered > manet_core.NEEDS_ROOM:
             return delivered
         if delivered == manet_core.NEEDS_ROOM:
-            self._make_room()
+            self._make_room(size_bytes)
             return self.send(src, dst, t, size_bytes)
         return None                       # NaN: lost
 
-    def _make_room(self) -> None:
-        """Rows for the legs and reservations one packet can add."""
+    @property
+    def sender_free_s(self) -> float:
+        """When the source of the last packet sent was done with it (its next packet may start)."""
+        return float(self._sender[0])
+
+    def _make_room(self, size_bytes: int) -> None:
+        """Rows for the legs and reservations one packet of ``size_bytes`` can add."""
         self._motion.make_room(manet_core.LEGS_PER_PACKET)
         count = self._motion.counts[manet_core.COUNT_MEDIUM]
-        if count + self._motion.cfg[manet_core.CFG_MEDIUM_PER_PACKET] > self._medium.shape[1]:
-            grown = np.zeros((2, 2 * self._medium.shape[1]))
+        p = self.params
+        room = p.mtu_bytes - manet_core.IP_BYTES
+        fragments = max(1, -(-((p.payload_bytes or size_bytes) + manet_core.IP_UDP_BYTES - manet_core.IP_BYTES) // room))
+        needed = count + fragments * self._motion.cfg[manet_core.CFG_MEDIUM_PER_PACKET]
+        if needed > self._medium.shape[1]:
+            grown = np.zeros((2, max(2 * self._medium.shape[1], int(needed) + 1)))
             grown[:, :count] = self._medium[:, :count]
             self._medium = grown
             self._share_state()
@@ -458,6 +473,10 @@ class ManetChannel:
 
     def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
         return self._send(self.source, self.destination, send_time_s, size_bytes)
+
+    def free_after(self, start_s: float) -> float:
+        """When the source node was done with the packet it last sent (its last fragment's first hop)."""
+        return max(start_s, self.network.sender_free_s)
 
     @property
     def follows_base(self) -> bool:

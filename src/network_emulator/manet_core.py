@@ -25,6 +25,11 @@ The state (``n`` nodes):
   float [n, n, 2] (valid from, until): the fewest-hop path last found per (source, destination).
 * ``searches`` int [n, n, 4] (under way, propagating, requests sent, abandoned), ``search_times``
   float [n, n, 2] (next request, period) and ``heard`` bool [n, n, n]: route discoveries.
+* ``sender`` float [1]: when the last packet's source was done with it (its last fragment's first
+  hop acknowledged or given up), the earliest its next packet can start.
+
+A packet larger than one IP datagram of ``CFG_MTU`` bytes goes as fragments, one after the other
+along the same route; it arrives with its last fragment, and is lost with any of them.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ IP_UDP_BYTES = 20 + 8
 DSR_FIXED_BYTES = 4 + 8    # DSR fixed header and the source-route option without addresses
 DSR_REQUEST_BYTES = 4 + 8  # DSR fixed header and the route request/reply option without addresses
 ADDRESS_BYTES = 4
+IP_BYTES = 20
 SPEED_OF_LIGHT_MPS = 299_792_458.0
 
 (CFG_AREA, CFG_SPEED_MIN, CFG_SPEED_MAX, CFG_PAUSE, CFG_SENSITIVITY, CFG_BUDGET, CFG_LOSS_PER_DECADE,
@@ -53,7 +59,7 @@ SPEED_OF_LIGHT_MPS = 299_792_458.0
  CFG_CW_MIN, CFG_CW_MAX, CFG_PAYLOAD, CFG_JITTER, CFG_NONPROP_TIMEOUT, CFG_REQUEST_PERIOD,
  CFG_MAX_REQUEST_PERIOD, CFG_REQUEST_RETRIES, CFG_MAINTENANCE_TIMEOUT, CFG_MAINTENANCE_RETRIES,
  CFG_MAC_QUEUE_MAX_DELAY, CFG_SEND_BUFFER_TIMEOUT, CFG_LOST_AFTER, CFG_MEDIUM_PER_PACKET, CFG_LOOKAHEAD,
- CFG_SIZE) = range(30)
+ CFG_MTU, CFG_SIZE) = range(31)
 FADING_NONE, FADING_RAYLEIGH, FADING_NAKAGAMI = 0, 1, 2
 MOVES_WAYPOINT, MOVES_STANDING, MOVES_TRACK, MOVES_BASE = 0, 1, 2, 3
 COUNT_MEDIUM = -1          # counts[-1]: reservations on the medium; counts[:n]: motion rows
@@ -564,46 +570,59 @@ def _break(cfg, links, versions, src, a, b, hop, t):
 
 
 def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_spans, searches, search_times,
-         heard, src, dst, t, size_bytes):
+         heard, sender, src, dst, t, size_bytes):
     """Delivery time [s] at ``dst`` of a packet ``src`` sends at ``t`` [s], NaN (lost), or
     NEEDS_ROOM before anything but drawing legs is done when ``motion`` lacks the rows for the
     way-point legs up to CFG_LOOKAHEAD after ``t`` and LEGS_PER_PACKET more for a node, or
-    ``medium`` the CFG_MEDIUM_PER_PACKET reservations one packet can add."""
+    ``medium`` the CFG_MEDIUM_PER_PACKET reservations a fragment can add. ``sender[0]`` is then
+    when ``src`` is done with the packet."""
+    sender[0] = t
     _forget_before(medium, counts, t - MEDIUM_KEEP_S)
     ahead = t + cfg[CFG_LOOKAHEAD]
     for node in range(motion.shape[0]):    # legs drawn ahead: the same legs, whenever they are drawn
         if kinds[node, 0] == MOVES_WAYPOINT and motion[node, counts[node] - 1, 5] < ahead and \
                 not extend_legs(cfg, rng, motion, counts, node, ahead):
             return NEEDS_ROOM
-    if counts[COUNT_MEDIUM] + cfg[CFG_MEDIUM_PER_PACKET] > medium.shape[1] or \
-            counts[:-1].max() + LEGS_PER_PACKET > motion.shape[1]:
-        return NEEDS_ROOM
     payload = int(cfg[CFG_PAYLOAD])
     if payload == 0:
         payload = size_bytes
+    datagram = payload + IP_UDP_BYTES - IP_BYTES          # what IP carries: the UDP header and the payload
+    room = int(cfg[CFG_MTU]) - IP_BYTES
+    fragments = max(1, (datagram + room - 1) // room)
+    if counts[COUNT_MEDIUM] + fragments * cfg[CFG_MEDIUM_PER_PACKET] > medium.shape[1] or \
+            counts[:-1].max() + LEGS_PER_PACKET > motion.shape[1]:
+        return NEEDS_ROOM
     route, valid_from = _route(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_spans,
                                searches, search_times, heard, src, dst, t)
     length = route[0]
     if length < 0:
         return math.nan
-    at = max(t, valid_from)
-    frame = payload + IP_UDP_BYTES + LLC_BYTES + MAC_BYTES + DSR_FIXED_BYTES + ADDRESS_BYTES * length
-    for hop in range(length - 1):
-        a, b = route[1 + hop], route[2 + hop]
-        queued = at
-        received, acked, done = _unicast(cfg, rng, motion, counts, kinds, medium, a, b, queued, frame)
-        for retry in range(1, int(cfg[CFG_MAINTENANCE_RETRIES]) + 1):
-            if acked:
-                break
-            again, acked, done = _unicast(cfg, rng, motion, counts, kinds, medium, a, b,
-                                          max(done, queued + retry * cfg[CFG_MAINTENANCE_TIMEOUT]), frame)
-            received = again if math.isnan(received) else received
-        if not acked:                         # route maintenance gives up: the link is broken
-            _break(cfg, links, versions, src, a, b, hop, done)
-        if math.isnan(received):
-            return math.nan
-        at = received
-    return at if at - t <= cfg[CFG_LOST_AFTER] else math.nan
+    start = max(t, valid_from)
+    headers = LLC_BYTES + MAC_BYTES + DSR_FIXED_BYTES + ADDRESS_BYTES * length
+    arrival = start
+    for fragment in range(fragments):                     # back to back at the source, along one route
+        frame = min(room, datagram - fragment * room) + IP_BYTES + headers
+        at = start
+        for hop in range(length - 1):
+            a, b = route[1 + hop], route[2 + hop]
+            queued = at
+            received, acked, done = _unicast(cfg, rng, motion, counts, kinds, medium, a, b, queued, frame)
+            for retry in range(1, int(cfg[CFG_MAINTENANCE_RETRIES]) + 1):
+                if acked:
+                    break
+                again, acked, done = _unicast(cfg, rng, motion, counts, kinds, medium, a, b,
+                                              max(done, queued + retry * cfg[CFG_MAINTENANCE_TIMEOUT]), frame)
+                received = again if math.isnan(received) else received
+            if hop == 0:
+                sender[0] = done
+                start = done                              # the next fragment leaves when this one has
+            if not acked:                         # route maintenance gives up: the link is broken
+                _break(cfg, links, versions, src, a, b, hop, done)
+            if math.isnan(received):
+                return math.nan
+            at = received
+        arrival = max(arrival, at)
+    return arrival if arrival - t <= cfg[CFG_LOST_AFTER] else math.nan
 
 
 _twist = scalar_core(_twist)

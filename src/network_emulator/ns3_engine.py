@@ -42,7 +42,8 @@ INSTALL_HINT = "install the ns-3 engine with `.venv/bin/pip install '.[ns3]'` (t
 # The fast model's MAC and DSR settings; the engine uses ns-3's own values for them.
 NS3_OWN_SETTINGS = ("ack_rate_mbps", "broadcast_rate_mbps", "retry_limit", "cw_min", "cw_max", "broadcast_jitter_s",
                     "nonprop_request_timeout_s", "request_period_s", "max_request_period_s", "request_retries",
-                    "maintenance_timeout_s", "maintenance_retries", "mac_queue_max_delay_s", "send_buffer_timeout_s")
+                    "maintenance_timeout_s", "maintenance_retries", "mac_queue_max_delay_s", "send_buffer_timeout_s",
+                    "mtu_bytes")
 _simulated_here = False
 
 
@@ -239,7 +240,7 @@ class Ns3CoSimulation:
         return self._now_s
 
     def send(self, t_s: float, up: bool, size_bytes: int, on_arrival: Callable[[float], None],
-             on_lost: Callable[[], None]) -> None:
+             on_lost: Callable[[], None], traffic_class: str = "status") -> None:
         """Send one packet at ``t_s``, which must be the time the co-simulation has reached (the
         caller advances it to each event's time first), from the machine (``up``) or the remote side."""
         if abs(t_s - self._now_s) > 1e-9:
@@ -315,7 +316,7 @@ class PacketEngine(Protocol):
     params: Ns3Params
 
     def send(self, t_s: float, up: bool, size_bytes: int, on_arrival: Callable[[float], None],
-             on_lost: Callable[[], None]) -> None: ...
+             on_lost: Callable[[], None], traffic_class: str = "status") -> None: ...
 
     def place_machine(self, t_s: float, x_m: float, y_m: float) -> None: ...
 
@@ -331,12 +332,17 @@ class EngineChannel:
         self.up = up
 
     def submit(self, send_time_s: float, size_bytes: int, on_arrival: Callable[[float], None],
-               on_lost: Callable[[], None]) -> None:
-        """Send a packet of ``size_bytes`` (or ``payload_bytes``, when that is > 0, as the manet model)."""
-        self.engine.send(send_time_s, self.up, self.engine.params.payload_bytes or size_bytes, on_arrival, on_lost)
+               on_lost: Callable[[], None], traffic_class: str = "status") -> None:
+        """Send a packet of ``size_bytes`` (or ``payload_bytes``, when that is > 0, as the manet
+        model) in ``traffic_class``'s access category (with ``traffic_classes``; else ns-3's one queue)."""
+        self.engine.send(send_time_s, self.up, self.engine.params.payload_bytes or size_bytes, on_arrival, on_lost,
+                         traffic_class)
 
     def transmit(self, send_time_s: float, size_bytes: int) -> float | None:
         raise Ns3Error("an ns-3 channel decides a packet's fate when ns-3 delivers it; use submit()")
+
+    def free_after(self, start_s: float) -> float:
+        raise Ns3Error("an ns-3 channel queues its packets in ns-3; use submit()")
 
     @property
     def follows_base(self) -> bool:

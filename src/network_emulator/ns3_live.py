@@ -92,7 +92,7 @@ class Ns3RealTime:
         return " | ".join(lines[-3:]) or "no output"
 
     def send(self, t_s: float, up: bool, size_bytes: int, on_arrival: Callable[[float], None],
-             on_lost: Callable[[], None]) -> None:
+             on_lost: Callable[[], None], traffic_class: str = "status") -> None:
         """Send one packet now, from the machine (``up``) or the remote side; ``t_s`` is the
         caller's clock, in which the arrival is reported."""
         if self.stopped is not None or size_bytes > MAX_DATAGRAM:

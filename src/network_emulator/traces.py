@@ -138,6 +138,10 @@ class TraceChannel:
         self._next += 1
         return None if delay is None else send_time_s + delay
 
+    def free_after(self, start_s: float) -> float:
+        """A replay carries each packet's recorded fate whatever else is sent: no queue of its own."""
+        return start_s
+
 
 def trace_channel(trace_file: str, flow: str = "state", loop: bool = True) -> TraceChannel:
     """The channel of one flow of a trace file (the ``trace`` model of :func:`make_channel`)."""
