@@ -179,3 +179,32 @@ def test_the_recorded_movements_are_the_engines():
     params = ns3_engine.Ns3Params(fading="rayleigh", seed=2)
     assert [list(course) for course in ns3_engine.simulate_movements(params, until_s=131.0)] == \
         [list(course) for course in kept]
+
+
+@needs_ns3
+def test_the_engine_puts_each_class_in_its_access_category():
+    """The co-simulation's QoS MAC: a packet of each traffic class goes to its 802.11e access category
+    at the sending node (asserted from every node's MAC queue counters); without access categories
+    everything goes to the one DCF queue."""
+    counts = {}
+    for qos in (True, False):
+        sim = ns3_engine.Ns3CoSimulation(ns3_engine.Ns3Params(scenario="fixed", fixed_distance_m=30.0, nodes=2,
+                                                              payload_bytes=0, fading="none", access_categories=qos))
+        delivered: list[str] = []
+        t = 1.0
+        try:
+            for k in range(40):
+                while sim.now_s < t - 1e-9:
+                    sim.advance(t)
+                cls = ("control", "state", "status", "video")[k % 4]
+                sim.send(t, True, 300, lambda arrival, cls=cls: delivered.append(cls), lambda: None, cls)
+                t += 0.01
+            while sim.now_s < t + 0.5 - 1e-9:     # ns-3 keeps time in whole nanoseconds
+                sim.advance(t + 0.5)
+            counts[qos] = sim.enqueued()
+        finally:
+            sim.close()
+        assert sorted(delivered) == sorted(("control", "state", "status", "video") * 10)
+    qos, dcf = counts[True], counts[False]
+    assert (qos["VO"], qos["VI"], qos["BK"]) == (10, 10, 10) and qos["BE"] >= 10 and qos["DCF"] == 0, qos
+    assert dcf["DCF"] >= 40 and dcf["VO"] == dcf["VI"] == dcf["BK"] == dcf["BE"] == 0, dcf

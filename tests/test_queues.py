@@ -11,14 +11,14 @@ from network_emulator.factory import make_channel, make_channels
 from network_emulator.link import Link
 from network_emulator.queues import QueueConfigError, QueueSpec, TransmitQueue
 
-FLOWS = ("odom", "joint_states", "camera/image_raw/compressed", "base_status")
+FLOWS = ("odom", "joint_states", "camera/image_raw/compressed", "arm_status")
 
 
 def test_the_queue_takes_the_highest_class_first_and_drops_by_its_rule():
     queue = TransmitQueue(QueueSpec(limits={"video": 2, "state": 3}))
-    for k, flow in enumerate(("camera/image_raw/compressed", "base_status", "odom", "camera/image_raw/compressed")):
+    for k, flow in enumerate(("camera/image_raw/compressed", "arm_status", "odom", "camera/image_raw/compressed")):
         assert queue.push(k * 0.001, flow, k) is None
-    assert [queue.pop(1.0)[0].flow for _ in range(4)] == ["odom", "base_status", "camera/image_raw/compressed",  # type: ignore[index]
+    assert [queue.pop(1.0)[0].flow for _ in range(4)] == ["odom", "arm_status", "camera/image_raw/compressed",  # type: ignore[index]
                                                           "camera/image_raw/compressed"]
     assert queue.pop(1.0) is None
     frames = [queue.push(k, "camera/image_raw/compressed", k) for k in range(4)]
@@ -41,7 +41,7 @@ def test_a_packet_waits_only_for_what_was_there_when_its_turn_came():
 
 def test_fifo_is_one_queue_with_tail_drop():
     queue = TransmitQueue(QueueSpec(scheduling="fifo", limits={"control": 1, "state": 1, "status": 1, "video": 1}))
-    for k, flow in enumerate(("camera/image_raw/compressed", "odom", "cmd_vel", "base_status", "odom")):
+    for k, flow in enumerate(("camera/image_raw/compressed", "odom", "cmd_vel", "arm_status", "odom")):
         dropped = queue.push(k, flow, k)
         assert (dropped is not None) == (k == 4)
     assert [queue.pop(10.0)[0].item for _ in range(4)] == [0, 1, 2, 3]                # type: ignore[index]
@@ -102,3 +102,31 @@ def test_a_bad_class_or_queue_limit_is_refused_naming_it(params, text):
         link_spec(params, "uplink")
     with pytest.raises(QueueConfigError):
         QueueSpec(limits={"video": -1})
+
+
+def test_a_frame_larger_than_the_mtu_goes_as_fragments_and_a_pose_goes_between_them():
+    channel = {"model": "manet", "data_rate_mbps": 1.0, "scenario": "fixed", "fixed_distance_m": 30.0,
+               "payload_bytes": 0, "fading": "none", "nodes": 2}
+    arrivals: dict[str, float] = {}
+    for scheduling in ("priority", "fifo"):
+        link = Link("uplink", make_channel(channel), FLOWS, queue=QueueSpec(scheduling=scheduling))
+        link.submit(0.0, "camera/image_raw/compressed", 9000, lambda t: arrivals.__setitem__(f"{scheduling} frame", t))
+        link.submit(0.001, "odom", 400, lambda t: arrivals.__setitem__(f"{scheduling} pose", t))
+        link.serve(10.0)
+        assert link.queue.stats["video"].queued == 1 and link.flows["camera/image_raw/compressed"].dropped == 0
+    fragment_s = 2268 * 8 / 1e6                                     # one fragment's payload at 1 Mbit/s
+    assert arrivals["priority pose"] < fragment_s + 0.01 < arrivals["priority frame"]   # after the first fragment
+    assert arrivals["fifo pose"] > arrivals["fifo frame"] > 4 * fragment_s          # one queue: behind all four
+    assert arrivals["priority frame"] == pytest.approx(arrivals["fifo frame"], abs=0.01)
+
+
+def test_a_fragmented_packet_is_lost_with_any_of_its_fragments():
+    link = Link("uplink", make_channel({"model": "manet", "data_rate_mbps": 11.0, "scenario": "fixed",
+                                        "fixed_distance_m": 30.0, "payload_bytes": 0, "fading": "none", "nodes": 2}),
+                FLOWS)
+    sent = iter([1.0, None, 1.2, 1.3])               # the second of four fragments does not arrive
+    link.channel.transmit = lambda t, size: next(sent)  # type: ignore[method-assign]
+    got: list[float] = []
+    link.submit(1.0, "camera/image_raw/compressed", 9000, got.append)
+    link.serve(5.0)
+    assert got == [] and link.flows["camera/image_raw/compressed"].dropped == 1

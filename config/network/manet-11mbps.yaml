@@ -1,5 +1,6 @@
 # Overlay: the paper's wireless network (Table 3) at 11 Mbps: 13 nodes with random way-point
-# mobility in 174 m x 174 m, 802.11b DCF, DSR routing, Rayleigh fading, 98-byte packets. Both
+# mobility in 174 m x 174 m, 802.11b DCF, DSR routing, Rayleigh fading, each packet at its real
+# size (the paper's were 98 bytes). Both
 # directions name the same parameters, so they are one network (see network_emulator.manet).
 network_emulator:
   ros__parameters:
@@ -10,6 +11,7 @@ network_emulator:
         fading: rayleigh
         scenario: mobile
         seed: 1
+        payload_bytes: 0           # each message at its own size (the camera's frames too); the paper: 98
     downlink:
       channel:
         model: manet
@@ -17,6 +19,7 @@ network_emulator:
         fading: rayleigh
         scenario: mobile
         seed: 1
+        payload_bytes: 0           # each message at its own size (the camera's frames too); the paper: 98
 # A mobile network has outages: the experiment resumes by itself after one (see the stop policy).
 velocity_controller:
   ros__parameters:

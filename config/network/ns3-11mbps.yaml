@@ -12,6 +12,7 @@ network_emulator:
         fading: rayleigh
         scenario: mobile
         seed: 1
+        payload_bytes: 0           # each message at its own size (the camera's frames too); the paper: 98
     downlink:
       channel:
         model: ns3
@@ -19,6 +20,7 @@ network_emulator:
         fading: rayleigh
         scenario: mobile
         seed: 1
+        payload_bytes: 0           # each message at its own size (the camera's frames too); the paper: 98
 # A mobile network has outages: the experiment resumes by itself after one (see the stop policy).
 velocity_controller:
   ros__parameters:

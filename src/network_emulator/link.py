@@ -24,7 +24,7 @@ from excavator_common.values import OK, Entry, entry
 from network_emulator.channels import ChannelModel, deliveries
 from network_emulator.manet import ManetChannel
 from network_emulator.ns3_engine import EngineChannel
-from network_emulator.queues import ClassStatistics, QueueSpec, TransmitQueue
+from network_emulator.queues import ClassStatistics, Queued, QueueSpec, TransmitQueue
 from network_emulator.statistics import FlowStatistics, flow_entries
 
 CONSOLES = (names.OPERATOR_CONSOLE, names.WEB_CONSOLE)
@@ -33,14 +33,14 @@ DEFAULT_SENDERS: dict[str, tuple[str, ...]] = {
     topics.BASE_STATUS_NAME: (names.VELOCITY_CONTROLLER,), topics.CMD_VEL: (names.POSITION_CONTROLLER,),
     topics.ESTOP: CONSOLES, topics.ARM_TORQUE_CMD: (names.ARM_CONTROLLER,), topics.ARM_GOAL: CONSOLES,
     topics.ARM_JOG: CONSOLES, topics.BUCKET_WRENCH: (names.PLANT,), topics.CAMERA_IMAGE: (names.CAMERA,),
-    topics.CAMERA_INFO: (names.CAMERA,), topics.MISSION_NAME: CONSOLES,
+    topics.CAMERA_INFO: (names.CAMERA,), topics.MISSION_NAME: CONSOLES, topics.CAMERA_FEEDBACK: (names.CAMERA_RECEIVER,),
 }
 """Who may send on each flow by default (node names); flows not listed admit any sender."""
 DEFAULT_RATE_LIMITS_HZ: dict[str, float] = {
     topics.ODOM: 200.0, topics.JOINT_STATES: 1000.0, topics.ARM_STATUS: 50.0, topics.BASE_STATUS_NAME: 50.0,
     topics.CMD_VEL: 200.0, topics.ESTOP: 50.0, topics.ARM_TORQUE_CMD: 1000.0, topics.ARM_GOAL: 20.0,
     topics.ARM_JOG: 100.0, topics.BUCKET_WRENCH: 200.0, topics.CAMERA_IMAGE: 100.0, topics.CAMERA_INFO: 100.0,
-    topics.MISSION_NAME: 20.0,
+    topics.MISSION_NAME: 20.0, topics.CAMERA_FEEDBACK: 40.0,
 }
 """Packets per second a flow may carry by default: ten times the stack's own rate, at least 20/s."""
 URGENT: dict[str, Callable[[Any], bool]] = {topics.ESTOP: lambda engage: engage is True}
@@ -55,8 +55,29 @@ def is_urgent(flow: str, value: Any) -> bool:
     return test is not None and test(value)
 
 
+class _Fragmented:
+    """A packet larger than the channel's frames: its fragments' sizes [bytes], how many have gone,
+    the latest arrival, whether one was lost; delivered once all have arrived."""
+
+    __slots__ = ("pieces", "sent", "arrival_s", "lost", "deliver")
+
+    def __init__(self, size_bytes: int, fragment_bytes: int, deliver: Callable[[float], None]) -> None:
+        n = -(-size_bytes // fragment_bytes)
+        self.pieces = [fragment_bytes] * (n - 1) + [size_bytes - fragment_bytes * (n - 1)]
+        self.sent = 0
+        self.arrival_s = -math.inf
+        self.lost = False
+        self.deliver = deliver
+
+
 class Link:
-    """One direction (``uplink``: machine to remote, ``downlink``: remote to machine)."""
+    """One direction (``uplink``: machine to remote, ``downlink``: remote to machine).
+
+    A channel whose frames carry at most ``fragment_bytes`` (the MANET model's MTU) gets a larger
+    packet as fragments, one at a time from the packet's place in its class's queue, so that a
+    packet of a higher class goes between two fragments of a video frame, as 802.11e's queues
+    take IP fragments; the packet is delivered when its last fragment arrives, lost with any.
+    """
 
     def __init__(self, direction: str, channel: ChannelModel, flows: Sequence[str], *,
                  rate_limits_hz: Mapping[str, float] | None = None,
@@ -67,6 +88,7 @@ class Link:
         self.queue = TransmitQueue(queue)
         self._classes = {flow: queue.class_of(flow) for flow in flows}
         self._free_s = -math.inf            # when the channel may take the next packet
+        self._fragment_bytes: int = getattr(channel, "fragment_bytes", 0)
         limits = DEFAULT_RATE_LIMITS_HZ | dict(rate_limits_hz or {})
         self._buckets = {f: TokenBucket(limits[f], max(5.0, limits[f] / 2.0)) for f in flows if limits.get(f, 0.0) > 0}
         self._urgent_buckets = {f: TokenBucket(limits[f], max(5.0, limits[f] / 2.0)) for f in self._buckets if f in URGENT}
@@ -106,18 +128,27 @@ class Link:
         ``deliver(arrival_s)`` for every copy the channel delivers. A channel co-simulated in ns-3
         queues the packet itself, in its access category, and counts the loss when it gives up."""
         stats = self.flows[flow]
-        stats.on_sent()
+        stats.on_sent(size_bytes)
         if isinstance(self.channel, EngineChannel):
             self.channel.submit(now_s, size_bytes, deliver, stats.on_dropped, self._classes[flow])
             return
         self.serve(now_s)
+        item: tuple[int, Callable[[float], None]] | _Fragmented = (size_bytes, deliver)
+        if 0 < self._fragment_bytes < size_bytes:
+            item = _Fragmented(size_bytes, self._fragment_bytes, deliver)
         if not len(self.queue) and self._free_s <= now_s:
             cls = self.queue.stats[self._classes[flow]]
             cls.queued += 1
             cls.on_waited(0.0)
-            self._carry(flow, now_s, size_bytes, deliver)
+            if isinstance(item, _Fragmented):
+                self._carry_fragment(Queued(flow, self._classes[flow], now_s, item), now_s)
+            else:
+                self._carry(flow, now_s, size_bytes, deliver)
             return
-        dropped = self.queue.push(now_s, flow, (size_bytes, deliver))
+        self._push(now_s, flow, item)
+
+    def _push(self, now_s: float, flow: str, item: Any) -> None:
+        dropped = self.queue.push(now_s, flow, item)
         if dropped is not None:
             self.flows[dropped.flow].on_dropped()
 
@@ -129,9 +160,7 @@ class Link:
         self.queue.stats = stats
         self._classes = {flow: spec.class_of(flow) for flow in self.flows}
         for queued in waiting:
-            dropped = self.queue.push(queued.since_s, queued.flow, queued.item)
-            if dropped is not None:
-                self.flows[dropped.flow].on_dropped()
+            self._push(queued.since_s, queued.flow, queued.item)
 
     def next_start_s(self) -> float | None:
         """When the transmitter next takes a queued packet (None: nothing waits)."""
@@ -146,7 +175,27 @@ class Link:
             popped = self.queue.pop(self._free_s)
             assert popped is not None
             entry, start = popped
-            self._carry(entry.flow, start, *entry.item)
+            if isinstance(entry.item, _Fragmented):
+                self._carry_fragment(entry, start)
+            else:
+                self._carry(entry.flow, start, *entry.item)
+
+    def _carry_fragment(self, entry: Queued, start_s: float) -> None:
+        """The next fragment of a fragmented packet; the packet back at its queue's head if more remain."""
+        packet: _Fragmented = entry.item
+        copies = deliveries(self.channel, start_s, packet.pieces[packet.sent])
+        self._free_s = self.channel.free_after(start_s)
+        packet.sent += 1
+        if copies:
+            packet.arrival_s = max(packet.arrival_s, copies[0])
+        else:
+            packet.lost = True
+        if packet.sent < len(packet.pieces):
+            self.queue.resume(entry)
+        elif packet.lost:
+            self.flows[entry.flow].on_dropped()
+        else:
+            packet.deliver(packet.arrival_s)
 
     def _carry(self, flow: str, start_s: float, size_bytes: int, deliver: Callable[[float], None]) -> None:
         copies = deliveries(self.channel, start_s, size_bytes)

@@ -409,7 +409,7 @@ class ManetNetwork:
         self._searches = np.zeros((n, n, 4), np.int64)
         self._search_times = np.zeros((n, n, 2))
         self._heard = np.zeros((n, n, n), np.bool_)
-        self._sender = np.zeros(1)
+        self._sender = np.zeros(2)
         self._share_state()
         self._motion.on_grow = self._share_state
 
@@ -439,9 +439,15 @@ class ManetNetwork:
         return None                       # NaN: lost
 
     @property
-    def sender_free_s(self) -> float:
-        """When the source of the last packet sent was done with it (its next packet may start)."""
-        return float(self._sender[0])
+    def path_free_s(self) -> float:
+        """When the last exchange of the last packet sent ended along its route (the medium it took
+        is free again; a lost packet: when it was given up)."""
+        return float(self._sender[1])
+
+    @property
+    def fragment_bytes(self) -> int:
+        """The largest payload [bytes] one frame carries (the MTU less the IP and UDP headers)."""
+        return self.params.mtu_bytes - manet_core.IP_UDP_BYTES
 
     def _make_room(self, size_bytes: int) -> None:
         """Rows for the legs and reservations one packet of ``size_bytes`` can add."""
@@ -475,8 +481,15 @@ class ManetChannel:
         return self._send(self.source, self.destination, send_time_s, size_bytes)
 
     def free_after(self, start_s: float) -> float:
-        """When the source node was done with the packet it last sent (its last fragment's first hop)."""
-        return max(start_s, self.network.sender_free_s)
+        """When the source may start its next packet: once the medium the last one took along its
+        route is free again (the model's one shared medium: the source defers to its relays, so a
+        backlog waits in the source's queue, in its class, not in the relays')."""
+        return max(start_s, self.network.path_free_s)
+
+    @property
+    def fragment_bytes(self) -> int:
+        """Packets larger than this [bytes] go as fragments, each queued and sent on its own."""
+        return self.network.fragment_bytes
 
     @property
     def follows_base(self) -> bool:

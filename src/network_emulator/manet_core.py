@@ -575,8 +575,10 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
     NEEDS_ROOM before anything but drawing legs is done when ``motion`` lacks the rows for the
     way-point legs up to CFG_LOOKAHEAD after ``t`` and LEGS_PER_PACKET more for a node, or
     ``medium`` the CFG_MEDIUM_PER_PACKET reservations a fragment can add. ``sender[0]`` is then
-    when ``src`` is done with the packet."""
+    when ``src`` is done with the packet (its last fragment's first hop), ``sender[1]`` when the
+    last exchange of the packet along the route is (the medium it took is free again)."""
     sender[0] = t
+    sender[1] = t
     _forget_before(medium, counts, t - MEDIUM_KEEP_S)
     ahead = t + cfg[CFG_LOOKAHEAD]
     for node in range(motion.shape[0]):    # legs drawn ahead: the same legs, whenever they are drawn
@@ -616,6 +618,7 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
             if hop == 0:
                 sender[0] = done
                 start = done                              # the next fragment leaves when this one has
+            sender[1] = max(sender[1], done)
             if not acked:                         # route maintenance gives up: the link is broken
                 _break(cfg, links, versions, src, a, b, hop, done)
             if math.isnan(received):

@@ -45,6 +45,10 @@ NS3_OWN_SETTINGS = ("ack_rate_mbps", "broadcast_rate_mbps", "retry_limit", "cw_m
                     "maintenance_timeout_s", "maintenance_retries", "mac_queue_max_delay_s", "send_buffer_timeout_s",
                     "mtu_bytes")
 _simulated_here = False
+USER_PRIORITY = {"control": 6, "state": 5, "status": 0, "video": 1}
+"""The 802.1D user priority each traffic class's packets carry: voice, video, best effort, background."""
+ENQUEUED = ("BE", "BK", "VI", "VO", "DCF")
+"""The MAC queues :meth:`Ns3CoSimulation.enqueued` counts, in ns-3's AcIndex order, then the non-QoS one."""
 
 
 class Ns3Error(ChannelConfigError):
@@ -63,9 +67,13 @@ class Ns3Run:
 
 @dataclasses.dataclass(frozen=True)
 class Ns3Params(ManetParams):
-    """The ``manet`` parameters, for the ns-3 engine; ``seed`` is ns-3's run number (>= 1)."""
+    """The ``manet`` parameters, for the ns-3 engine; ``seed`` is ns-3's run number (>= 1).
+    ``access_categories``: the stack's traffic (co-simulated or live) goes through a QoS MAC
+    (802.11e EDCA), each packet in its traffic class's access category (:data:`USER_PRIORITY`);
+    false: the paper's DCF, one queue (the reference protocol always runs on that)."""
 
     seed: int = 1
+    access_categories: bool = True
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -92,9 +100,10 @@ def require_ns3() -> None:
 
 
 def scenario_in_this_process(params: Ns3Params, packets: int = 0, period_s: float = 0.05,
-                              start_s: float = 1.0) -> Any:
+                              start_s: float = 1.0, qos: bool = False) -> Any:
     """Import ns-3, compile the scenario code, and fill in its settings (once per process: a
-    second simulation in one process is refused). Returns the compiled namespace and the settings."""
+    second simulation in one process is refused); ``qos``: a QoS MAC. Returns the compiled
+    namespace and the settings."""
     global _simulated_here
     if _simulated_here:
         raise Ns3Error("ns-3 runs one simulation per process; use simulate(), Ns3CoSimulation or Ns3RealTime, "
@@ -118,7 +127,8 @@ def scenario_in_this_process(params: Ns3Params, packets: int = 0, period_s: floa
                         ("nakagami_m", 1.0 if params.fading == "rayleigh" else params.nakagami_m),
                         ("machine_follows_base", params.machine_follows_base),
                         ("payload_bytes", params.payload_bytes or 98), ("run", params.seed), ("packets", packets),
-                        ("period_s", period_s), ("start_s", start_s), ("tail_s", params.lost_after_s)):
+                        ("period_s", period_s), ("start_s", start_s), ("tail_s", params.lost_after_s),
+                        ("qos", qos)):
         setattr(scenario, name, value)
     return code, scenario
 
@@ -251,7 +261,7 @@ class Ns3CoSimulation:
         packet = self._next_id
         self._next_id += 1
         self._pending[packet] = (t_s, on_arrival, on_lost)
-        self._sends.append(f"s {int(up)} {max(4, size_bytes)} {packet}\n")
+        self._sends.append(f"s {int(up)} {max(4, size_bytes)} {packet} {USER_PRIORITY[traffic_class]}\n")
 
     def place_machine(self, t_s: float, x_m: float, y_m: float) -> None:
         """The simulated base is at (``x_m``, ``y_m``) [m] of its odometry from ``t_s`` on (the time
@@ -294,6 +304,19 @@ class Ns3CoSimulation:
         """Packets sent whose fate is not known yet."""
         return len(self._pending)
 
+    def enqueued(self) -> dict[str, int]:
+        """MPDUs every node's MAC has queued so far, by queue (:data:`ENQUEUED`: the access
+        categories with ``access_categories``, else DCF): where ns-3 put the packets."""
+        if self._child is None:
+            return dict.fromkeys(ENQUEUED, 0)
+        assert self._child.stdin is not None and self._child.stdout is not None
+        self._child.stdin.write("".join(self._sends) + "c\n")
+        self._sends.clear()
+        reply = self._child.stdout.readline().split()
+        if not reply or reply[0] != "c":
+            raise Ns3Error(f"the ns-3 co-simulation did not count its queues: {self._child_said()}")
+        return dict(zip(ENQUEUED, map(int, reply[1:]), strict=True))
+
     def close(self) -> None:
         """Stop the child process (what is in flight stays undecided)."""
         if self._child is not None:
@@ -334,7 +357,7 @@ class EngineChannel:
     def submit(self, send_time_s: float, size_bytes: int, on_arrival: Callable[[float], None],
                on_lost: Callable[[], None], traffic_class: str = "status") -> None:
         """Send a packet of ``size_bytes`` (or ``payload_bytes``, when that is > 0, as the manet
-        model) in ``traffic_class``'s access category (with ``traffic_classes``; else ns-3's one queue)."""
+        model) in ``traffic_class``'s access category (with ``access_categories``; else ns-3's one queue)."""
         self.engine.send(send_time_s, self.up, self.engine.params.payload_bytes or size_bytes, on_arrival, on_lost,
                          traffic_class)
 
@@ -358,7 +381,7 @@ class EngineChannel:
 def _serve(params: Ns3Params) -> int:
     """The child of :class:`Ns3CoSimulation`: commands on stdin, arrivals on stdout."""
     started = time.perf_counter()
-    code, scenario = scenario_in_this_process(params)
+    code, scenario = scenario_in_this_process(params, qos=params.access_categories)
     code.CoStart(scenario)
     print(f"ready {time.perf_counter() - started:.3f}", flush=True)
     for line in sys.stdin:
@@ -366,7 +389,9 @@ def _serve(params: Ns3Params) -> int:
         if not parts or parts[0] == "q":
             break
         if parts[0] == "s":
-            code.CoSend(parts[1] == "1", int(parts[2]), int(parts[3]))
+            code.CoSend(parts[1] == "1", int(parts[2]), int(parts[3]), int(parts[4]))
+        elif parts[0] == "c":
+            print("c " + " ".join(str(int(n)) for n in code.CoEnqueued()), flush=True)
         elif parts[0] == "m":
             code.MoveMachine(float(parts[1]), float(parts[2]))
         elif parts[0] == "a":

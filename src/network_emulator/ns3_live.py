@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from network_emulator.ns3_engine import Ns3Error, Ns3Params, require_ns3, scenario_in_this_process
+from network_emulator.ns3_engine import USER_PRIORITY, Ns3Error, Ns3Params, require_ns3, scenario_in_this_process
 
 MAX_DATAGRAM = 65_507
 LAG_WARN_S = 0.005
@@ -102,7 +102,7 @@ class Ns3RealTime:
         self._next_id = (self._next_id + 1) % 2**32
         self._pending[packet] = (t_s, time.monotonic(), on_arrival, on_lost)
         try:
-            os.write(self._in, b"s %d %d %d\n" % (up, max(4, size_bytes), packet))
+            os.write(self._in, b"s %d %d %d %d\n" % (up, max(4, size_bytes), packet, USER_PRIORITY[traffic_class]))
         except OSError:
             self._pending.pop(packet)
             on_lost()
@@ -184,7 +184,7 @@ class Ns3RealTime:
 def _serve(params: Ns3Params, probe_period_s: float) -> int:
     """The child: build the scenario, say ``ready``, run it in real time, inject what stdin says."""
     started = time.perf_counter()
-    code, scenario = scenario_in_this_process(params)
+    code, scenario = scenario_in_this_process(params, qos=params.access_categories)
     code.LiveBuild(scenario, sys.stdout.fileno(), probe_period_s)
     print(f"ready {time.perf_counter() - started:.3f}", flush=True)
     code.LiveRun()
@@ -196,7 +196,7 @@ def _serve(params: Ns3Params, probe_period_s: float) -> int:
         if words[0] == b"m":
             move(float(words[1]), float(words[2]))
         else:
-            send(words[1] == b"1", int(words[2]), int(words[3]))
+            send(words[1] == b"1", int(words[2]), int(words[3]), int(words[4]))
     code.LiveStop()
     sys.stdout.flush()
     os._exit(0)          # ns-3's static objects are not torn down after a real-time run

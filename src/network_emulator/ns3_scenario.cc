@@ -38,6 +38,9 @@ struct Scenario
     // origin: the fixed scenario's machine end, or the area's centre; it never moves by itself.
     bool machine_follows_base = false;
     uint32_t payload_bytes = 98;
+    // A QoS ad hoc MAC (802.11e EDCA): each packet goes to the access category of its socket
+    // priority (CoSend's), with that category's AIFS and contention window; else one DCF queue.
+    bool qos = false;
     uint32_t run = 1;
     uint32_t packets = 2400;
     double period_s = 0.05;
@@ -63,6 +66,14 @@ static Vector g_base_origin;
 static Ipv4Address g_machine_addr, g_remote_addr;
 static uint32_t g_payload = 98;
 static const uint16_t PORT = 9;
+// MPDUs enqueued at every node's MAC, by queue: BE, BK, VI, VO (AcIndex order), then the non-QoS one.
+static std::vector<uint64_t> g_enqueued(5, 0);
+
+static void
+CountEnqueue(uint32_t queue, Ptr<const WifiMpdu> mpdu)
+{
+    ++g_enqueued[queue];
+}
 
 static Ptr<Packet>
 Tagged(uint32_t seq)
@@ -173,11 +184,29 @@ Build(const Scenario& s, Callback<void, Ptr<Socket>> machineReceives, Callback<v
     phy.Set("TxPowerEnd", DoubleValue(s.tx_power_dbm));
     phy.Set("RxSensitivity", DoubleValue(s.sensitivity_dbm));
     WifiMacHelper mac;
-    mac.SetType("ns3::AdhocWifiMac");
+    mac.SetType("ns3::AdhocWifiMac", "QosSupported", BooleanValue(s.qos));
     wifi.SetRemoteStationManager("ns3::ConstantRateWifiManager", "DataMode",
                                  StringValue(DsssMode(s.data_rate_mbps)), "ControlMode",
                                  StringValue("DsssRate1Mbps"));
     NetDeviceContainer devices = wifi.Install(phy, mac, nodes);
+    g_enqueued.assign(5, 0);
+    for (uint32_t i = 0; i < devices.GetN(); ++i)
+    {
+        Ptr<WifiMac> wifiMac = DynamicCast<WifiNetDevice>(devices.Get(i))->GetMac();
+        if (s.qos)
+        {
+            for (uint32_t ac = 0; ac < 4; ++ac)
+            {
+                wifiMac->GetQosTxop(AcIndex(ac))->GetWifiMacQueue()->TraceConnectWithoutContext(
+                    "Enqueue", MakeBoundCallback(&CountEnqueue, ac));
+            }
+        }
+        else
+        {
+            wifiMac->GetTxop()->GetWifiMacQueue()->TraceConnectWithoutContext("Enqueue",
+                                                                              MakeBoundCallback(&CountEnqueue, 4u));
+        }
+    }
 
     std::ostringstream uniform, speed, pause;
     uniform << "ns3::UniformRandomVariable[Min=0.0|Max=" << s.area_m << "]";
@@ -382,9 +411,10 @@ CoAdvance(double t)
 }
 
 // Send a packet of size bytes (at least 4: it carries its id) from the machine (up) or the
-// remote side, now.
+// remote side, now, at socket priority priority (802.1D user priority: 6 voice, 5 video, 0 best
+// effort, 1 background; with Scenario::qos its access category).
 void
-CoSend(bool up, uint32_t size, uint32_t id)
+CoSend(bool up, uint32_t size, uint32_t id, uint8_t priority)
 {
     std::vector<uint8_t> bytes(size < 4 ? 4 : size, 0);
     for (int k = 0; k < 4; ++k)
@@ -392,14 +422,17 @@ CoSend(bool up, uint32_t size, uint32_t id)
         bytes[k] = (id >> (8 * k)) & 0xff;
     }
     Ptr<Packet> packet = Create<Packet>(bytes.data(), bytes.size());
-    if (up)
-    {
-        g_machine->SendTo(packet, 0, InetSocketAddress(g_remote_addr, PORT));
-    }
-    else
-    {
-        g_remote->SendTo(packet, 0, InetSocketAddress(g_machine_addr, PORT));
-    }
+    Ptr<Socket> socket = up ? g_machine : g_remote;
+    socket->SetIpTos(priority << 5);      // Wi-Fi's queue selection takes the user priority from the DS field
+    socket->SetPriority(priority);
+    socket->SendTo(packet, 0, InetSocketAddress(up ? g_remote_addr : g_machine_addr, PORT));
+}
+
+// MPDUs enqueued so far at all nodes' MACs: BE, BK, VI, VO, then the non-QoS queue.
+std::vector<uint64_t>
+CoEnqueued()
+{
+    return g_enqueued;
 }
 
 // Put the machine's node where the simulated base is, now: (x, y) [m] in the base's odometry
@@ -501,16 +534,16 @@ LiveRun()
 }
 
 static void
-LiveSendNow(bool up, uint32_t size, uint32_t id)
+LiveSendNow(bool up, uint32_t size, uint32_t id, uint8_t priority)
 {
-    CoSend(up, size, id);
+    CoSend(up, size, id, priority);
 }
 
 // Send a packet now (wall clock) from another thread: ns-3 schedules it at its real time.
 void
-LiveSend(bool up, uint32_t size, uint32_t id)
+LiveSend(bool up, uint32_t size, uint32_t id, uint8_t priority)
 {
-    Simulator::ScheduleWithContext(up ? 0 : 1, Seconds(0.0), &LiveSendNow, up, size, id);
+    Simulator::ScheduleWithContext(up ? 0 : 1, Seconds(0.0), &LiveSendNow, up, size, id, priority);
 }
 
 // Move the machine's node now (wall clock) from another thread, as LiveSend.

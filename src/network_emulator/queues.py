@@ -31,7 +31,8 @@ ACCESS_CATEGORIES = {"control": "AC_VO", "state": "AC_VI", "status": "AC_BE", "v
 DEFAULT_CLASSES: dict[str, str] = {
     topics.ESTOP: "control", topics.CMD_VEL: "control", topics.ARM_TORQUE_CMD: "control", topics.ARM_JOG: "control",
     topics.ODOM: "state", topics.JOINT_STATES: "state", topics.BUCKET_WRENCH: "state",
-    topics.ARM_STATUS: "status", topics.BASE_STATUS_NAME: "status", topics.ARM_GOAL: "status",
+    topics.BASE_STATUS_NAME: "state",    # the remote side pauses its mission on the machine's stops: state, not status
+    topics.ARM_GOAL: "control", topics.ARM_STATUS: "status",
     topics.MISSION_NAME: "status", topics.CAMERA_INFO: "status", topics.CAMERA_FEEDBACK: "status",
     topics.CAMERA_IMAGE: "video",
 }
@@ -109,6 +110,7 @@ class Queued:
     cls: str
     since_s: float
     item: Any
+    started: bool = False      # some of its fragments have gone (it waits again at the head of its queue)
 
 
 class TransmitQueue:
@@ -170,6 +172,14 @@ class TransmitQueue:
             return None
         queue = next(q for q in self._queues.values() if q and q[0].since_s <= start)
         entry = queue.popleft()
-        self.stats[entry.cls].on_waited(start - entry.since_s)
+        if not entry.started:
+            self.stats[entry.cls].on_waited(start - entry.since_s)
         self._lengths()
         return entry, start
+
+    def resume(self, entry: Queued) -> None:
+        """Put a packet whose first fragments have gone back at the head of its queue: its next
+        fragment goes when its class's turn comes again (a higher class may go first)."""
+        entry.started = True
+        self._queues["fifo" if "fifo" in self._queues else entry.cls].appendleft(entry)
+        self._lengths()

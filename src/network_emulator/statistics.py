@@ -18,6 +18,7 @@ class FlowStatistics:
 
     window: int = 10_000
     sent: int = 0
+    bytes: int = 0             # the sizes of the packets sent (where the channel uses sizes; else 0)
     delivered: int = 0
     dropped: int = 0
     duplicated: int = 0
@@ -26,8 +27,9 @@ class FlowStatistics:
     _delays_s: deque[float] = field(default_factory=deque, repr=False)
     _late_s: deque[float] = field(default_factory=deque, repr=False)
 
-    def on_sent(self) -> None:
+    def on_sent(self, size_bytes: int = 0) -> None:
         self.sent += 1
+        self.bytes += size_bytes
 
     def on_dropped(self) -> None:
         self.dropped += 1
