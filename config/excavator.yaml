@@ -130,7 +130,8 @@ excavator_plant:
 camera:
   ros__parameters:
     camera:                      # the cab camera: its view rendered from the model and the plant's samples
-      rate_hz: 10.0              # frames per second
+      enabled: true              # false: no frames (the node idles; batch runs have no camera)
+      rate_hz: 10.0              # frames per second (the highest: the adaptation may send fewer)
       width_px: 320
       height_px: 240
       hfov_rad: 1.6              # horizontal field of view
@@ -140,10 +141,27 @@ camera:
       pitch_rad: 0.35            # looking down by this much
       yaw_rad: 0.0
       jpeg_quality: 70           # 1-100 (libjpeg-turbo)
-      renderer: raster           # 'raster' (Pillow, the default) or 'vtk' (VTK offscreen, pip install vtk)
+      renderer: raster           # 'raster' (Pillow), 'vtk' (VTK offscreen, pip install vtk) or 'sized' (no image)
+    adaptation:                  # giving way to the link, by the remote side's reports
+      enabled: true              # false: always the setting above (a fixed camera)
+      latency_target_s: 0.2      # lower quality, then resolution, then rate while frames are later than this
+      report_timeout_s: 1.0      # no report for this long: the lowest setting
+      hold_s: 0.5
+      raise_after_s: 1.0         # within the target with room to spare for this long: one step up
+      max_raise_after_s: 16.0    # ... the wait doubled after each step up taken back, up to this
+      probe_window_s: 5.0        # ... when it is taken back within this long
+      max_loss: 0.2              # more frames lost than this share between two reports: step down
     authority:
       state_publishers: [excavator_plant]
-      mission_publishers: [network_emulator]
+      mission_publishers: [network_emulator]   # the mission and the receiver's reports
+
+camera_receiver:                 # the remote side's end of the camera: reports what came through
+  ros__parameters:
+    receiver:
+      report_period_s: 0.25
+      window_s: 1.0
+    authority:
+      image_publishers: [network_emulator]
 
 velocity_controller:
   ros__parameters:
@@ -232,7 +250,7 @@ network_emulator:
         loss_probability: 0.02
         seed: 1
     downlink:                    # remote -> machine
-      topics: [cmd_vel, estop, arm_torque_cmd, arm_goal, arm_jog, mission]
+      topics: [cmd_vel, estop, arm_torque_cmd, arm_goal, arm_jog, mission, camera/receiver_report]
       channel:
         model: netem
         delay_s: 0.005

@@ -10,6 +10,7 @@ import pytest
 import simplejpeg
 
 from excavator_arm_control.trajectory import inverse_kinematics
+from excavator_camera.adapt import AdaptSettings
 from excavator_camera.render import RasterRenderer, RendererError, encode_jpeg, jpeg_size, make_renderer
 from excavator_camera.view import CUT, GRID, GROUND, CameraError, CameraSettings, MachineView, camera_pose
 from excavator_common import codec, names, topics
@@ -63,7 +64,7 @@ def test_the_bucket_below_the_ground_is_hidden_and_cuts_the_soil():
 
 
 def test_frames_come_on_the_clock_from_the_latest_state():
-    camera = CameraSide(CameraConfig())
+    camera = CameraSide(CameraConfig(adaptation=AdaptSettings(enabled=False)))    # a fixed camera: every instant
     camera.start(0)
     assert camera.next_tick_ns() == NS // 10
     camera.tick(NS // 10)

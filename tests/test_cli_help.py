@@ -64,8 +64,8 @@ def test_every_help_is_clean(monkeypatch):
 
 def test_every_entry_point_is_covered_and_refuses_an_unknown_option(monkeypatch):
     monkeypatch.setattr(sys, "argv", list(sys.argv))
-    nodes = {"excavator-plant", "excavator-camera", "excavator-velocity-controller", "excavator-position-controller",
-             "excavator-arm-controller", "excavator-network-emulator"}
+    nodes = {"excavator-plant", "excavator-camera", "excavator-camera-receiver", "excavator-velocity-controller",
+             "excavator-position-controller", "excavator-arm-controller", "excavator-network-emulator"}
     declared = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]
     assert set(ENTRY_POINTS) == set(declared) and nodes <= set(ENTRY_POINTS)
     for command in COMMANDS:                    # refused by its parser (exit 2, with its usage), nothing started

@@ -22,14 +22,16 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from nav_msgs.msg import Odometry, Path
 from rclpy.serialization import serialize_message
-from sensor_msgs.msg import JointState
+from sensor_msgs.msg import CompressedImage, JointState
 from std_msgs.msg import Bool
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from excavator_camera.adapt import ReceiverReport
 from excavator_common import codec, names, topics
 from excavator_common.guards import Source
 from excavator_common.values import JointSample, PoseSample, TorqueCommand, VelocityCommand
 from excavator_ros.runtime import now_ns
+from excavator_sides.camera import report_status
 from stack import REPO
 
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -108,14 +110,23 @@ def diagnostic_arrays(draw):
     msg = DiagnosticArray()
     msg.header.stamp = draw(stamps())
     for _ in range(draw(st.integers(0, 3))):
-        status = DiagnosticStatus(name=draw(st.sampled_from(["base", "mission", "arm", "", "x"])),
+        status = DiagnosticStatus(name=draw(st.sampled_from(["base", "mission", "arm", "camera_receiver", "", "x"])),
                                   message=draw(st.text(max_size=20)))
         keys = st.sampled_from(["state", "progress", "position_error_m", "mission_id", "mission_stamp_ns",
-                                "goal_stamp_ns", "v_ref_m_s", "", "junk"])
+                                "goal_stamp_ns", "v_ref_m_s", "frames", "bytes", "newest_stamp_ns", "total",
+                                "latency_p50_ms", "latency_p95_ms", "", "junk"])
         values = st.one_of(st.sampled_from(["running", "comm_lost", "estop", "awaiting_enable", "unauthorized",
                                             "done", "nan", "inf", "-1", ""]), st.text(max_size=12))
         status.values = [KeyValue(key=draw(keys), value=draw(values)) for _ in range(draw(st.integers(0, 5)))]
         msg.status.append(status)
+    return serialize_message(msg)
+
+
+@st.composite
+def images(draw):
+    msg = CompressedImage(format=draw(st.sampled_from(["jpeg", "png", "", "x" * 100])),
+                          data=draw(st.binary(max_size=2000)))
+    msg.header.stamp = draw(stamps())
     return serialize_message(msg)
 
 
@@ -135,9 +146,9 @@ def ros_context():
 def nodes(ros_context):
     """``nodes("plant")``: the node under test, built once per module in this process."""
     from excavator_ros.console import Operator
-    from excavator_ros.nodes import CameraNode, PlantNode, arm_node, position_node, velocity_node
+    from excavator_ros.nodes import CameraNode, CameraReceiverNode, PlantNode, arm_node, position_node, velocity_node
     builders = {"plant": PlantNode, "velocity": velocity_node, "position": position_node, "arm": arm_node,
-                "console": Operator, "camera": CameraNode}
+                "console": Operator, "camera": CameraNode, "camera_receiver": CameraReceiverNode}
     made: dict[str, object] = {}
 
     def get(name: str) -> object:
@@ -251,12 +262,37 @@ def test_camera_inputs(nodes, msgs):
     for kind, data in msgs:
         _feed(node, topic[kind], data, names.NETWORK_EMULATOR if kind == "mission" else names.PLANT)
     frames = camera.frames
+    camera.adapter.start(now_ns(node))                  # no report timeout yet, and at the configured setting:
+    camera.adapter.index = 0                            # every instant has a frame
     camera._frames.next_ns = now_ns(node)               # a frame is due: made from whatever was accepted
     node._tick()
     assert camera.frames == frames + (camera._pose is not None)
     good = codec.encode(topics.machine(topics.ODOM), PoseSample(now_ns(node), 0.5, 0.25, 0.1, 0.0, 0.0))
     _feed(node, topics.machine(topics.ODOM), good, names.PLANT)
     assert (camera._pose.x, camera._pose.y) == (0.5, 0.25)
+
+
+@FUZZ
+@given(st.lists(st.one_of(diagnostic_arrays(), garbage), min_size=1, max_size=6),
+       st.lists(st.one_of(images(), garbage), min_size=1, max_size=6))
+def test_the_cameras_reports_and_the_receivers_frames(nodes, reports, frames):
+    """Every message on the camera's report port is taken as a report or refused and counted; the
+    receiver survives any frame and still reports, and a good report still counts."""
+    camera, receiver = nodes("camera").camera, nodes("camera_receiver")
+    taken = camera.reports + sum(camera.refusals.counts.values())
+    for data in reports:
+        _feed(nodes("camera"), topics.machine(topics.CAMERA_FEEDBACK), data, names.NETWORK_EMULATOR)
+    assert camera.reports + sum(camera.refusals.counts.values()) == taken + len(reports)
+    assert 0 <= camera.adapter.index < len(camera.adapter.levels)
+    before, flooded = camera.reports, camera.refusals.counts.get("flood", 0)
+    for data in frames:
+        _feed(receiver, topics.remote(topics.CAMERA_IMAGE), data, names.NETWORK_EMULATOR)
+    receiver.receiver._next_ns = now_ns(receiver)
+    receiver._tick()
+    report = codec.encode(topics.machine(topics.CAMERA_FEEDBACK), report_status(
+        ReceiverReport(now_ns(receiver), 1, 100, 0.01, 0.02, now_ns(receiver) - 10**7, receiver.receiver.frames)))
+    _feed(nodes("camera"), topics.machine(topics.CAMERA_FEEDBACK), report, names.NETWORK_EMULATOR)
+    assert camera.reports + camera.refusals.counts.get("flood", 0) == before + flooded + 1   # taken, or over the rate
 
 
 @FUZZ

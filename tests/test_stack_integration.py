@@ -61,7 +61,7 @@ def test_mission_through_the_launch_scripts(stack):
     assert "done" in result.stdout
     pids = stack.started_pids()
     stack.stop()
-    assert len(pids) == 7 and not any(alive(p) for p in pids), "a node outlived its launch script"
+    assert len(pids) == 8 and not any(alive(p) for p in pids), "a node outlived its launch script"
 
     summary = summarize_bag(stack.bag)
     counts = summary["message_counts"]

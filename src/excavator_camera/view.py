@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -45,6 +45,9 @@ TRACK_POINTS = 400            # points of the bucket's track in the soil kept
 LIGHT = np.array([0.3, 0.4, 1.0]) / np.linalg.norm([0.3, 0.4, 1.0])
 
 
+RENDERERS = ("raster", "vtk", "sized")   # 'sized': frames of the size model's bytes, for campaigns
+
+
 class CameraError(ValueError):
     """A camera setting out of range; the text names it."""
 
@@ -54,6 +57,7 @@ class CameraSettings:
     """The camera [Hz, px, rad, m, JPEG quality 1-100]: rate, image size, field of view, its mount
     on ``base_link`` (x forward, y left, z up; the cab left of the boom) and the encoder."""
 
+    enabled: bool = True          # false: no frames (the node idles, a batch run has no camera)
     rate_hz: float = 10.0
     width_px: int = 320
     height_px: int = 240
@@ -64,7 +68,7 @@ class CameraSettings:
     pitch_rad: float = 0.35       # looking down by this much
     yaw_rad: float = 0.0          # looking left of forward by this much
     jpeg_quality: int = 70
-    renderer: str = "raster"      # 'raster' (Pillow) or 'vtk' (VTK offscreen, if installed)
+    renderer: str = "raster"      # 'raster' (Pillow), 'vtk' (VTK offscreen, if installed) or 'sized' (no image)
 
     def __post_init__(self) -> None:
         require_positive(self, "rate_hz", "hfov_rad")
@@ -79,8 +83,8 @@ class CameraSettings:
             raise CameraError(f"hfov_rad must be in (0, 3.0), got {self.hfov_rad!r}")
         if abs(self.pitch_rad) >= math.pi / 2:
             raise CameraError(f"pitch_rad must be within +/- pi/2, got {self.pitch_rad!r}")
-        if self.renderer not in ("raster", "vtk"):
-            raise CameraError(f"renderer must be 'raster' or 'vtk', got {self.renderer!r}")
+        if self.renderer not in RENDERERS:
+            raise CameraError(f"renderer must be one of {', '.join(RENDERERS)}, got {self.renderer!r}")
 
     @property
     def intrinsics(self) -> Intrinsics:
@@ -178,6 +182,11 @@ class MachineView:
         self.pivot_height_m = base.wheel_radius_m + arm_mount_height_m(base, soil)
         self.cut_width_m = soil.cut_width_m
         self.track: deque[np.ndarray] = deque(maxlen=TRACK_POINTS)
+
+    def resize(self, width_px: int, height_px: int) -> None:
+        """Draw frames of this size from now on (the field of view stays; the soil's track too)."""
+        self.settings = replace(self.settings, width_px=width_px, height_px=height_px)
+        self.intrinsics = self.settings.intrinsics
 
     # -- state ------------------------------------------------------------------------------------------
     def arm_points(self, base_pose: tuple[float, float, float], q: Sequence[float]) -> list[np.ndarray]:

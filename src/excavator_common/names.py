@@ -2,6 +2,7 @@
 
 PLANT = "excavator_plant"
 CAMERA = "camera"
+CAMERA_RECEIVER = "camera_receiver"
 VELOCITY_CONTROLLER = "velocity_controller"
 POSITION_CONTROLLER = "position_controller"
 ARM_CONTROLLER = "arm_controller"

@@ -2,6 +2,7 @@
 
     excavator-plant                 PlantSide: base and arm in real time, samples on a clock
     excavator-camera                CameraSide: the cab's view as JPEG frames on a clock
+    excavator-camera-receiver       CameraReceiver: what came through of them, reported back
     excavator-velocity-controller   VelocityLoop: the PI loop (14)-(19) behind its supervisor
     excavator-position-controller   PositionControllerSide: backstepping (20)-(22) per state packet
     excavator-arm-controller        ArmController: CTC (23) or RC (24)-(35) per joint sample
@@ -33,7 +34,7 @@ from excavator_ros.stepper_node import StepperNode
 
 if TYPE_CHECKING:
     from excavator_sides.arm import ArmControllerConfig
-    from excavator_sides.camera import CameraConfig
+    from excavator_sides.camera import CameraConfig, CameraReceiverConfig  # noqa: F401 - the string bases below
     from excavator_sides.machine import PlantConfig, VelocityLoopConfig  # noqa: F401 - PlantConfig: the string base below
     from excavator_sides.remote import PositionControllerConfig
 
@@ -95,6 +96,9 @@ class CameraNode(StepperNode["CameraConfig"]):
                 raise StartupError(f"camera: {exc}") from exc
         super().__init__(names.CAMERA, CameraConfig, build)
         self.camera: CameraSide = self.stepper  # type: ignore[assignment]
+        if not self.config.camera.enabled:
+            self.ready("no frames: disabled by its configuration (camera.enabled: false)")
+            return
         period_ns = round(NS / self.config.camera.rate_hz)
         self._timer = self.create_timer(period_ns / NS, self._tick)
         self._timer.timer_period_ns = period_ns
@@ -107,6 +111,25 @@ class CameraNode(StepperNode["CameraConfig"]):
             self.camera.tick(now_ns(self))
         except Exception as exc:  # noqa: BLE001 - a frame that cannot be made must not stop the camera
             self._failed("making a camera frame", exc, "frame skipped")
+        self.publish_outputs()
+
+
+class CameraReceiverNode(StepperNode["CameraReceiverConfig"]):
+    """The camera's receiver reports on a timer at its report period."""
+
+    def __init__(self) -> None:
+        from excavator_sides.camera import CameraReceiver, CameraReceiverConfig
+        super().__init__(names.CAMERA_RECEIVER, CameraReceiverConfig,
+                         lambda config, log, started: CameraReceiver(config, log))
+        self.receiver: CameraReceiver = self.stepper  # type: ignore[assignment]
+        period_ns = round(self.config.receiver.report_period_s * NS)
+        self._timer = self.create_timer(period_ns / NS, self._tick)
+        self._timer.timer_period_ns = period_ns
+        self.receiver.start(now_ns(self))
+        self.ready(self.receiver.describe())
+
+    def _tick(self) -> None:
+        self.receiver.tick(now_ns(self))
         self.publish_outputs()
 
 
@@ -156,6 +179,11 @@ def plant_main(args: list[str] | None = None) -> int:
 def camera_main(args: list[str] | None = None) -> int:
     args = _command_line("excavator-camera", "camera", "CameraSide", "CameraConfig", args)
     return exit_process(spin_node(CameraNode, args, priority=PRIORITY_CAMERA))
+
+
+def camera_receiver_main(args: list[str] | None = None) -> int:
+    args = _command_line("excavator-camera-receiver", "camera", "CameraReceiver", "CameraReceiverConfig", args)
+    return exit_process(spin_node(CameraReceiverNode, args, priority=PRIORITY_CAMERA))
 
 
 def velocity_main(args: list[str] | None = None) -> int:
