@@ -155,3 +155,35 @@ def test_arm_dig_cycle_from_the_parameter_files(repo):
 def test_a_run_needs_a_job(stack_config):
     with pytest.raises(ValueError, match="needs a mission"):
         BatchRun(stack_config)
+
+
+def _video_run(repo, video: str, **extra):
+    """The base mission over a 1 Mbit/s radio two hops long (fixed, no fading), the paper's flows
+    and the camera's, every packet at its real size; the run and its camera."""
+    channel = {"model": "manet", "data_rate_mbps": 1.0, "scenario": "fixed", "fixed_distance_m": 100.0,
+               "fading": "none", "payload_bytes": 0, "seed": 1}
+    emulator = {"uplink.topics": ["odom", "base_status", "camera/image_raw/compressed", "camera/camera_info"],
+                "downlink.topics": ["cmd_vel", "estop", "camera/receiver_report"]}
+    for direction in ("uplink", "downlink"):
+        emulator.update({f"{direction}.channel.{k}": v for k, v in channel.items()})
+    # A radio two hops long has outages (hidden terminals: both ends send to the relay): as in the
+    # shipped MANET presets, the machine resumes by itself after one and the mission goes on.
+    config = _config(repo, network_emulator=emulator, camera={"camera.enabled": video != "off",
+                                                              "adaptation.enabled": video == "adaptive"},
+                     velocity_controller={"loop.resume_policy": "automatic"},
+                     position_controller={"mission.comm_loss_abort_s": 0.0}, **extra)
+    run = BatchRun(config, waypoints=_waypoints(repo))
+    return run.run(), run.camera
+
+
+def test_the_adaptive_camera_settles_under_its_latency_target_on_a_1_mbps_link(repo):
+    fixed, _ = _video_run(repo, "fixed")
+    adaptive, camera = _video_run(repo, "adaptive")
+    assert camera is not None and camera.adapter is not None
+    later = np.asarray(adaptive.frame_latencies_s[len(adaptive.frame_latencies_s) // 2:])
+    assert len(adaptive.frame_latencies_s) > 0.9 * adaptive.frames_sent          # measured 349 of 363
+    assert np.percentile(later, 95) < camera.config.adaptation.latency_target_s   # measured 33 ms
+    assert 0 < camera.adapter.index < len(camera.adapter.levels) - 1 and camera.adapter.steps_down > 0
+    # the fixed camera's 570 kbit/s do not fit behind the state: nearly every frame is dropped
+    assert len(fixed.frame_latencies_s) < 0.1 * fixed.frames_sent                 # measured 2 of 513
+    assert adaptive.status is not None and adaptive.status.state is MissionState.DONE

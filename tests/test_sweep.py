@@ -76,6 +76,15 @@ def run(*args: str, timeout: float = 300, env: dict[str, str] | None = None) -> 
     ("jobs: base\naxes: {x: {params: [excavator_plant/arm.payload_kg], values: [1.0]}}", "jobs: unknown key"),
     ("set: {arm_controller/controler: rc}\naxes: {x: {params: [excavator_plant/arm.payload_kg], values: [1.0]}}",
      "set.arm_controller/controler: arm_controller has no parameter 'controler'"),
+    ("axes: {video: {values: {fixed: {camera/camera.enable: true}}}}", "axes.video.values.fixed: camera has no parameter "
+                                                                     "'camera.enable'"),
+    ("axes: {video: {params: [camera/camera.enabled], values: {on: {camera/camera.enabled: true}}}}",
+     "axes.video: an axis of named values has only values"),
+    ("axes: {video: {values: {fixed: true}}}", "axes.video.values.fixed: expected a mapping of parameters"),
+    ("axes: {video: {values: {on: {camera/camera.enabled: true}}}}", "axes.video.values.True: a value's name must be "
+     "text, got True: quote it"),
+    ("axes: {q: {values: {fifo: {network_emulator/uplink.queue_limits.fast: 3}}}}", "queue_limits.fast: 'fast' is not a "
+                                                                                     "traffic class"),
 ])
 def test_bad_sweep_file_names_the_entry(tmp_path, body, entry):
     with pytest.raises(SweepSpecError) as error:
@@ -125,6 +134,29 @@ def test_offsets_scales_and_the_both_directions_shorthand(tmp_path):
     assert emulator["uplink.channel.seed"] == 4 and emulator["downlink.channel.seed"] == 1004
     assert emulator["downlink.channel.delay_s"] == 0.1 and emulator["uplink.channel.jitter_s"] == pytest.approx(0.02)
     assert [r.values for r in runs] == [(("delay_s", 0.1), ("seed", 3)), (("delay_s", 0.1), ("seed", 4))]
+
+
+def test_an_axis_of_named_values_sets_the_parameters_of_each(tmp_path):
+    path = sweep_file(tmp_path, """\
+        set: {network_emulator/channel.model: manet, network_emulator/channel.seed: 1}
+        axes:
+          video:
+            values:
+              "off": {camera/camera.enabled: false}
+              adaptive: {camera/adaptation.enabled: true, camera/adaptation.latency_target_s: 0.3}
+          classes:
+            values:
+              fifo: {network_emulator/uplink.scheduling: fifo, network_emulator/downlink.scheduling: fifo}
+              priority: {network_emulator/uplink.scheduling: priority}
+        """)
+    runs = plan(load_spec(path))
+    assert [r.values for r in runs][:2] == [(("video", "off"), ("classes", "fifo")),
+                                            (("video", "off"), ("classes", "priority"))]
+    camera, emulator = runs[2].parameters["camera"], runs[2].parameters["network_emulator"]
+    assert camera["adaptation.latency_target_s"] == 0.3 and camera["camera.enabled"] is True    # from the file
+    assert runs[0].parameters["camera"]["camera.enabled"] is False
+    assert emulator["uplink.scheduling"] == "fifo" and emulator["downlink.scheduling"] == "fifo"
+    assert len({r.key for r in runs}) == 4
 
 
 def test_a_sample_is_reproducible_and_crossed_with_the_seeds(tmp_path):

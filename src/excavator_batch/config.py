@@ -12,6 +12,7 @@ from excavator_bags.scene import Scene
 from excavator_common import names
 from excavator_common.params import ParameterFileError, coerce, from_parameters, load_parameter_files, node_parameters
 from excavator_sides.arm import ArmControllerConfig
+from excavator_sides.camera import CameraConfig, CameraReceiverConfig
 from excavator_sides.machine import PlantConfig, VelocityLoopConfig
 from excavator_sides.remote import PositionControllerConfig
 from network_emulator.config import LinkSpec, link_specs
@@ -27,6 +28,8 @@ class StackConfig:
     velocity: VelocityLoopConfig
     position: PositionControllerConfig
     arm: ArmControllerConfig
+    camera: CameraConfig
+    camera_receiver: CameraReceiverConfig
     uplink: LinkSpec
     downlink: LinkSpec
     statistics_period_s: float
@@ -61,7 +64,8 @@ def stack_config(files: Mapping[str, Mapping[str, Any]], source: str = "paramete
         raise ParameterFileError(f"{source}: statistics_period_s must be > 0, got {period!r}")
     return StackConfig(plant=node(PlantConfig, names.PLANT), velocity=node(VelocityLoopConfig, names.VELOCITY_CONTROLLER),
                        position=node(PositionControllerConfig, names.POSITION_CONTROLLER),
-                       arm=node(ArmControllerConfig, names.ARM_CONTROLLER), uplink=uplink, downlink=downlink,
+                       arm=node(ArmControllerConfig, names.ARM_CONTROLLER), camera=node(CameraConfig, names.CAMERA),
+                       camera_receiver=node(CameraReceiverConfig, names.CAMERA_RECEIVER), uplink=uplink, downlink=downlink,
                        statistics_period_s=period)
 
 

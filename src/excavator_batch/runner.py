@@ -5,9 +5,12 @@ wired here by topic, as the nodes are by their subscriptions: a value one steppe
 every stepper with an input port on that topic, at once for a local hop (about 1 ms in the
 distributed stack) or, for a link topic, when the direction's link delivers it (or never). The
 plant samples on its clock, the controllers answer on arrival, the actuators apply on arrival;
-the operator's mission and arm goal are scripted events. Every topic the distributed stack
-records is written, with the same names, types and bytes, to an optional bag; the same
-configuration gives the same bag, bit for bit.
+the operator's mission and arm goal are scripted events. A run carries the flows the live stack
+carries for the same configuration: the arm plant samples and the arm controller holds the arm
+in a base mission too, and the camera sends its frames (of the size model's bytes by default,
+or rendered) to its receiver, which reports back. Every topic the distributed stack records is
+written, with the same names, types and bytes, to an optional bag; the same configuration gives
+the same bag, bit for bit.
 """
 
 from __future__ import annotations
@@ -26,13 +29,14 @@ import numpy as np
 from excavator_arm_control.trajectory import dig_cycle_key_poses
 from excavator_bags.writer import BagWriter
 from excavator_base_control.position_controller import FINISHED, MissionState, MissionStatus
-from excavator_base_control.supervisor import STOPPED_STATES
+from excavator_base_control.supervisor import STOPPED_STATES, SupervisorState
 from excavator_batch.config import StackConfig, scene_of
 from excavator_common import codec, names, topics
 from excavator_common.guards import Source
-from excavator_common.values import NS, JointSample, PoseSample, Status
+from excavator_common.values import NS, ImageFrame, JointSample, PoseSample, Status, VelocityCommand
 from excavator_plant.arm_model import ArmModel
 from excavator_sides.arm import ArmController
+from excavator_sides.camera import CameraReceiver, CameraSide
 from excavator_sides.machine import PlantSide, VelocityLoop
 from excavator_sides.remote import PositionControllerSide
 from excavator_sides.stepper import Port, Stepper
@@ -44,6 +48,8 @@ from network_emulator.statistics import FlowStatistics
 from operator_console import core
 
 STOPPED = frozenset(state.value for state in STOPPED_STATES)
+COMM_LOST = SupervisorState.COMM_LOST.value
+CAMERA_MODES = ("sized", "rendered", "off")
 _Wiring = tuple[tuple[tuple[Stepper, Port], ...], tuple[Callable[[int, Any], None], ...], Route | None]
 
 
@@ -219,7 +225,14 @@ class BatchResult:
     arm: ArmRun | None = None
     arm_state: str = ""
     base_stops: int = 0      # times the machine stopped the base (watchdog, e-stop, refused sender)
+    watchdog_stops: int = 0  # ... of them by its watchdog (no fresh command for its timeout)
     base_refused: int = 0    # control packets the machine's velocity loop refused (its last status)
+    stale_refused: int = 0   # ... of them for answering too old a sample
+    command_ages_s: list[float] = field(default_factory=list)     # each command at the machine: arrival - stamp
+    frames_sent: int = 0
+    frame_latencies_s: list[float] = field(default_factory=list)  # each frame at the remote side: arrival - stamp
+    camera_rung: int | None = None    # the adaptive camera's rung at the end (0: the configured setting)
+    class_bytes: dict[str, int] = field(default_factory=dict)     # bytes sent per traffic class, both links
     events: int = 0          # events the run's queue took (deliveries, arrivals, ticks, scripted)
 
     @property
@@ -249,18 +262,23 @@ class BatchRun:
 
     ``waypoints``: the operator's mission, sent ``operator_delay_s`` after the plant's first
     sample. ``arm_goal``: key poses (seconds from the goal's start, q), or ``"dig"`` for the default
-    dig cycle; the arm controller runs at ``arm_placement``. The run ends ``tail_s`` after every
-    job is finished, or at ``max_duration_s``.
+    dig cycle; the arm controller runs at ``arm_placement`` (and holds the arm without a goal).
+    ``camera``: ``sized`` frames of the size model's bytes (the default: campaigns), ``rendered``
+    frames drawn and encoded as the node does, or ``off`` (the paper's traffic: no video); there is
+    no camera either when its configuration disables it or the uplink does not carry it. The run
+    ends ``tail_s`` after every job is finished, or at ``max_duration_s``.
     """
 
     def __init__(self, config: StackConfig, *, waypoints: Sequence[tuple[float, float]] | None = None,
                  arm_goal: Sequence[tuple[float, Sequence[float]]] | str | None = None,
-                 arm_placement: str = "machine", bag_path: Path | None = None, operator_delay_s: float = 0.0,
-                 tail_s: float = 1.0, max_duration_s: float = 600.0) -> None:
+                 arm_placement: str = "machine", camera: str = "sized", bag_path: Path | None = None,
+                 operator_delay_s: float = 0.0, tail_s: float = 1.0, max_duration_s: float = 600.0) -> None:
         if waypoints is None and arm_goal is None:
             raise ValueError("a batch run needs a mission (waypoints), an arm goal, or both")
         if isinstance(arm_goal, str) and arm_goal != "dig":
             raise ValueError(f"arm_goal must be key poses or 'dig', got {arm_goal!r}")
+        if camera not in CAMERA_MODES:
+            raise ValueError(f"camera must be one of {', '.join(CAMERA_MODES)}, got {camera!r}")
         self.config = config
         self.waypoints = waypoints
         self.arm_goal: Sequence[tuple[float, Sequence[float]]] | None = \
@@ -269,20 +287,22 @@ class BatchRun:
         self.operator_delay_ns = round(operator_delay_s * NS)
         self.tail_ns = round(tail_s * NS)
         self.max_ns = round(max_duration_s * NS)
-        plant_config = config.plant if self.arm_goal is not None else replace(
-            config.plant, arm_plant=replace(config.plant.arm_plant, enabled=False))
-        self.plant = PlantSide(plant_config)
-        self.steppers: list[Stepper] = [self.plant]
+        self.plant = PlantSide(config.plant)
+        self.arm = ArmController(replace(config.arm, placement=arm_placement))
+        self.steppers: list[Stepper] = [self.plant, self.arm]
         self.velocity: VelocityLoop | None = None
         self.position: PositionControllerSide | None = None
-        self.arm: ArmController | None = None
         if waypoints is not None:
             self.velocity = VelocityLoop(config.velocity)
             self.position = PositionControllerSide(config.position)
             self.steppers += [self.velocity, self.position]
-        if self.arm_goal is not None:
-            self.arm = ArmController(replace(config.arm, placement=arm_placement))
-            self.steppers.append(self.arm)
+        self.camera: CameraSide | None = None
+        if camera != "off" and config.camera.camera.enabled and topics.CAMERA_IMAGE in config.uplink.topics:
+            renderer = config.camera.camera.renderer if camera == "rendered" else "sized"
+            if renderer == "sized" and camera == "rendered":
+                raise ValueError("camera 'rendered' needs a renderer that draws (raster or vtk), not 'sized'")
+            self.camera = CameraSide(replace(config.camera, camera=replace(config.camera.camera, renderer=renderer)))
+            self.steppers += [self.camera, CameraReceiver(config.camera_receiver)]
         self.uplink, self.downlink = make_links(config.uplink, config.downlink, simulated_time=True)
         # An ns-3 co-simulation is advanced to each event's time before the event runs.
         self.cosims: list[Ns3CoSimulation] = list(dict.fromkeys(
@@ -317,14 +337,24 @@ class BatchRun:
             state = values.get("state")
             if state in STOPPED and previous[0] not in STOPPED:
                 result.base_stops += 1
+                result.watchdog_stops += state == COMM_LOST
             previous[0] = state
             result.base_refused = sum(int(v) for k, v in values.items() if k.startswith("refused_"))
+            result.stale_refused = int(values.get("refused_stale", 0))
+
+        def command(t_ns: int, cmd: VelocityCommand) -> None:
+            result.command_ages_s.append((t_ns - cmd.stamp_ns) / NS)
+
+        def frame(t_ns: int, image: ImageFrame) -> None:
+            result.frame_latencies_s.append((t_ns - image.stamp_ns) / NS)
 
         bus.probe(topics.machine(topics.ODOM), pose)
         bus.probe(topics.BASE_STATUS, base_status)
         bus.probe(topics.BASE_REFERENCE, reference)
         bus.probe(topics.MISSION_STATUS, mission)
-        if self.arm is not None:
+        bus.probe(topics.machine(topics.CMD_VEL), command)
+        bus.probe(topics.remote(topics.CAMERA_IMAGE), frame)
+        if self.arm_goal is not None:
             def arm_status(t_ns: int, status: Status) -> None:
                 values = status.values("arm")
                 if values.get("state") in ("done", "refused") and int(values.get("goal_id", 0)) > 0:
@@ -341,7 +371,6 @@ class BatchRun:
     # -- arm time series ------------------------------------------------------------------------------
     def _arm_recorder(self, bus: Bus) -> Callable[[], ArmRun]:
         arm = self.arm
-        assert arm is not None
         rows: list[tuple[float, tuple[float, ...], tuple[float, ...], tuple[float, ...]]] = []
         applied = [0, 0]   # commands the plant had accepted at the previous sample, stale periods
 
@@ -412,7 +441,7 @@ class BatchRun:
         bus = Bus(self.queue, self.uplink, self.downlink, bag)
         result = BatchResult(None, 0.0, bag_path=self.bag_path)
         self._probes(bus, result)
-        collect_arm = self._arm_recorder(bus) if self.arm is not None else None
+        collect_arm = self._arm_recorder(bus) if self.arm_goal is not None else None
         first_ns = self.plant.start(0)
         for stepper in self.steppers:
             start = getattr(stepper, "start", None)
@@ -446,6 +475,13 @@ class BatchRun:
         result.events = self.queue.taken
         result.status = self.position.controller.status if self.position is not None else None
         result.flows = {**self.uplink.flows, **self.downlink.flows}
+        for link in (self.uplink, self.downlink):
+            for flow, stats in link.flows.items():
+                cls = link.queue.spec.class_of(flow)
+                result.class_bytes[cls] = result.class_bytes.get(cls, 0) + stats.bytes
+        if self.camera is not None:
+            result.frames_sent = self.camera.frames
+            result.camera_rung = self.camera.adapter.index if self.camera.adapter is not None else None
         if collect_arm is not None:
             result.arm = collect_arm()
         return result

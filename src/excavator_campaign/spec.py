@@ -18,17 +18,24 @@ A sweep file (YAML; examples in ``config/sweeps``)::
       payload_kg:
         params: [excavator_plant/arm.payload_kg]
         uniform: [0, 800]              # random draws: uniform, loguniform or integers [low, high]
+      video:                           # named values, each setting parameters of its own
+        values:
+          off: {camera/camera.enabled: false}
+          fixed: {camera/adaptation.enabled: false}
+          adaptive: {camera/adaptation.enabled: true}
     sample: {runs: 50, seed: 0, cross: [seed]}   # instead of the full grid; needed for random draws
     bags: false                        # also write each run's bag (bags/run-NNNN)
     report: {metric: error_mean_m, x: data_rate_mbps, by: null}   # excavator-sweep report's defaults
 
 A parameter is ``NODE/NAME``: a node of the stack (``excavator_plant``, ``velocity_controller``,
-``position_controller``, ``arm_controller``, ``network_emulator``) and a parameter as its
+``position_controller``, ``arm_controller``, ``camera``, ``camera_receiver``,
+``network_emulator``) and a parameter as its
 parameter files name it; ``network_emulator/channel.NAME`` sets both directions' channel (a MANET
 is one network for both); ``run/mission`` (a mission file) and ``run/max_duration_s`` [s] set the
 run itself. ``params`` is a list (each gets the axis value) or a mapping to an offset added to it
 (different seeds per direction from one axis) or to ``{scale: K, offset: B}`` (a jitter of 20 %
-of the delay). The grid crosses every axis; a sample draws
+of the delay). An axis's ``values`` may instead map names to the parameters each sets (no
+``params`` then): the column holds the name. The grid crosses every axis; a sample draws
 ``runs`` combinations (discrete axes uniformly among their values), crossed with the ``cross``
 axes' every value, from ``seed``: the plan is the same on every machine.
 
@@ -54,6 +61,7 @@ from excavator_batch.config import DEFAULT_MISSION, DEFAULT_PARAMS, merged_param
 from excavator_common import names
 from excavator_common.params import ParameterFileError, parameter_defaults, read_yaml
 from excavator_sides.arm import ArmControllerConfig
+from excavator_sides.camera import CameraConfig, CameraReceiverConfig
 from excavator_sides.machine import PlantConfig, VelocityLoopConfig
 from excavator_sides.remote import PositionControllerConfig
 from network_emulator.channels import ChannelConfigError
@@ -65,7 +73,8 @@ JOBS = ("base", "arm", "both")
 DRAWS = ("uniform", "loguniform", "integers")
 NODE_CONFIGS: dict[str, type[Any]] = {names.PLANT: PlantConfig, names.VELOCITY_CONTROLLER: VelocityLoopConfig,
                                       names.POSITION_CONTROLLER: PositionControllerConfig,
-                                      names.ARM_CONTROLLER: ArmControllerConfig}
+                                      names.ARM_CONTROLLER: ArmControllerConfig, names.CAMERA: CameraConfig,
+                                      names.CAMERA_RECEIVER: CameraReceiverConfig}
 CHANNEL_PARAMETERS = frozenset({"model", *itertools.chain.from_iterable(c.__dataclass_fields__ for c in MODELS.values())})
 RUN_SETTINGS = {"mission": str, "max_duration_s": float}
 TOP_KEYS = {"name", "job", "params_files", "mission", "set", "axes", "sample", "bags", "report", "max_duration_s"}
@@ -85,6 +94,7 @@ class Axis:
     params: tuple[tuple[str, float, float], ...]      # (parameter, scale, offset): value * scale + offset
     values: tuple[Any, ...] = ()
     draw: tuple[str, float, float] | None = None      # (kind, low, high)
+    named: dict[str, tuple[tuple[str, Any], ...]] | None = None   # value name -> (parameter, value) it sets
 
 
 @dataclass(frozen=True)
@@ -164,11 +174,12 @@ def _emulator_parameter(rest: str) -> str | None:
         direction, what = "uplink", rest
     if direction not in DIRECTIONS:
         return (f"network_emulator parameters are statistics_period_s, channel.NAME (both directions) or "
-                f"uplink|downlink.(topics|channel.NAME|rate_limit_hz.TOPIC|senders.TOPIC), got {rest!r}")
+                f"uplink|downlink.(topics|scheduling|channel.NAME|rate_limit_hz.TOPIC|senders.TOPIC|classes.TOPIC|"
+                f"queue_limits.CLASS), got {rest!r}")
     group, _, item = what.partition(".")
-    if group == "topics" and not item:
+    if group in ("topics", "scheduling") and not item:
         return None
-    if group in ("rate_limit_hz", "senders") and item:
+    if group in ("rate_limit_hz", "senders", "classes", "queue_limits") and item:
         return None
     if group == "channel" and item in CHANNEL_PARAMETERS:
         return None
@@ -213,6 +224,8 @@ def _axis(path: Path, name: str, body: Any) -> Axis:
     unknown = sorted(set(body) - {"params", "values", "range", *DRAWS})
     if unknown:
         raise _fail(path, entry, f"unknown key(s) {unknown}; known: params, values, range, {', '.join(DRAWS)}")
+    if isinstance(body.get("values"), dict):
+        return _named_axis(path, name, body)
     params = _params(path, f"{entry}.params", body.get("params", name))
     kinds = [k for k in ("values", "range", *DRAWS) if k in body]
     if len(kinds) != 1:
@@ -247,6 +260,28 @@ def _axis(path: Path, name: str, body: Any) -> Axis:
             if (scale, offset) != (1.0, 0.0) and (isinstance(value, bool) or not isinstance(value, int | float)):
                 raise _fail(path, f"{entry}.params.{param}", f"a scale or offset needs numeric values, got {value!r}")
     return Axis(name, params, values=values)
+
+
+def _named_axis(path: Path, name: str, body: dict[str, Any]) -> Axis:
+    """An axis of named values, each a mapping of the parameters it sets."""
+    entry = f"axes.{name}"
+    if set(body) != {"values"}:
+        raise _fail(path, entry, "an axis of named values has only values: {NAME: {NODE/PARAM: VALUE, ...}, ...}")
+    named: dict[str, tuple[tuple[str, Any], ...]] = {}
+    for label, settings in body["values"].items():
+        if not isinstance(label, str):
+            raise _fail(path, f"{entry}.values.{label}", f"a value's name must be text, got {label!r}: quote it "
+                        "(YAML reads on, off, yes and no as true or false)")
+        if not isinstance(settings, dict) or not settings:
+            raise _fail(path, f"{entry}.values.{label}", "expected a mapping of parameters to values")
+        for param in settings:
+            why = known_parameter(str(param))
+            if why:
+                raise _fail(path, f"{entry}.values.{label}", why)
+        named[str(label)] = tuple((str(k), v) for k, v in settings.items())
+    if not named:
+        raise _fail(path, f"{entry}.values", "an axis needs a non-empty list of values")
+    return Axis(name, (), values=tuple(named), named=named)
 
 
 def load_spec(path: Path | str) -> SweepSpec:
@@ -400,8 +435,11 @@ def plan(spec: SweepSpec, bags_dir: Path | None = None) -> list[RunSpec]:
     for index, values in enumerate(combinations(spec)):
         settings = dict(fixed)
         for axis_name, value in values:
-            for param, scale, offset in axes[axis_name].params:
+            axis = axes[axis_name]
+            for param, scale, offset in axis.params:
                 _assign(settings, param, value if (scale, offset) == (1.0, 0.0) else _linear(value, scale, offset))
+            for param, setting in (axis.named or {}).get(value, ()):
+                _assign(settings, param, setting)
         label = f"run {index} ({', '.join(f'{k}={v!r}' for k, v in values)})"
         parameters = {node: dict(section) for node, section in base.items()}
         run: dict[str, Any] = {"max_duration_s": spec.max_duration_s, "mission": spec.mission}
