@@ -1,6 +1,6 @@
 """Network emulator release precision: achieved minus scheduled release time, and lost messages.
 
-    .venv/bin/python bench/emulator_precision.py [--seconds 10] [--rates 20] [--with-stack]
+    .venv/bin/python bench/emulator_precision.py [--seconds 10] [--rates 20] [--with-stack [--camera off]]
     EXCAVATOR_REALTIME=off .venv/bin/python bench/emulator_precision.py ...   # every thread ordinary
 
 One probe process publishes streams on machine-side topics (by default 20 Hz, 100 Hz and 2000
@@ -9,7 +9,8 @@ with a 5 ms +/- 2 ms netem channel and no loss, and counts what arrives on the r
 ``--with-stack`` the streams share the emulator with the whole stack's traffic instead: the
 launch scripts start the recorder, the emulator (the default channel, netem 5 +/- 2 ms with 2 %
 loss, carrying the stack's flows and the probe's), the remote and the machine side, and the
-default mission runs while the probe publishes. The emulator's own final statistics give the
+default mission runs while the probe publishes (``--camera off``: without the camera and its
+receiver, ``CAMERA=off``, for the side-by-side figure). The emulator's own final statistics give the
 release lateness per stream (p50/p99/max over the last 10 000 packets; goals p99 < 1 ms and max
 < 3 ms), what the model dropped and what the emulator released; every message the model did not
 drop must arrive ("released" counts what the emulator published; "arrived" what the probe's own
@@ -35,7 +36,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
-def start_stack(tmp: Path, streams: list[str]) -> list[subprocess.Popen[bytes]]:
+def start_stack(tmp: Path, streams: list[str], camera: str = "on") -> list[subprocess.Popen[bytes]]:
     """Recorder, emulator (also carrying ``streams`` on the uplink), remote and machine side through
     the launch scripts, once the plant samples; in that order. The recorder records the stack's
     topics, not the probe's streams (4000 more messages a second on two cores)."""
@@ -43,7 +44,8 @@ def start_stack(tmp: Path, streams: list[str]) -> list[subprocess.Popen[bytes]]:
     overlay = tmp / "precision.yaml"
     overlay.write_text("network_emulator:\n  ros__parameters:\n    uplink:\n"
                        f"      topics: [{', '.join([*topics.UPLINK, *streams])}]\n")
-    env = dict(os.environ, EXCAVATOR_LOG_ROOT=str(tmp / "logs"), EXCAVATOR_RUN_ID="precision", PYTHONUNBUFFERED="1")
+    env = dict(os.environ, EXCAVATOR_LOG_ROOT=str(tmp / "logs"), EXCAVATOR_RUN_ID="precision", PYTHONUNBUFFERED="1",
+               CAMERA=camera)
     params = ["--params-file", str(REPO / "config" / "stack.yaml")]
     procs = []
     for side in ("record", "network", "remote", "machine"):
@@ -66,6 +68,8 @@ def main() -> None:
                         help="comma-separated message rates [1/s], run together (default 20,100,2000)")
     parser.add_argument("--with-stack", action="store_true",
                         help="run the whole stack and its default mission through the same emulator")
+    parser.add_argument("--camera", choices=("on", "off"), default="on",
+                        help="with --with-stack: the camera and its receiver on (default) or off")
     options = parser.parse_args()
     STREAMS = {f"bench_{float(r):g}hz": float(r) for r in options.rates.split(",")}
     os.environ.update(ROS_DOMAIN_ID=str(random.randint(101, 200)), ROS_AUTOMATIC_DISCOVERY_RANGE="SYSTEM_DEFAULT",
@@ -82,7 +86,7 @@ def main() -> None:
     COMMAND_STREAM = qos.stream()
     tmp = Path(tempfile.mkdtemp(prefix="precision-"))
     if options.with_stack:
-        stack = start_stack(tmp, list(STREAMS))
+        stack = start_stack(tmp, list(STREAMS), options.camera)
         emulator = stack[1]
     else:
         stack = []
@@ -148,8 +152,8 @@ def main() -> None:
         proc.send_signal(signal.SIGTERM)
         proc.wait(timeout=60)
     shutil.rmtree(tmp, ignore_errors=True)
-    setting = ("with the whole stack and its default mission, netem 5 +/- 2 ms with 2 % loss" if options.with_stack
-               else "netem 5 +/- 2 ms, no loss configured")
+    setting = (f"with the whole stack (camera {options.camera}) and its default mission, netem 5 +/- 2 ms with 2 % loss"
+               if options.with_stack else "netem 5 +/- 2 ms, no loss configured")
     print(f"{options.seconds:.0f} s per stream, {setting}; 2 cores shared")
     print(f"release thread: {final.get('release thread', {}).get('scheduling', '?')}")
     for name in STREAMS:

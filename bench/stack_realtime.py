@@ -12,6 +12,9 @@ timestamp of every sample: that minus the sample's stamp, p50/p99/max), the miss
 error, and the CPU time of every process of the stack (the demo's children, reaped by it).
 ``--modes on`` runs the real-time stack only.
 
+``--cameras on,off`` runs each round with the camera and its receiver and without them
+(``CAMERA=off``), side by side; the end prints the mean CPU of each and their ratio.
+
 ``--against DIR`` runs another checkout's ``scripts/demo`` after this one's in every round (e.g.
 ``git worktree add ../before REV``; its first demo installs its own virtual environment), so that
 a change is measured side by side on the same machine; the end prints each checkout's mean CPU.
@@ -84,13 +87,13 @@ class WriteLateness:
                 for topic, v in self.late_ms.items()}
 
 
-def run_demo(repo: Path, mode: str, mission: Path,
-             out: Path) -> tuple[float, float, dict[str, tuple[float, float, float]]]:
+def run_demo(repo: Path, mode: str, mission: Path, out: Path,
+             camera: str = "on") -> tuple[float, float, dict[str, tuple[float, float, float]]]:
     """One demo run of the checkout ``repo``; returns (wall time [s], CPU time of the stack's processes [s], the plant's
     write lateness per sample topic (p50, p99, max) [ms])."""
     domain = random.randint(101, 200)
     # PYTHONPATH: the checkout's own sources, so that it runs them even on a shared virtual environment.
-    env = dict(os.environ, EXCAVATOR_REALTIME=mode, ROS_DOMAIN_ID=str(domain), PYTHONPATH=str(repo / "src"),
+    env = dict(os.environ, EXCAVATOR_REALTIME=mode, CAMERA=camera, ROS_DOMAIN_ID=str(domain), PYTHONPATH=str(repo / "src"),
                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", EXCAVATOR_LOG_ROOT=str(out / "logs"))
     observer = WriteLateness(domain)
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -124,17 +127,18 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=2, help="runs per mode, alternating (default 2)")
     parser.add_argument("--mission", type=Path, default=REPO / "config" / "missions" / "short.yaml")
     parser.add_argument("--modes", default="off,on", help="EXCAVATOR_REALTIME values to alternate (default off,on)")
+    parser.add_argument("--cameras", default="on", help="CAMERA values to alternate (default on; on,off compares)")
     parser.add_argument("--against", type=Path, help="another checkout whose demo runs after this one's in each round")
     options = parser.parse_args()
-    modes = options.modes.split(",")
-    if options.load < 0 or options.repeats < 1 or not set(modes) <= {"off", "on"}:
-        parser.error("--load must be >= 0, --repeats >= 1 and --modes a list of off and on")
+    modes, cameras = options.modes.split(","), options.cameras.split(",")
+    if options.load < 0 or options.repeats < 1 or not set(modes) <= {"off", "on"} or not set(cameras) <= {"off", "on"}:
+        parser.error("--load must be >= 0, --repeats >= 1 and --modes and --cameras lists of off and on")
     repos = [REPO]
     if options.against is not None:
         if not (options.against / "scripts" / "demo").is_file():
             parser.error(f"--against {options.against}: no scripts/demo there; give a checkout of this project")
         repos.append(options.against.resolve())
-    cpu_of: dict[tuple[Path, str], list[float]] = {}
+    cpu_of: dict[tuple[Path, str, str], list[float]] = {}
     # The stack's middleware settings (UDP on the loopback only), for the observer too.
     os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(REPO / "config" / "fastdds.xml"))
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -143,32 +147,37 @@ def main() -> None:
     from excavator_bags.analysis import summarize_bag
     with tempfile.TemporaryDirectory(prefix="stack-realtime-") as tmp:
         for k in range(options.repeats):
-            for mode, (r, repo) in ((m, r) for m in modes for r in enumerate(repos)):
-                out = Path(tmp) / f"{mode}-{k}-{r}"
+            for mode, camera, (r, repo) in ((m, c, r) for m in modes for c in cameras for r in enumerate(repos)):
+                out = Path(tmp) / f"{mode}-{camera}-{k}-{r}"
                 hogs = [Process(target=busy, args=(900.0,), daemon=True) for _ in range(options.load)]
                 for hog in hogs:
                     hog.start()
                 try:
-                    wall, cpu, lateness = run_demo(repo, mode, options.mission, out)
+                    wall, cpu, lateness = run_demo(repo, mode, options.mission, out, camera)
                 finally:
                     for hog in hogs:
                         hog.kill()
                         hog.join()
-                cpu_of.setdefault((repo, mode), []).append(cpu)
+                cpu_of.setdefault((repo, mode, camera), []).append(cpu)
                 figures = timing(out / "bag")
                 err = summarize_bag(out / "bag")["position_error_m"]
                 label = f"{repo}: " if len(repos) > 1 else ""
-                print(f"{label}EXCAVATOR_REALTIME={mode:3} load {options.load}: " + ", ".join(
+                print(f"{label}EXCAVATOR_REALTIME={mode:3} CAMERA={camera:3} load {options.load}: " + ", ".join(
                     f"{topic} interval excess p99 {p99:.2f} ms max {worst:.1f} ms" for topic, (p99, worst) in
                     figures.items()) + "; plant write lateness p50/p99/max " + ", ".join(
                     f"{topic} {a:.2f}/{b:.2f}/{c:.1f} ms" for topic, (a, b, c) in lateness.items())
                     + f"; position error mean {err['mean'] * 1e3:.2f} mm max "
                     f"{err['max'] * 1e3:.1f} mm; stack CPU {cpu:.1f} s in {wall:.1f} s", flush=True)
     for mode in modes:
-        means = {repo: float(np.mean(cpu_of[repo, mode])) for repo in repos}
-        print(f"EXCAVATOR_REALTIME={mode}: mean stack CPU " + ", ".join(
-            f"{repo} {mean:.1f} s" for repo, mean in means.items()) +
-            (f"; this checkout / the other {means[REPO] / means[repos[1]]:.2f}" if len(repos) > 1 else ""))
+        for camera in cameras:
+            means = {repo: float(np.mean(cpu_of[repo, mode, camera])) for repo in repos}
+            print(f"EXCAVATOR_REALTIME={mode} CAMERA={camera}: mean stack CPU " + ", ".join(
+                f"{repo} {mean:.1f} s" for repo, mean in means.items()) +
+                (f"; this checkout / the other {means[REPO] / means[repos[1]]:.2f}" if len(repos) > 1 else ""))
+        if set(cameras) == {"on", "off"}:
+            on, off = (float(np.mean(cpu_of[REPO, mode, c])) for c in ("on", "off"))
+            print(f"EXCAVATOR_REALTIME={mode}: the camera and its receiver add {on - off:.1f} s of CPU "
+                  f"({100 * (on / off - 1):.0f} %)")
 
 
 if __name__ == "__main__":

@@ -181,9 +181,9 @@ def test_the_adaptive_camera_settles_under_its_latency_target_on_a_1_mbps_link(r
     adaptive, camera = _video_run(repo, "adaptive")
     assert camera is not None and camera.adapter is not None
     later = np.asarray(adaptive.frame_latencies_s[len(adaptive.frame_latencies_s) // 2:])
-    assert len(adaptive.frame_latencies_s) > 0.9 * adaptive.frames_sent          # measured 349 of 363
+    assert len(adaptive.frame_latencies_s) > 0.9 * adaptive.frames_sent          # measured 347 of 361
     assert np.percentile(later, 95) < camera.config.adaptation.latency_target_s   # measured 33 ms
     assert 0 < camera.adapter.index < len(camera.adapter.levels) - 1 and camera.adapter.steps_down > 0
     # the fixed camera's 570 kbit/s do not fit behind the state: nearly every frame is dropped
-    assert len(fixed.frame_latencies_s) < 0.1 * fixed.frames_sent                 # measured 2 of 513
+    assert len(fixed.frame_latencies_s) < 0.1 * fixed.frames_sent                 # measured 2 of 510
     assert adaptive.status is not None and adaptive.status.state is MissionState.DONE

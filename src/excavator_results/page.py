@@ -25,6 +25,7 @@ PAGE = DOCS / "results.md"
 README = REPO / "README.md"
 README_BEGIN, README_END = "<!-- results table: written by scripts/results -->", "<!-- end of the results table -->"
 DEMO_BEGIN, DEMO_END = "<!-- demo summary: written by scripts/results -->", "<!-- end of the demo summary -->"
+CONCLUSIONS_BEGIN, CONCLUSIONS_END = "<!-- conclusions: written by scripts/results -->", "<!-- end of the conclusions -->"
 _FIELD = re.compile(r"\{([^{}:]+)(?::([^{}]*))?\}")
 
 
@@ -109,6 +110,18 @@ def demo_block(records: dict[str, dict[str, Any]]) -> str:
     return "\n".join([DEMO_BEGIN, records["demo"]["markdown"].rstrip(), DEMO_END])
 
 
+def conclusions_block(records: dict[str, dict[str, Any]]) -> str:
+    """The claims of the sections the README states as conclusions, with their figures."""
+    parts = [_claims(s.claims, records[s.name]["values"]) + f" ([{s.title}](docs/results.md#{_anchor(s.title)}))"
+             for s in SECTIONS if s.in_readme]
+    return "\n".join([CONCLUSIONS_BEGIN, *parts, CONCLUSIONS_END])
+
+
+def _anchor(title: str) -> str:
+    """The heading's anchor as MkDocs makes it."""
+    return re.sub(r"[\s]+", "-", re.sub(r"[^\w\s-]", "", title.lower()).strip())
+
+
 def _replaced(text: str, begin: str, end: str, block: str) -> str:
     if begin not in text or end not in text:
         raise ResultsError(f"README.md has no place for it (the lines {begin!r} ... {end!r})")
@@ -117,9 +130,10 @@ def _replaced(text: str, begin: str, end: str, block: str) -> str:
 
 
 def _readme(text: str, records: dict[str, dict[str, Any]]) -> str:
-    """The README with its results table and the demo's summary written from the records."""
-    return _replaced(_replaced(text, README_BEGIN, README_END, readme_table(records)), DEMO_BEGIN, DEMO_END,
+    """The README with its results table, the demo's summary and the conclusions written from the records."""
+    text = _replaced(_replaced(text, README_BEGIN, README_END, readme_table(records)), DEMO_BEGIN, DEMO_END,
                      demo_block(records))
+    return _replaced(text, CONCLUSIONS_BEGIN, CONCLUSIONS_END, conclusions_block(records))
 
 
 def write(names: Sequence[str] | None = None, kinds: Sequence[str] = ("batch",), progress: bool = True) -> list[str]:

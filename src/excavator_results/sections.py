@@ -52,6 +52,7 @@ class Section:
     claims: tuple[Claim, ...] = ()
     readme: Callable[[Values], str] | None = None        # its line in the README's results table
     notes: str = ""                                      # prose that cites no figure
+    in_readme: bool = False                              # its claims are also the README's conclusions
     extra: Mapping[str, Any] = field(default_factory=dict)
 
 
@@ -272,6 +273,115 @@ ARM_DELAY_CLAIMS = (
 )
 
 
+# -- video on the radio (measured: 12 minutes of sweep, not recomputed by the test command) -----------
+
+VIDEO_METRICS = {"error_mean_m": ("tracking error mean [mm]", 1e3, 2), "base_done": ("missions done [%]", 100.0, 0),
+                 "command_age_p95_ms": ("command age p95 [ms]", 1.0, 0),
+                 "watchdog_stops": ("watchdog stops", 1.0, 2), "stale_refused": ("commands refused as stale", 1.0, 0),
+                 "frames_delivered_pct": ("frames delivered [%]", 1.0, 0),
+                 "frame_latency_p95_ms": ("frame latency p95 [ms]", 1.0, 0), "video_kbps": ("video [kbit/s]", 1.0, 0)}
+
+
+def _video_rows(spec_file: str) -> list[dict[str, Any]]:
+    rows = _sweep(spec_file)
+    for row in rows:
+        row["configuration"] = f"{row['video']}/{row['classes']}"
+        sent = row.get("frames_sent")
+        row["frames_delivered_pct"] = 100.0 * row["frames_delivered"] / sent if sent else math.nan
+    return rows
+
+
+def _video_label(configuration: str) -> str:
+    video, classes = configuration.split("/")
+    return f"video {video}, classes {classes}"
+
+
+def video_data_rates(out: Path) -> Computed:
+    rows = _video_rows("config/sweeps/video-data-rates.yaml")
+    tables = {m: _cells(rows, m, "data_rate_mbps", "configuration") for m in VIDEO_METRICS}
+    values: Values = {"runs": len(rows), "failed": sum(r["status"] != "ok" for r in rows)}
+    for m, cells in tables.items():
+        scale = VIDEO_METRICS[m][1]
+        for c in cells:
+            key = f"{m}/{c.x:g}/{c.by}"
+            values[key + "/mean"] = round(c.mean * scale, 3) if math.isfinite(c.mean) else None
+            values[key + "/high"] = round(c.ci_high * scale, 3) if math.isfinite(c.ci_high) else None
+            values[key + "/low"] = round(c.ci_low * scale, 3) if math.isfinite(c.ci_low) else None
+    configurations = list(dict.fromkeys(c.by for c in tables["error_mean_m"]))
+    rates = list(dict.fromkeys(c.x for c in tables["error_mean_m"]))
+    for x in rates:
+        for k in ("adaptive", "fixed"):
+            off = values[f"error_mean_m/{x:g}/off/on/mean"]
+            values[f"ratio/{x:g}/{k}/on"] = round(values[f"error_mean_m/{x:g}/{k}/on/mean"] / off, 2)
+    parts = []
+    for m, (label, scale, digits) in VIDEO_METRICS.items():
+        lines = [f"**{label}**", "", "| data rate [Mbps] | " + " | ".join(_video_label(k) for k in configurations) + " |",
+                 "|---|" + "---|" * len(configurations)]
+        for x in rates:
+            lines.append(f"| {x:g} | " + " | ".join(_ci(next(c for c in tables[m] if c.x == x and c.by == k), scale,
+                                                       digits) for k in configurations) + " |")
+        parts.append("\n".join(lines))
+    for m, name, title in (("command_age_p95_ms", "video_command_age.png", "Command age at the machine, p95"),
+                           ("frame_latency_p95_ms", "video_frame_latency.png", "Frame latency at the remote side, p95"),
+                           ("error_mean_m", "video_tracking_error.png", "Tracking error mean")):
+        scale = VIDEO_METRICS[m][1]
+        series = {_video_label(k): [c for c in tables[m] if c.by == k and math.isfinite(c.mean)] for k in configurations}
+        _plot_cells(out / name, {k: v for k, v in series.items() if v}, "data rate [Mbps]", VIDEO_METRICS[m][0],
+                    f"{title} (mean, 95 % CI)", scale)
+    text = ("Mean [95 % interval, Student t] (runs) over 30 seeds per cell; the base mission over the fast MANET model "
+            "(mobile, Rayleigh fading), every packet at its real size; the flows: odometry and the base's status up, "
+            "commands and the e-stop down, and the camera's frames, calibration and the receiver's reports.\n\n"
+            + "\n\n".join(parts)
+            + "\n\n![command age against the data rate](results/video_command_age.png)\n"
+            "![frame latency against the data rate](results/video_frame_latency.png)\n"
+            "![tracking error against the data rate](results/video_tracking_error.png)\n")
+    return Computed(values, text, ("video_command_age.png", "video_frame_latency.png", "video_tracking_error.png"))
+
+
+def _v(v: Values, metric: str, rate: float, configuration: str, what: str = "mean") -> float:
+    return float(v[f"{metric}/{rate:g}/{configuration}/{what}"])
+
+
+def _overlap(v: Values, metric: str, rate: float, a: str, b: str) -> bool:
+    return _v(v, metric, rate, a, "low") < _v(v, metric, rate, b, "high") and \
+        _v(v, metric, rate, b, "low") < _v(v, metric, rate, a, "high")
+
+
+VIDEO_CLAIMS = (
+    Claim("With the traffic classes on, the camera moves the base mission's tracking within the runs' spread: at 1 Mbps the "
+          "mean error is {error_mean_m/1/adaptive/on/mean:.2f} mm with the adaptive camera and "
+          "{error_mean_m/1/fixed/on/mean:.2f} mm with the fixed one against {error_mean_m/1/off/on/mean:.2f} mm "
+          "without video ({ratio/1/adaptive/on:.2f}x and {ratio/1/fixed/on:.2f}x), at 2 Mbps "
+          "{error_mean_m/2/adaptive/on/mean:.2f} and {error_mean_m/2/fixed/on/mean:.2f} against "
+          "{error_mean_m/2/off/on/mean:.2f} mm ({ratio/2/adaptive/on:.2f}x and {ratio/2/fixed/on:.2f}x): means up to "
+          "twice as large, every interval overlapping the video-off one; every mission with classes and the fixed "
+          "camera completes.",
+          lambda v: all(_overlap(v, "error_mean_m", r, k, "off/on") for r in (1.0, 2.0)
+                        for k in ("adaptive/on", "fixed/on"))
+          and all(_v(v, "base_done", r, "fixed/on") == 100.0 for r in (1.0, 2.0, 5.5, 11.0))),
+    Claim("It does cost time: the commands' age at the machine (p95) rises from {command_age_p95_ms/1/off/on/mean:.0f} "
+          "to {command_age_p95_ms/1/fixed/on/mean:.0f} ms at 1 Mbps with the fixed camera, and the watchdog stops the "
+          "base {watchdog_stops/1/fixed/on/mean:.1f} times a mission against {watchdog_stops/1/off/on/mean:.1f} "
+          "(the mobile network's outages stop it without video too): a frame's fragment in the air, on the one "
+          "shared medium, delays the command behind it even when the command goes first at its own radio.",
+          lambda v: _v(v, "command_age_p95_ms", 1.0, "fixed/on") > _v(v, "command_age_p95_ms", 1.0, "off/on")),
+    Claim("With one FIFO the fixed camera's 580 kbit/s take the link from the control: at 1 Mbps only "
+          "{base_done/1/fixed/off/mean:.0f} % of the missions finish within 600 s, the commands' age p95 is "
+          "{command_age_p95_ms/1/fixed/off/mean:.0f} ms, the mean error {error_mean_m/1/fixed/off/mean:.1f} mm and "
+          "the frames arrive {frame_latency_p95_ms/1/fixed/off/mean:.0f} ms late (p95); at 2 Mbps "
+          "{base_done/2/fixed/off/mean:.0f} % finish.",
+          lambda v: _v(v, "base_done", 1.0, "fixed/off") < 50 and _v(v, "base_done", 2.0, "fixed/off") < 100),
+    Claim("The adaptive camera gives way: {video_kbps/1/adaptive/on/mean:.0f} kbit/s at 1 Mbps and "
+          "{video_kbps/11/adaptive/on/mean:.0f} at 11 Mbps (the fixed one 580), its frames' latency p95 "
+          "{frame_latency_p95_ms/1/adaptive/on/mean:.0f} ms at 1 Mbps, {frame_latency_p95_ms/2/adaptive/on/mean:.0f} at "
+          "2 and {frame_latency_p95_ms/11/adaptive/on/mean:.0f} at 11 Mbps against a 200 ms target (the outages of "
+          "the mobile network are in the p95 too), with {frames_delivered_pct/1/adaptive/on/mean:.0f} % of its frames "
+          "through at 1 Mbps where the fixed camera gets {frames_delivered_pct/1/fixed/on/mean:.0f} % through.",
+          lambda v: _v(v, "video_kbps", 1.0, "adaptive/on") < 0.5 * _v(v, "video_kbps", 1.0, "fixed/on")
+          and _v(v, "frames_delivered_pct", 1.0, "adaptive/on") > _v(v, "frames_delivered_pct", 1.0, "fixed/on")),
+)
+
+
 # -- measured sections --------------------------------------------------------------------------------
 
 def measured(command: Sequence[str], keep: Callable[[str], bool] = lambda line: True,
@@ -333,6 +443,11 @@ SECTIONS: tuple[Section, ...] = (
             f"{v['ctc/6ms/o3_mean_mm']:.0f} / {v['ctc/10ms/o3_mean_mm']:.0f} mm, RC {v['rc/0ms/o3_mean_mm']:.1f} / "
             f"{v['rc/6ms/o3_mean_mm']:.1f} / "
             f"{v['rc/10ms/o3_mean_mm']:.0f} mm"),
+    Section("video-data-rates", "Video on the radio", "excavator-sweep config/sweeps/video-data-rates.yaml",
+            "measured", video_data_rates, VIDEO_CLAIMS, in_readme=True,
+            readme=lambda v: f"classes on, 1 Mbps: tracking error {v['error_mean_m/1/off/on/mean']:.2f} mm without "
+            f"video, {v['error_mean_m/1/adaptive/on/mean']:.2f} adaptive, {v['error_mean_m/1/fixed/on/mean']:.2f} fixed; "
+            f"one FIFO with the fixed camera: {v['base_done/1/fixed/off/mean']:.0f} % of missions finish"),
     Section("demo", "The demo", "scripts/demo", "measured", demo),
     Section("camera", "The camera", "bench/camera.py", "measured",
             measured(_bench("camera.py"), lambda line: "WARN" not in line)),
@@ -341,15 +456,17 @@ SECTIONS: tuple[Section, ...] = (
                      lambda line: "figures:" in line or "passed" in line)),
     Section("round-trip", "Round trip through the stack", "bench/round_trip.py", "measured",
             measured(_bench("round_trip.py"))),
-    Section("emulator-precision", "The emulator's release precision", "bench/emulator_precision.py --with-stack",
-            "measured", measured(_bench("emulator_precision.py", "--with-stack"))),
+    Section("emulator-precision", "The emulator's release precision, with and without the camera",
+            "bench/emulator_precision.py --with-stack [--camera off]", "measured",
+            measured(["bash", "-c", f"set -e; for camera in on off; do {PY} bench/emulator_precision.py --with-stack "
+                      "--camera $camera; done"])),
     Section("batch-speed", "Batch speed, base mission", "bench/batch_speed.py", "measured",
             measured(_bench("batch_speed.py"))),
     Section("arm-speed", "Batch speed, dig cycle", "bench/arm_speed.py", "measured", measured(_bench("arm_speed.py"))),
-    Section("stack-cpu", "The stack's CPU and sample timing",
-            "bench/stack_realtime.py --modes on --load 0 --mission config/missions/default.yaml", "measured",
-            measured(_bench("stack_realtime.py", "--modes", "on", "--load", "0", "--repeats", "2", "--mission",
-                            "config/missions/default.yaml"))),
+    Section("stack-cpu", "The stack's CPU and sample timing, with and without the camera",
+            "bench/stack_realtime.py --modes on --cameras on,off --load 0 --mission config/missions/default.yaml",
+            "measured", measured(_bench("stack_realtime.py", "--modes", "on", "--cameras", "on,off", "--load", "0",
+                                        "--repeats", "2", "--mission", "config/missions/default.yaml"))),
     Section("ns3-data-rates", "The data-rate experiment on both engines",
             "excavator-sweep config/sweeps/data-rates-engines.yaml", "measured",
             measured(["bash", "-c", "set -e; .venv/bin/excavator-sweep config/sweeps/data-rates-engines.yaml "
