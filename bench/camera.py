@@ -156,9 +156,13 @@ def node_part(seconds: float) -> None:
     with tempfile.TemporaryDirectory(prefix="camera-node-") as tmp:
         env = _env(Path(tmp))
         logs = Path(tmp) / "run"
+        # No remote side reports here, so an adaptive camera would sit at its lowest setting: the
+        # budget is for the configured one (320 x 240, quality 70, 10 Hz), held fixed.
+        fixed = Path(tmp) / "fixed-camera.yaml"
+        fixed.write_text("camera:\n  ros__parameters:\n    adaptation:\n      enabled: false\n")
         with open(Path(tmp) / "machine.out", "wb") as out:
-            machine = subprocess.Popen([str(REPO / "scripts" / "machine")], env=env, stdout=out, stderr=subprocess.STDOUT,
-                                       start_new_session=True)
+            machine = subprocess.Popen([str(REPO / "scripts" / "machine"), "--params-file", str(fixed)], env=env,
+                                       stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
         try:
             pid = _started_pid(Path(tmp) / "machine.out", "camera")
             _wait_for(logs / "camera.log", "camera ready")
@@ -170,7 +174,8 @@ def node_part(seconds: float) -> None:
     p99 = [float(s["frame_ms_p99"]) for s in statuses if "frame_ms_p99" in s]
     p50 = [float(s["frame_ms_p50"]) for s in statuses if "frame_ms_p50" in s]
     sizes = [int(s["frame_bytes_mean"]) for s in statuses if "frame_bytes_mean" in s]
-    print(f"camera node at 10 Hz (scripts/machine, {seconds:.0f} s): {100 * share:.1f} % of one core (budget 15 %); "
+    print(f"camera node fixed at its configured 10 Hz (scripts/machine, {seconds:.0f} s): {100 * share:.1f} % of one "
+          "core (budget 15 %); "
           f"render + encode in the node, per second: p50 {np.median(p50):.2f} ms, p99 {np.median(p99):.2f} ms "
           f"(worst second {max(p99):.2f} ms; budget 20 ms); frames {np.mean(sizes) / 1e3:.1f} KB")
 

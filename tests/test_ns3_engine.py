@@ -7,6 +7,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from conftest import REFERENCE_TRACES
@@ -181,30 +182,67 @@ def test_the_recorded_movements_are_the_engines():
         [list(course) for course in kept]
 
 
+def _one_hop(data_rate_mbps: float, access_categories: bool) -> ns3_engine.Ns3Params:
+    return ns3_engine.Ns3Params(data_rate_mbps=data_rate_mbps, scenario="fixed", fixed_distance_m=30.0, nodes=2,
+                                payload_bytes=0, fading="none", access_categories=access_categories)
+
+
+def _co_simulate(params: ns3_engine.Ns3Params, packets: list[tuple[float, int, str]], tail_s: float = 1.0):
+    """Send ``packets`` (time [s], size [bytes], class; in time order) from the machine through a
+    co-simulation of ``params``: each packet's delay [s] (None: not delivered within ``tail_s`` of
+    the last send) and every node's MAC queue counts."""
+    sim = ns3_engine.Ns3CoSimulation(params)
+    delays: list[float | None] = [None] * len(packets)
+    try:
+        for k, (t, size, cls) in enumerate(packets):
+            while sim.now_s < t - 1e-9:       # ns-3 keeps time in whole nanoseconds
+                sim.advance(t)
+            sent = sim.now_s
+            sim.send(sent, True, size, lambda arrival, k=k, sent=sent: delays.__setitem__(k, arrival - sent),
+                     lambda: None, cls)
+        end = packets[-1][0] + tail_s
+        while sim.now_s < end - 1e-9:
+            sim.advance(end)
+        return delays, sim.enqueued()
+    finally:
+        sim.close()
+
+
 @needs_ns3
 def test_the_engine_puts_each_class_in_its_access_category():
     """The co-simulation's QoS MAC: a packet of each traffic class goes to its 802.11e access category
     at the sending node (asserted from every node's MAC queue counters); without access categories
     everything goes to the one DCF queue."""
+    classes = ("control", "state", "status", "video")
+    packets = [(1.0 + k * 0.01, 300, classes[k % 4]) for k in range(40)]
     counts = {}
     for qos in (True, False):
-        sim = ns3_engine.Ns3CoSimulation(ns3_engine.Ns3Params(scenario="fixed", fixed_distance_m=30.0, nodes=2,
-                                                              payload_bytes=0, fading="none", access_categories=qos))
-        delivered: list[str] = []
-        t = 1.0
-        try:
-            for k in range(40):
-                while sim.now_s < t - 1e-9:
-                    sim.advance(t)
-                cls = ("control", "state", "status", "video")[k % 4]
-                sim.send(t, True, 300, lambda arrival, cls=cls: delivered.append(cls), lambda: None, cls)
-                t += 0.01
-            while sim.now_s < t + 0.5 - 1e-9:     # ns-3 keeps time in whole nanoseconds
-                sim.advance(t + 0.5)
-            counts[qos] = sim.enqueued()
-        finally:
-            sim.close()
-        assert sorted(delivered) == sorted(("control", "state", "status", "video") * 10)
+        delays, counts[qos] = _co_simulate(_one_hop(11.0, qos), packets, tail_s=0.5)
+        assert all(d is not None for d in delays)
     qos, dcf = counts[True], counts[False]
     assert (qos["VO"], qos["VI"], qos["BK"]) == (10, 10, 10) and qos["BE"] >= 10 and qos["DCF"] == 0, qos
     assert dcf["DCF"] >= 40 and dcf["VO"] == dcf["VI"] == dcf["BK"] == dcf["BE"] == 0, dcf
+
+
+@needs_ns3
+def test_a_saturated_ns3_link_delays_and_drops_the_low_class_first(capsys):
+    """Video at 1.6 Mbit/s (2000-byte packets at 100 Hz) and the machine's state at 20 Hz on one
+    1 Mbit/s hop: with access categories the state passes the video's backlog and the video alone
+    is late and lost; on DCF's one queue the state waits behind the video."""
+    packets = sorted([(1.0 + k * 0.01, 2000, "video") for k in range(300)]
+                     + [(1.0 + k * 0.05 + 0.003, 300, "state") for k in range(60)])
+    figures = {}
+    for qos in (True, False):
+        delays, _ = _co_simulate(_one_hop(1.0, qos), packets)
+        for cls in ("state", "video"):
+            mine = [d for (_, _, c), d in zip(packets, delays, strict=True) if c == cls]
+            kept = np.asarray([d for d in mine if d is not None])
+            figures[qos, cls] = (len(mine) - len(kept), len(mine), float(np.percentile(kept, 95)) if kept.size else 0.0)
+    with capsys.disabled():
+        print("\nlost of sent, delay p95 [ms]: " + "; ".join(
+            f"{'EDCA' if qos else 'DCF'} {cls} {lost}/{sent} {p95 * 1e3:.1f}"
+            for (qos, cls), (lost, sent, p95) in figures.items()))
+    (state_lost, _, state_p95), (video_lost, video_sent, video_p95) = figures[True, "state"], figures[True, "video"]
+    assert state_lost == 0 and state_p95 < 0.05 and video_lost > 0.2 * video_sent and video_p95 > 4 * state_p95
+    dcf_lost, _, dcf_p95 = figures[False, "state"]
+    assert dcf_lost > 0 or dcf_p95 > 4 * state_p95

@@ -194,18 +194,22 @@ def data_rates(out: Path) -> Computed:
                     + "\n\n![tracking error against the data rate](results/data_rates.png)\n", ("data_rates.png",))
 
 
+RATES = (1.0, 2.0, 5.5, 11.0)
+"""802.11b's data rates [Mbit/s]."""
+
+
 def _rates(v: Values, metric: str) -> list[float]:
-    return [v[f"{metric}/{rate:g}/mean"] for rate in (1.0, 2.0, 5.5, 11.0)]
+    return [v[f"{metric}/{rate:g}/mean"] for rate in RATES]
 
 
 DATA_RATE_CLAIMS = (
     Claim("{done} of {runs} missions completed within the runs' 600 s.", lambda v: v["done"] <= v["runs"]),
-    Claim("1 Mbps tracks worst on average ({error_mean_m/1/mean:.2f} mm mean error); above it the rate does not order "
-          "the error: the intervals of 2, 5.5 and 11 Mbps ({error_mean_m/2/mean:.2f}, {error_mean_m/5.5/mean:.2f} and "
-          "{error_mean_m/11/mean:.2f} mm) overlap.",
-          lambda v: v["error_mean_m/1/mean"] == max(_rates(v, "error_mean_m"))
-          and min(v[f"error_mean_m/{r:g}/high"] for r in (2.0, 5.5, 11.0))
-          > max(v[f"error_mean_m/{r:g}/low"] for r in (2.0, 5.5, 11.0))),
+    Claim("The rate does not order the tracking error: the intervals of 1, 2, 5.5 and 11 Mbps "
+          "({error_mean_m/1/mean:.2f}, {error_mean_m/2/mean:.2f}, {error_mean_m/5.5/mean:.2f} and "
+          "{error_mean_m/11/mean:.2f} mm) overlap; the mobile network's outages, not the per-hop delay the rate "
+          "sets, make the error.",
+          lambda v: min(v[f"error_mean_m/{r:g}/high"] for r in RATES)
+          > max(v[f"error_mean_m/{r:g}/low"] for r in RATES)),
     Claim("The odometry's loss hardly depends on the rate ({odom_loss_pct/1/mean:.1f} / {odom_loss_pct/2/mean:.1f} / "
           "{odom_loss_pct/5.5/mean:.1f} / {odom_loss_pct/11/mean:.1f} %): it comes from the mobile network's outages, "
           "whose seeds differ, not from the per-hop delay the rate sets.",
