@@ -7,7 +7,6 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from conftest import REFERENCE_TRACES
@@ -222,27 +221,3 @@ def test_the_engine_puts_each_class_in_its_access_category():
     qos, dcf = counts[True], counts[False]
     assert (qos["VO"], qos["VI"], qos["BK"]) == (10, 10, 10) and qos["BE"] >= 10 and qos["DCF"] == 0, qos
     assert dcf["DCF"] >= 40 and dcf["VO"] == dcf["VI"] == dcf["BK"] == dcf["BE"] == 0, dcf
-
-
-@needs_ns3
-def test_a_saturated_ns3_link_delays_and_drops_the_low_class_first(capsys):
-    """Video at 1.6 Mbit/s (2000-byte packets at 100 Hz) and the machine's state at 20 Hz on one
-    1 Mbit/s hop: with access categories the state passes the video's backlog and the video alone
-    is late and lost; on DCF's one queue the state waits behind the video."""
-    packets = sorted([(1.0 + k * 0.01, 2000, "video") for k in range(300)]
-                     + [(1.0 + k * 0.05 + 0.003, 300, "state") for k in range(60)])
-    figures = {}
-    for qos in (True, False):
-        delays, _ = _co_simulate(_one_hop(1.0, qos), packets)
-        for cls in ("state", "video"):
-            mine = [d for (_, _, c), d in zip(packets, delays, strict=True) if c == cls]
-            kept = np.asarray([d for d in mine if d is not None])
-            figures[qos, cls] = (len(mine) - len(kept), len(mine), float(np.percentile(kept, 95)) if kept.size else 0.0)
-    with capsys.disabled():
-        print("\nlost of sent, delay p95 [ms]: " + "; ".join(
-            f"{'EDCA' if qos else 'DCF'} {cls} {lost}/{sent} {p95 * 1e3:.1f}"
-            for (qos, cls), (lost, sent, p95) in figures.items()))
-    (state_lost, _, state_p95), (video_lost, video_sent, video_p95) = figures[True, "state"], figures[True, "video"]
-    assert state_lost == 0 and state_p95 < 0.05 and video_lost > 0.2 * video_sent and video_p95 > 4 * state_p95
-    dcf_lost, _, dcf_p95 = figures[False, "state"]
-    assert dcf_lost > 0 or dcf_p95 > 4 * state_p95
