@@ -172,7 +172,7 @@ def main() -> None:
         for camera in cameras:
             means = {repo: float(np.mean(cpu_of[repo, mode, camera])) for repo in repos}
             print(f"EXCAVATOR_REALTIME={mode} CAMERA={camera}: mean stack CPU " + ", ".join(
-                f"{repo} {mean:.1f} s" for repo, mean in means.items()) +
+                (f"{repo} " if len(repos) > 1 else "") + f"{mean:.1f} s" for repo, mean in means.items()) +
                 (f"; this checkout / the other {means[REPO] / means[repos[1]]:.2f}" if len(repos) > 1 else ""))
         if set(cameras) == {"on", "off"}:
             on, off = (float(np.mean(cpu_of[REPO, mode, c])) for c in ("on", "off"))
