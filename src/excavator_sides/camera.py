@@ -104,9 +104,8 @@ class CameraSide(Stepper):
                        Port(topics.machine(topics.MISSION_NAME), self.on_mission, authority=True, max_rate_hz=10.0),
                        Port(topics.machine(topics.CAMERA_FEEDBACK), self.on_report, authority=True, max_rate_hz=50.0))
         self.outputs = (topics.machine(topics.CAMERA_IMAGE), topics.machine(topics.CAMERA_INFO), topics.CAMERA_STATUS)
-        for level in (self.adapter.levels if self.adapter is not None else ()):   # every rung's renderer, now
-            self._encode(level, (0.0, 0.0, 0.0), (0.9, -2.1, 0.0))
-        self._encode(self.level, (0.0, 0.0, 0.0), (0.9, -2.1, 0.0))                # fails here, not at a frame
+        for level in (self.adapter.levels if self.adapter is not None else (self.level,)):
+            self._encode(level, (0.0, 0.0, 0.0), (0.9, -2.1, 0.0))   # every rung's renderer: fails here, not at a frame
 
     @property
     def level(self) -> Level:
@@ -253,8 +252,8 @@ class CameraSide(Stepper):
             values["frame_bytes_mean"] = round(sum(self._bytes) / len(self._bytes))
         if self._times_ms:
             values |= {f"frame_ms_{k}": f"{v:.2f}" for k, v in percentiles(self._times_ms, (50, 99)).items()}
-        level_, text = (OK, "sending frames") if self._bytes else (WARN, "no frames: no pose from the plant yet")
-        self.emit(topics.CAMERA_STATUS, Status(now_ns, (entry("camera", level_, text, values),)))
+        severity, text = (OK, "sending frames") if self._bytes else (WARN, "no frames: no pose from the plant yet")
+        self.emit(topics.CAMERA_STATUS, Status(now_ns, (entry("camera", severity, text, values),)))
         self._bytes, self._times_ms = [], []
         self._next_status_ns = now_ns + STATUS_PERIOD_NS
 

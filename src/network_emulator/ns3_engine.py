@@ -285,7 +285,10 @@ class Ns3CoSimulation:
         if not reply or reply[0] != "d":
             raise Ns3Error(f"the ns-3 co-simulation stopped answering at {t_s:.3f} s (exit {child.poll()}): "
                            f"{self._child_said()}")
-        self._now_s = max(self._now_s, float(reply[1]))
+        reached = float(reply[1])
+        if abs(reached - t_s) <= 1e-9:      # ns-3 keeps whole nanoseconds: within one, t_s is reached
+            reached = t_s
+        self._now_s = max(self._now_s, reached)
         for k in range(2, len(reply), 2):
             packet, arrived = int(reply[k]), float(reply[k + 1])
             entry = self._pending.pop(packet, None)
