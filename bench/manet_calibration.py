@@ -1,6 +1,6 @@
 """The fast MANET model against ns-3, scenario by scenario: the calibration criteria.
 
-    .venv/bin/python bench/manet_calibration.py [--seeds 1-5] [--rates 1,11] [--fast-seeds 1-5] [--by-distance]
+    .venv/bin/python bench/manet_calibration.py [--seeds 1-5] [--rates 1,11] [--fast-seeds 1-5] [--by-distance] [--terms]
         [--same-movements]
 
 For each scenario (mobile with fading, mobile without fading, fixed 30 m with fading, fixed
@@ -17,16 +17,26 @@ tell two random way-point implementations apart; ``--mobility`` compares the fas
 way-point with ns-3's ``RandomWaypointMobilityModel`` over 500 node pairs each instead. With
 ``--same-movements`` the fast model's nodes replay ns-3's own movements of each seed (recorded
 from the engine once and kept in ``reports/ns3-movements``), so that the two models are compared
-on the same geometry, packet for packet in time, and what remains is the protocols'.
+on the same geometry, packet for packet in time, and what remains is the protocols'; each
+scenario then also says how much of each engine's run is in outages (100 round-trip losses in a
+row or more: a route lost for good, which a seed may or may not meet) and compares the delays and
+the loss over the packets where neither engine is in one. ``--terms`` splits the state packets'
+one-way delay into terms (route, queue, access, retry, air, relay, maintenance:
+``network_emulator.delay_terms``) from ns-3's MAC and PHY events and the fast model's, and says
+where the lost ones were lost. ``--record-engine`` runs ns-3 for the seeds and scenarios the
+reference lacks and keeps them in ``tests/data/ns3-engine-traces`` (and their movements), for the
+tests to check the model on seeds it was not tuned on.
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import math
 import os
 import random
+import shutil
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -35,6 +45,15 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from network_emulator.calibration import (
+    BURST_BINS,
+    OUTAGE_PACKETS,
+    both_connected,
+    burst_shares,
+    distances,
+    round_trip_lost,
+)
+from network_emulator.delay_terms import LOSSES, TERMS, fast_terms, ns3_terms, term_figures
 from network_emulator.manet import (
     CONTROLLER,
     MACHINE,
@@ -47,18 +66,16 @@ from network_emulator.manet import (
     write_movements,
 )
 from network_emulator.ns3_engine import Ns3Params, simulate_movements, simulate_seeds
-from network_emulator.traces import PacketTrace, TraceRecord, load_trace, record_trace, trace_figures
+from network_emulator.traces import PacketTrace, load_trace, record_trace, trace_figures, write_trace
 
-REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ns3-traces"
+REFERENCE = Path(__file__).resolve().parents[1] / "tests" / "data" / "ns3-traces"
+ENGINE_TRACES = REFERENCE.with_name("ns3-engine-traces")   # the engine's runs beyond the reference's seeds
 MOVEMENTS = Path(__file__).resolve().parents[1] / "reports" / "ns3-movements"
 TEST_MOVEMENTS = Path(__file__).resolve().parents[1] / "tests" / "data" / "ns3-movements"   # the tests' seeds
 SCENARIOS = {"mobile-fading": ("mobile_ray", {"scenario": "mobile", "fading": "rayleigh"}),
              "mobile": ("mobile_ld", {"scenario": "mobile", "fading": "none"}),
              "fixed30-fading": ("fixed30_ray", {"scenario": "fixed", "fixed_distance_m": 30.0, "fading": "rayleigh"}),
-             "fixed110-fading": ("", {"scenario": "fixed", "fixed_distance_m": 110.0, "fading": "rayleigh"})}
-BURST_BINS = ((1, 1), (2, 4), (5, 19), (20, 99), (100, 10**9))
-
-
+             "fixed110-fading": ("fixed110_ray", {"scenario": "fixed", "fixed_distance_m": 110.0, "fading": "rayleigh"})}
 def seeds_of(text: str) -> list[int]:
     first, _, last = text.partition("-")
     return list(range(int(first), int(last or first) + 1)) if "," not in text else [int(s) for s in text.split(",")]
@@ -85,47 +102,60 @@ def ns3_movements(settings: dict[str, object], seeds: list[int]) -> list[Movemen
         return list(pool.map(one, seeds))
 
 
+FAST_CHANGES: dict[str, object] = {}
+"""Fast-model parameters changed from their defaults for an experiment (``--fast-param``)."""
+
+
 def fast_traces(settings: dict[str, object], rate: float, seeds: list[int],
                 movements: list[Movements] | None = None) -> list[PacketTrace]:
     traces = []
     for k, seed in enumerate(seeds):
-        network = ManetNetwork(ManetParams(data_rate_mbps=rate, seed=seed, **settings),  # type: ignore[arg-type]
+        network = ManetNetwork(ManetParams(data_rate_mbps=rate, seed=seed, **settings, **FAST_CHANGES),  # type: ignore[arg-type]
                                movements[k] if movements else None)
         traces.append(record_trace(ManetChannel(network, MACHINE, CONTROLLER), ManetChannel(network, CONTROLLER, MACHINE),
                                    packets=2400))
     return traces
 
 
+def trace_name(stem: str, rate: float, seed: int) -> str:
+    return f"{stem}_n3_arpstatic_r{rate:g}_s{seed}.csv.gz"
+
+
 def ns3_traces(stem: str, settings: dict[str, object], rate: float, seeds: list[int]) -> list[PacketTrace]:
-    files = [REFERENCE / f"{stem}_n3_arpstatic_r{rate:g}_s{seed}.csv" for seed in seeds] if stem else []
-    if files and all(f.exists() for f in files):
-        return [load_trace(f) for f in files]
+    """ns-3's traces of the seeds: the reference's, else the engine's kept ones
+    (``--record-engine``), else run by the engine now."""
+    kept = [next((d / trace_name(stem, rate, seed) for d in (REFERENCE, ENGINE_TRACES)
+                  if (d / trace_name(stem, rate, seed)).exists()), None) for seed in seeds]
+    missing = [seed for seed, path in zip(seeds, kept, strict=True) if path is None]
     params = Ns3Params(data_rate_mbps=rate, **settings)  # type: ignore[arg-type]
-    return [run.trace for run in simulate_seeds(params, seeds)]
+    ran = dict(zip(missing, (run.trace for run in simulate_seeds(params, missing)), strict=True)) if missing else {}
+    return [load_trace(path) if path is not None else ran[seed] for seed, path in zip(seeds, kept, strict=True)]
 
 
-def burst_shares(traces: list[PacketTrace]) -> list[float]:
-    """Share of round-trip losses [%] in bursts of each length bin (:data:`BURST_BINS`)."""
-    lengths: list[int] = []
-    for trace in traces:
-        run = 0
-        for r in trace.records:
-            if _lost(r):
-                run += 1
-            elif run:
-                lengths.append(run)
-                run = 0
-        if run:
-            lengths.append(run)
-    total = sum(lengths)
-    return [100.0 * sum(n for n in lengths if lo <= n <= hi) / total if total else 0.0 for lo, hi in BURST_BINS]
+def record_engine(labels: list[str], rates: list[float], seeds: list[int]) -> None:
+    """Run the engine for the scenarios, rates and seeds the reference lacks and keep the traces
+    (``tests/data/ns3-engine-traces``) and the node movements (``tests/data/ns3-movements``)."""
+    ENGINE_TRACES.mkdir(parents=True, exist_ok=True)
+    for label in labels:
+        stem, settings = SCENARIOS[label]
+        for seed in seeds:
+            name = movements_file(settings, seed)
+            if not (TEST_MOVEMENTS / name).exists():
+                write_movements(ns3_movements(settings, [seed])[0], TEST_MOVEMENTS / name)
+        for rate in rates:
+            missing = [s for s in seeds if not (REFERENCE / trace_name(stem, rate, s)).exists()
+                       and not (ENGINE_TRACES / trace_name(stem, rate, s)).exists()]
+            runs = simulate_seeds(Ns3Params(data_rate_mbps=rate, **settings), missing)  # type: ignore[arg-type]
+            for seed, run in zip(missing, runs, strict=True):
+                plain = ENGINE_TRACES / trace_name(stem, rate, seed).removesuffix(".gz")
+                write_trace(run.trace, plain)
+                with plain.open("rb") as source, gzip.GzipFile(f"{plain}.gz", "wb", mtime=0) as target:
+                    shutil.copyfileobj(source, target)
+                plain.unlink()
+                print(f"kept {plain.name}.gz", flush=True)
 
 
 DISTANCE_BINS_M = (0.0, 40.0, 60.0, 79.0, 100.0, 130.0, math.inf)
-
-
-def _lost(r: TraceRecord) -> bool:
-    return r.ctrl_recv is None or r.ctrl_recv - r.state_send > 3.0
 
 
 def loss_by_distance(traces: list[PacketTrace]) -> list[str]:
@@ -133,17 +163,13 @@ def loss_by_distance(traces: list[PacketTrace]) -> list[str]:
     records = [r for t in traces for r in t.records if not math.isnan(r.dist_m)]
     out = []
     for lo, hi in zip(DISTANCE_BINS_M, DISTANCE_BINS_M[1:]):
-        inside = [_lost(r) for r in records if lo <= r.dist_m < hi]
+        inside = [round_trip_lost(r) for r in records if lo <= r.dist_m < hi]
         out.append(f"{100.0 * sum(inside) / len(inside):5.1f}" if inside else "    -")
     return out
 
 
 def mark(ok: bool) -> str:
     return "ok" if ok else "MISS"
-
-
-def distances(traces: list[PacketTrace]) -> np.ndarray:
-    return np.asarray([r.dist_m for t in traces for r in t.records if not math.isnan(r.dist_m)])
 
 
 NS3_MOBILITY = r"""
@@ -213,6 +239,30 @@ def mobility_check() -> None:
           f"ns-3 {np.median(ns3):.1f} m; KS {ks:.3f} {mark(ks <= 0.1)}")
 
 
+def terms_table(labels: list[str], rates: list[float], seeds: list[int]) -> None:
+    """Where the state packets' one-way delay goes, term by term, in ns-3 (its MAC and PHY events)
+    and in the fast model on ns-3's movements of the same seeds."""
+    print("state packets' one-way delay by term [ms]: mean over all delivered / mean over the slowest 5 %; "
+          "fast model (ns-3's movements) vs ns-3")
+    for label in labels:
+        _, settings = SCENARIOS[label]
+        movements = ns3_movements(settings, seeds)
+        for rate in rates:
+            runs = simulate_seeds(Ns3Params(data_rate_mbps=rate, **settings), seeds, events=True)  # type: ignore[arg-type]
+            ns3 = [ns3_terms(run.events, [r.state_send for r in run.trace.records], rate * 1e6) for run in runs]
+            fast = [fast_terms(ManetNetwork(ManetParams(data_rate_mbps=rate, seed=seed, **settings,  # type: ignore[arg-type]
+                                                        **FAST_CHANGES),
+                                            movements[k])) for k, seed in enumerate(seeds)]
+            f, n = term_figures(fast), term_figures(ns3)
+            print(f"{label:16s} {rate:4g} Mbps  delivered {f.packets} / {n.packets}  median {f.delay_ms[0]:.2f} / "
+                  f"{n.delay_ms[0]:.2f}  p95 {f.delay_ms[1]:.2f} / {n.delay_ms[1]:.2f}  hops {f.hops:.2f} / {n.hops:.2f}")
+            for name, fm, nm, ft, nt in zip(TERMS, f.mean_ms, n.mean_ms, f.tail_ms, n.tail_ms, strict=True):
+                print(f"    {name:12s} {fm:7.2f} / {nm:7.2f}    slowest 5 %: {ft:7.2f} / {nt:7.2f}")
+            print("    state packets lost [% of sent]: " + ", ".join(
+                f"{where} {fl:.1f} / {nl:.1f}" for where, fl, nl in zip(LOSSES, f.lost_pct, n.lost_pct, strict=True)))
+            print(flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="1-5", help="ns-3 seeds (default 1-5, the reference's)")
@@ -224,6 +274,16 @@ def main() -> None:
                         help="also the round-trip loss by machine-controller distance, fast model and ns-3")
     parser.add_argument("--same-movements", action="store_true",
                         help="the fast model replays ns-3's node movements of each seed (needs the ns3 extra)")
+    parser.add_argument("--terms", action="store_true",
+                        help="the delay breakdown term by term, ns-3 (its MAC and PHY events) against the fast model "
+                             "on ns-3's movements (needs the ns3 extra)")
+    parser.add_argument("--distance-floor", metavar="SEEDS",
+                        help="only the end-node distance KS between ns-3's runs of --seeds and of these other seeds "
+                             "(how far two independent draws of the mobility differ)")
+    parser.add_argument("--record-engine", action="store_true",
+                        help="run ns-3 for the seeds the reference lacks and keep the traces and movements in tests/data")
+    parser.add_argument("--fast-param", action="append", default=[], metavar="NAME=JSON",
+                        help="a fast-model parameter changed for an experiment, e.g. hold_until_received=false")
     parser.add_argument("--mobility-child", action="store_true", help=argparse.SUPPRESS)
     options = parser.parse_args()
     if options.mobility_child:
@@ -232,7 +292,25 @@ def main() -> None:
     if options.mobility:
         mobility_check()
         return
+    for change in options.fast_param:
+        name, _, value = change.partition("=")
+        FAST_CHANGES[name] = json.loads(value)
     seeds = seeds_of(options.seeds)
+    if options.distance_floor:
+        for label in options.scenarios.split(","):
+            stem, settings = SCENARIOS[label]
+            if settings["scenario"] == "fixed":
+                continue
+            a, b = (distances(ns3_traces(stem, settings, 1.0, seeds_of(x))) for x in (options.seeds, options.distance_floor))
+            print(f"{label:16s} ns-3 seeds {options.seeds} against {options.distance_floor}: distance median "
+                  f"{np.median(a):.1f} / {np.median(b):.1f} m, KS {stats.ks_2samp(a, b).statistic:.3f}")
+        return
+    if options.record_engine:
+        record_engine(options.scenarios.split(","), [float(r) for r in options.rates.split(",")], seeds)
+        return
+    if options.terms:
+        terms_table(options.scenarios.split(","), [float(r) for r in options.rates.split(",")], seeds)
+        return
     fast_seeds = seeds_of(options.fast_seeds) if options.fast_seeds else seeds
     bins = " ".join(f"{lo}-{hi}" if hi < 10**9 else f"{lo}+" for lo, hi in BURST_BINS)
     print(f"state one-way median / p95 [ms], round-trip loss [%], lost packets per burst length {bins} [%], "
@@ -256,6 +334,12 @@ def main() -> None:
                   + "/".join(f"{v:.0f}" for v in burst_shares(ns3))
                   + f"  distance median {np.median(d_fast):5.1f} / {np.median(d_ns3):5.1f} m, KS {ks:.3f} "
                   f"{mark(ks <= 0.1)}", flush=True)
+            if options.same_movements:
+                paired = both_connected(fast, ns3)
+                print(f"    outages (>= {OUTAGE_PACKETS} losses in a row) {paired.outage_pct[0]:.1f} / "
+                      f"{paired.outage_pct[1]:.1f} % of packets; where neither is in one ({paired.packets}): median "
+                      "{:.2f} / {:.2f}  p95 {:.2f} / {:.2f}  loss {:.2f} / {:.2f}".format(
+                          *paired.median_ms, *paired.p95_ms, *paired.loss_pct), flush=True)
             if options.by_distance:
                 edges = " ".join(f"{lo:g}-{hi:g}" if hi < math.inf else f"{lo:g}+" for lo, hi in
                                  zip(DISTANCE_BINS_M, DISTANCE_BINS_M[1:]))

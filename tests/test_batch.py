@@ -184,6 +184,8 @@ def test_the_adaptive_camera_settles_under_its_latency_target_on_a_1_mbps_link(r
     assert len(adaptive.frame_latencies_s) > 0.9 * adaptive.frames_sent          # measured 347 of 361
     assert np.percentile(later, 95) < camera.config.adaptation.latency_target_s   # measured 33 ms
     assert 0 < camera.adapter.index < len(camera.adapter.levels) - 1 and camera.adapter.steps_down > 0
-    # the fixed camera's 570 kbit/s do not fit behind the state: nearly every frame is dropped
-    assert len(fixed.frame_latencies_s) < 0.1 * fixed.frames_sent                 # measured 2 of 510
+    # the fixed camera's 570 kbit/s do not fit: a frame takes longer on the two hops than the camera's
+    # period, and DSR drops the one that comes while the last is still on its way (measured 250 of 508)
+    assert len(fixed.frame_latencies_s) < 0.6 * fixed.frames_sent
+    assert np.percentile(fixed.frame_latencies_s, 50) > 0.1
     assert adaptive.status is not None and adaptive.status.state is MissionState.DONE

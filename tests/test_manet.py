@@ -93,14 +93,12 @@ def test_round_trip_loss_without_fading_within_a_factor_of_two(figures, rate):
     assert reference / 2 <= figures[("mobile", "none", rate)].round_trip_loss_pct <= 2 * reference
 
 
-@pytest.mark.parametrize("rate", [1.0, 5.5, 11.0])
-def test_round_trip_loss_with_fading_within_a_factor_of_two(figures, rate):
-    """At 2 Mbps the model loses 49 % against 9.9 % (5 seeds; its route discoveries stay stuck
-    in two seeds where ns-3's recover): a known departure, in the README."""
-    reference = REFERENCE[("mobile", "rayleigh", rate)][2]
+@pytest.mark.parametrize("rate", [1.0, 11.0])
+def test_fading_makes_the_tail(figures, rate):
+    """Route repairs and retries far above the floor (the loss with fading against ns-3's is in
+    tests/test_manet_calibration.py, over ten seeds: five decide little where a run may lose its
+    route for good)."""
     got = figures[("mobile", "rayleigh", rate)]
-    assert reference / 2 <= got.round_trip_loss_pct <= 2 * reference
-    # fading makes the tail: route repairs and retries far above the floor
     assert got.state_ms[2] > 5 * got.state_ms[0]
 
 
@@ -132,6 +130,25 @@ def test_floor_is_difs_preamble_and_frame():
     assert later - (sent + 1.0) == pytest.approx(expected, abs=1e-6)
     answer = network.send(1, 0, later, 98)
     assert answer - later == pytest.approx(SIFS_S + PLCP_S + 14 * 8 / 1e6 + expected, abs=1e-6)
+
+
+def test_a_packet_handed_down_while_the_last_one_is_held_is_lost_as_in_ns3():
+    """ns-3's DSR hands a packet to the MAC only once its previous one for that next hop has
+    reached it: a second packet 1 ms after a first that needs 1.7 ms of air time is lost; one that
+    comes after the first arrived goes through. Without the hold both arrive, the second queued
+    behind the first."""
+    def two(hold: bool, gap_s: float) -> tuple[float | None, float | None]:
+        network = ManetNetwork(dataclasses.replace(paper_scenario(1.0, fading="none", scenario="fixed"),
+                                                   hold_until_received=hold))
+        network.send(0, 1, 5.0, 98)                      # the route, found once
+        return network.send(0, 1, 10.0, 98), network.send(0, 1, 10.0 + gap_s, 98)
+    first, second = two(True, 0.001)
+    assert first is not None and second is None
+    first, second = two(True, 0.002)
+    assert first is not None and second is not None and second > first
+    first, second = two(False, 0.001)
+    assert first is not None and second is not None and second - first == pytest.approx(
+        SIFS_S + PLCP_S + 14 * 8 / 1e6 + first - 10.0, abs=1e-6)     # the first's ACK, then DIFS and air time
 
 
 def test_same_seed_same_outcome_different_seed_different():

@@ -61,8 +61,9 @@ def _saturate(link: Link, seconds: float = 10.0, frame_bytes: int = 9000, frame_
 
 @pytest.mark.parametrize("channel", [
     {"model": "netem", "delay_s": 0.002, "rate_bps": 1_000_000.0},
+    # the MANET model as a radio that queues (without ns-3's DSR hold, which drops instead: below)
     {"model": "manet", "data_rate_mbps": 1.0, "scenario": "fixed", "fixed_distance_m": 30.0, "payload_bytes": 0,
-     "fading": "none", "nodes": 2},
+     "fading": "none", "nodes": 2, "hold_until_received": False},
 ], ids=["netem", "manet"])
 def test_a_saturated_link_delays_and_drops_the_video_before_the_state(channel):
     runs = {}
@@ -104,9 +105,27 @@ def test_a_bad_class_or_queue_limit_is_refused_naming_it(params, text):
         QueueSpec(limits={"video": -1})
 
 
-def test_a_frame_larger_than_the_mtu_goes_as_fragments_and_a_pose_goes_between_them():
+def test_with_ns3s_dsr_hold_a_pose_sent_while_a_frame_is_on_the_air_is_lost_not_queued():
+    """As in ns-3: the stack's packets go down to DSR when they are sent; a pose 1 ms after a
+    9000-byte frame (four IP fragments, 75 ms at 1 Mbit/s) comes while the node still holds the
+    frame and is lost, the classes notwithstanding; one 100 ms after goes through."""
     channel = {"model": "manet", "data_rate_mbps": 1.0, "scenario": "fixed", "fixed_distance_m": 30.0,
                "payload_bytes": 0, "fading": "none", "nodes": 2}
+    got: dict[str, float] = {}
+    link = Link("uplink", make_channel(channel), FLOWS)
+    link.submit(0.0, "odom", 400, lambda t: got.__setitem__("route", t))       # the route, found once
+    link.serve(1.0)
+    link.submit(1.0, "camera/image_raw/compressed", 9000, lambda t: got.__setitem__("frame", t))
+    link.submit(1.001, "odom", 400, lambda t: got.__setitem__("pose", t))
+    link.submit(1.1, "odom", 400, lambda t: got.__setitem__("later pose", t))
+    link.serve(10.0)
+    assert "pose" not in got and link.flows["odom"].dropped == 1
+    assert got["frame"] - 1.0 > 4 * 2268 * 8 / 1e6 and got["later pose"] > got["frame"]
+
+
+def test_a_frame_larger_than_the_mtu_goes_as_fragments_and_a_pose_goes_between_them():
+    channel = {"model": "manet", "data_rate_mbps": 1.0, "scenario": "fixed", "fixed_distance_m": 30.0,
+               "payload_bytes": 0, "fading": "none", "nodes": 2, "hold_until_received": False}
     arrivals: dict[str, float] = {}
     for scheduling in ("priority", "fifo"):
         link = Link("uplink", make_channel(channel), FLOWS, queue=QueueSpec(scheduling=scheduling))
@@ -122,7 +141,8 @@ def test_a_frame_larger_than_the_mtu_goes_as_fragments_and_a_pose_goes_between_t
 
 def test_a_fragmented_packet_is_lost_with_any_of_its_fragments():
     link = Link("uplink", make_channel({"model": "manet", "data_rate_mbps": 11.0, "scenario": "fixed",
-                                        "fixed_distance_m": 30.0, "payload_bytes": 0, "fading": "none", "nodes": 2}),
+                                        "fixed_distance_m": 30.0, "payload_bytes": 0, "fading": "none", "nodes": 2,
+                                        "hold_until_received": False}),
                 FLOWS)
     sent = iter([1.0, None, 1.2, 1.3])               # the second of four fragments does not arrive
     link.channel.transmit = lambda t, size: next(sent)  # type: ignore[method-assign]

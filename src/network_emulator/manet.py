@@ -34,7 +34,14 @@ model of that network:
   declared broken, a route error removes it from the source's link cache, and a packet that never
   got across is dropped (as the reference simulator's losses in bursts of about five packets per
   break show; relays do not salvage). A frame that waits longer than ``mac_queue_max_delay_s`` for
-  the medium is dropped from the MAC queue.
+  the medium is dropped from the MAC queue. Two behaviours of ns-3's DSR that its traces show
+  (``network_emulator.delay_terms``, ``bench/manet_calibration.py --terms``): a node hands a data
+  packet to its MAC only once its previous one for the same next hop has reached that hop, and
+  one that comes sooner is lost (``hold_until_received``; at the source this is every loss in
+  ns-3's bursts of 2-4 packets); and automatic route shortening: a node further along a
+  packet's route that overhears an earlier hop's sender sends the source a gratuitous route
+  reply, and the source then routes past the nodes in between (``shorten_routes``), on fewer and
+  longer links.
 * **Mobility.** Random way-point (uniform start and destinations in the area, uniform speed,
   a pause at the start and after every leg, as ns-3's model), seeded per node so positions do
   not depend on the traffic; the ``fixed`` scenario keeps the machine
@@ -49,12 +56,13 @@ the parameters, builds the network's arrays and checks what comes in.
 
 Where the model departs from the packet-level reference: route request floods do not occupy the
 medium or collide with each other; there are no collisions or interference between data frames
-(a transmission defers to every exchange already scheduled); relays never salvage. On the
-reference runs' own node movements (tests/test_manet.py) the per-hop floors, the one-hop figures
-and the no-fading medians, p95 and loss agree, and the round-trip loss with fading is within a
-factor of two at 1, 5.5 and 11 Mbps (2 Mbps: 49 % against 9.9 %); with fading its p95 is shorter
-and its losses come in long outages where the reference also loses single packets
-(bench/manet_calibration.py and the README say why as far as measured).
+(a transmission defers to every exchange already scheduled: in ns-3 2-5 % of the frames a node
+is sent are lost to it transmitting or receiving another); relays never salvage. On ns-3's own
+node movements (tests/test_manet.py, tests/test_manet_calibration.py) the per-hop floors, the
+one-hop figures and everything without fading agree on every set of five seeds; with fading on
+the mobile network, over ten seeds, the loss, the outages, the loss bursts and the p95 agree, and
+at 1 Mbps the model's routes take one hop where ns-3's take two (median 1.70 against 3.77 ms).
+``docs/network.md`` has the figures.
 """
 
 from __future__ import annotations
@@ -89,6 +97,12 @@ class ManetParams:
     four rates in the basic set). DSR timers are ns-3's defaults. ``machine_follows_base``: the
     machine's node (0) stands where the simulated base is, its odometry's origin being the
     ``fixed`` scenario's machine end or the area's centre, instead of moving by itself.
+    ``hold_until_received``: as ns-3's DSR, a node hands a data packet to its MAC only once its
+    previous one for the same next hop has reached that hop; one that comes sooner is lost
+    (false: every packet goes to the MAC and waits its turn there). ``shorten_routes``: as ns-3's
+    DSR, a node later on a packet's route that overhears an earlier hop's sender tells the source
+    (a gratuitous route reply, at most one per ``gratuitous_reply_holdoff_s``), which then routes
+    past the nodes in between: fewer, longer hops.
     """
 
     data_rate_mbps: float = 11.0
@@ -122,6 +136,9 @@ class ManetParams:
     mac_queue_max_delay_s: float = 0.5
     mtu_bytes: int = 2296               # the largest IP datagram a frame carries (ns-3's Wi-Fi MTU); more: fragments
     send_buffer_timeout_s: float = 30.0
+    hold_until_received: bool = True
+    shorten_routes: bool = True
+    gratuitous_reply_holdoff_s: float = 1.0
     lost_after_s: float = 3.0
     seed: int = 0
 
@@ -137,7 +154,7 @@ class ManetParams:
         positive = ("area_m", "speed_min_mps", "speed_max_mps", "path_loss_exponent", "nakagami_m",
                     "request_period_s", "max_request_period_s", "lost_after_s", "send_buffer_timeout_s")
         non_negative = ("fixed_distance_m", "pause_s", "broadcast_jitter_s", "nonprop_request_timeout_s",
-                        "maintenance_timeout_s", "mac_queue_max_delay_s")
+                        "maintenance_timeout_s", "mac_queue_max_delay_s", "gratuitous_reply_holdoff_s")
         for name in positive + non_negative:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value)) or value < 0.0 or \
@@ -147,9 +164,9 @@ class ManetParams:
         if self.speed_min_mps > self.speed_max_mps:
             raise ChannelConfigError(f"manet speed_min_mps {self.speed_min_mps} exceeds speed_max_mps "
                                      f"{self.speed_max_mps}")
-        if not isinstance(self.machine_follows_base, bool):
-            raise ChannelConfigError(f"manet machine_follows_base must be true or false, got "
-                                     f"{self.machine_follows_base!r}")
+        for name in ("machine_follows_base", "hold_until_received", "shorten_routes"):
+            if not isinstance(getattr(self, name), bool):
+                raise ChannelConfigError(f"manet {name} must be true or false, got {getattr(self, name)!r}")
         if self.fixed_distance_m > self.area_m:
             raise ChannelConfigError(f"manet fixed_distance_m {self.fixed_distance_m} does not fit the area "
                                      f"{self.area_m} m")
@@ -261,11 +278,14 @@ def _config(params: ManetParams) -> np.ndarray:
                          (manet_core.CFG_LOST_AFTER, p.lost_after_s),
                          # every attempt of every hop, the route replies of one discovery's requests included
                          (manet_core.CFG_MEDIUM_PER_PACKET,
-                          (p.nodes - 1) * p.retry_limit * (p.request_retries + p.maintenance_retries + 2)),
+                          (p.nodes - 1) * p.retry_limit * (p.request_retries + p.maintenance_retries + 2)
+                          + p.nodes * (p.nodes - 1) * p.retry_limit),     # and the gratuitous replies
                          # how far one packet's work looks ahead: its discovery, then its delivery, with margin
                          (manet_core.CFG_LOOKAHEAD,
                           p.send_buffer_timeout_s + p.max_request_period_s + p.lost_after_s + 10.0),
-                         (manet_core.CFG_MTU, p.mtu_bytes)):
+                         (manet_core.CFG_MTU, p.mtu_bytes), (manet_core.CFG_HOLD, float(p.hold_until_received)),
+                         (manet_core.CFG_SHORTEN, float(p.shorten_routes)),
+                         (manet_core.CFG_GRAT_HOLDOFF, p.gratuitous_reply_holdoff_s)):
         cfg[index] = value
     return cfg
 
@@ -409,7 +429,10 @@ class ManetNetwork:
         self._searches = np.zeros((n, n, 4), np.int64)
         self._search_times = np.zeros((n, n, 2))
         self._heard = np.zeros((n, n, n), np.bool_)
+        self._held = np.full((n, n), -math.inf)
+        self._shortcuts = np.full((n, n), -math.inf)
         self._sender = np.zeros(2)
+        self._log = np.zeros((1, 4))
         self._share_state()
         self._motion.on_grow = self._share_state
 
@@ -418,7 +441,7 @@ class ManetNetwork:
         m = self._motion
         self._state = (m.cfg, m.rng, m.motion, m.counts, m.kinds, self._medium, self._links, self._versions,
                        self._paths, self._path_spans, self._searches, self._search_times, self._heard,
-                       self._sender)
+                       self._held, self._shortcuts, self._sender, self._log)
 
     def distance(self, a: int, b: int, t: float) -> float:
         """Distance between nodes ``a`` and ``b`` at ``t`` [m]."""
@@ -437,6 +460,17 @@ class ManetNetwork:
             self._make_room(size_bytes)
             return self.send(src, dst, t, size_bytes)
         return None                       # NaN: lost
+
+    def keep_events(self, rows: int = 4096) -> None:
+        """From now on keep each packet's events (up to ``rows``) for :meth:`last_events`."""
+        self._log = np.zeros((rows + 1, 4))
+        self._share_state()
+
+    def last_events(self) -> list[tuple[int, int, float, int]]:
+        """The last packet's events as (kind, node, time [s], peer: the node an attempt is
+        addressed to, else -1), kinds as the ns-3 engine's (``manet_core.EVENT_*``); empty unless
+        :meth:`keep_events` was called."""
+        return [(int(k), int(n), float(t), int(p)) for k, n, t, p in self._log[1:int(self._log[0, 0]) + 1]]
 
     @property
     def path_free_s(self) -> float:
@@ -481,15 +515,21 @@ class ManetChannel:
         return self._send(self.source, self.destination, send_time_s, size_bytes)
 
     def free_after(self, start_s: float) -> float:
-        """When the source may start its next packet: once the medium the last one took along its
-        route is free again (the model's one shared medium: the source defers to its relays, so a
-        backlog waits in the source's queue, in its class, not in the relays')."""
+        """When the source may start its next packet. With ``hold_until_received`` (as ns-3's DSR)
+        at once: every packet goes down to DSR when it is sent, and DSR drops one that comes while
+        its node still holds the last one for that next hop. Without, once the medium the last one
+        took along its route is free again (the model's one shared medium: the source defers to
+        its relays, so a backlog waits in the source's queue, in its class, not in the relays')."""
+        if self.network.params.hold_until_received:
+            return start_s
         return max(start_s, self.network.path_free_s)
 
     @property
     def fragment_bytes(self) -> int:
-        """Packets larger than this [bytes] go as fragments, each queued and sent on its own."""
-        return self.network.fragment_bytes
+        """Packets larger than this [bytes] go as fragments, each queued and sent on its own; 0
+        with ``hold_until_received``, where DSR takes the whole packet and IP below it fragments
+        it (as in ns-3: the fragments go back to back along one route)."""
+        return 0 if self.network.params.hold_until_received else self.network.fragment_bytes
 
     @property
     def follows_base(self) -> bool:

@@ -25,8 +25,17 @@ The state (``n`` nodes):
   float [n, n, 2] (valid from, until): the fewest-hop path last found per (source, destination).
 * ``searches`` int [n, n, 4] (under way, propagating, requests sent, abandoned), ``search_times``
   float [n, n, 2] (next request, period) and ``heard`` bool [n, n, n]: route discoveries.
-* ``sender`` float [1]: when the last packet's source was done with it (its last fragment's first
+* ``held`` float [n, n]: until when node a holds its last data packet for next hop b (the time b
+  first received it, or a gave up on it): with ``CFG_HOLD``, a data packet handed to DSR at a for b
+  before then is lost, as in ns-3's DSR.
+* ``shortcuts`` float [n, n]: when node c last sent source s a gratuitous route reply (with
+  ``CFG_SHORTEN``, automatic route shortening: at most one per ``CFG_GRAT_HOLDOFF``).
+* ``sender`` float [2]: when the last packet's source was done with it (its last fragment's first
   hop acknowledged or given up), the earliest its next packet can start.
+* ``log`` float [rows, 4]: the last packet's events (``EVENT_*``, node, time [s], the node an attempt
+  is addressed to or -1) in rows 1.., their
+  number in ``log[0, 0]``; with one row, none are kept (the delay breakdown,
+  :mod:`network_emulator.delay_terms`, asks for them).
 
 A packet larger than one IP datagram of ``CFG_MTU`` bytes goes as fragments, one after the other
 along the same route; it arrives with its last fragment, and is lost with any of them.
@@ -59,8 +68,9 @@ SPEED_OF_LIGHT_MPS = 299_792_458.0
  CFG_CW_MIN, CFG_CW_MAX, CFG_PAYLOAD, CFG_JITTER, CFG_NONPROP_TIMEOUT, CFG_REQUEST_PERIOD,
  CFG_MAX_REQUEST_PERIOD, CFG_REQUEST_RETRIES, CFG_MAINTENANCE_TIMEOUT, CFG_MAINTENANCE_RETRIES,
  CFG_MAC_QUEUE_MAX_DELAY, CFG_SEND_BUFFER_TIMEOUT, CFG_LOST_AFTER, CFG_MEDIUM_PER_PACKET, CFG_LOOKAHEAD,
- CFG_MTU, CFG_SIZE) = range(31)
+ CFG_MTU, CFG_HOLD, CFG_SHORTEN, CFG_GRAT_HOLDOFF, CFG_SIZE) = range(34)
 FADING_NONE, FADING_RAYLEIGH, FADING_NAKAGAMI = 0, 1, 2
+EVENT_QUEUED, EVENT_ATTEMPT, EVENT_RECEIVED, EVENT_DROPPED = 0, 1, 2, 3   # as the ns-3 engine's events
 MOVES_WAYPOINT, MOVES_STANDING, MOVES_TRACK, MOVES_BASE = 0, 1, 2, 3
 COUNT_MEDIUM = -1          # counts[-1]: reservations on the medium; counts[:n]: motion rows
 MEDIUM_KEEP_S = 10.0       # reservations that ended this long before a packet are forgotten
@@ -312,30 +322,45 @@ def _forget_before(medium, counts, t):
         counts[COUNT_MEDIUM] = count - i
 
 
-def _unicast(cfg, rng, motion, counts, kinds, medium, a, b, t, frame_bytes):
+def _note(log, kind, node, t, peer):
+    """Keep one event of the packet being sent, when ``log`` has a row for it."""
+    count = int(log[0, 0])
+    if count + 1 < log.shape[0]:
+        log[count + 1, 0], log[count + 1, 1], log[count + 1, 2], log[count + 1, 3] = kind, node, t, peer
+        log[0, 0] = count + 1
+
+
+def _unicast(cfg, rng, motion, counts, kinds, medium, log, a, b, t, frame_bytes):
     """One 802.11 DCF exchange ``a -> b`` queued at ``t``: (first reception at ``b`` or NaN,
-    whether an ACK came back, time the sender is done with the frame). The receiver may hold the
-    frame although every ACK was lost; the sender then sees a failure all the same."""
+    whether an ACK came back, time the sender is done with the frame, the first attempt's start,
+    the attempts made). The receiver may hold the
+    frame although every ACK was lost; the sender then sees a failure all the same. Its attempts
+    and the reception go to ``log``."""
     data_s = PLCP_S + frame_bytes * 8 / cfg[CFG_DATA_BPS]
     exchange_s = data_s + SIFS_S + cfg[CFG_ACK_S]
     cw, backoff, ready = int(cfg[CFG_CW_MIN]), 0, t
-    received = math.nan
+    received, first = math.nan, t
     for attempt in range(int(cfg[CFG_RETRY_LIMIT])):
         wait = DIFS_S + backoff * SLOT_S
         start = _earliest_idle(medium, counts, ready, wait + exchange_s) + wait
+        if attempt == 0:
+            first = start
         if attempt == 0 and start - t > cfg[CFG_MAC_QUEUE_MAX_DELAY]:
-            return math.nan, True, t              # expired in the MAC queue: dropped, the link is fine
+            _note(log, EVENT_DROPPED, a, t, -1)
+            return math.nan, True, t, t, 0        # expired in the MAC queue: dropped, the link is fine
         _reserve(medium, counts, start, start + exchange_s)
+        _note(log, EVENT_ATTEMPT, a, start, b)
         end = start + data_s
         if _received(cfg, rng, motion, counts, kinds, a, b, start):
             if math.isnan(received):
                 received = end + distance(cfg, rng, motion, counts, kinds, a, b, start) / SPEED_OF_LIGHT_MPS
+                _note(log, EVENT_RECEIVED, b, received, -1)
             if _received(cfg, rng, motion, counts, kinds, b, a, end + SIFS_S):
-                return received, True, start + exchange_s
+                return received, True, start + exchange_s, first, attempt + 1
         cw = min(2 * cw + 1, int(cfg[CFG_CW_MAX]))
         backoff = _randint(rng, rng.shape[0] - 1, 0, cw)
         ready = end + cfg[CFG_ACK_TIMEOUT]
-    return received, False, ready
+    return received, False, ready, first, int(cfg[CFG_RETRY_LIMIT])
 
 
 # -- DSR ----------------------------------------------------------------------------------------
@@ -405,8 +430,10 @@ def _reply(cfg, rng, motion, counts, kinds, medium, route, t):
     length = route[0]
     frame = MAC_BYTES + LLC_BYTES + 20 + DSR_REQUEST_BYTES + ADDRESS_BYTES * length
     at = t
+    unlogged = np.zeros((1, 4))
     for k in range(length, 1, -1):
-        received, _, _ = _unicast(cfg, rng, motion, counts, kinds, medium, route[k], route[k - 1], at, frame)
+        received, _, _, _, _ = _unicast(cfg, rng, motion, counts, kinds, medium, unlogged, route[k], route[k - 1],
+                                        at, frame)
         if math.isnan(received):
             return math.nan
         at = received
@@ -558,6 +585,40 @@ def _route(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path
     return np.full(1, -1, np.int64), t
 
 
+def _shorten(cfg, rng, motion, counts, kinds, medium, links, versions, shortcuts, route, hop, src, t, tries):
+    """Automatic route shortening, as ns-3's DSR: a node further along ``route`` than the next hop
+    that overhears one of the ``tries`` attempts of hop ``hop`` (from ``t``) sends the source a
+    gratuitous route reply back along the route's first part (the furthest such node, at most
+    one per ``CFG_GRAT_HOLDOFF`` per node and source); its arrival teaches the source the shorter
+    route, without the nodes in between."""
+    length = route[0]
+    a = route[1 + hop]
+    for j in range(length, hop + 2, -1):
+        c = route[j]
+        if t - shortcuts[c, src] < cfg[CFG_GRAT_HOLDOFF]:
+            continue
+        heard = False
+        for _ in range(tries):
+            if _received(cfg, rng, motion, counts, kinds, a, c, t):
+                heard = True
+                break
+        if not heard:
+            continue
+        shortcuts[c, src] = t
+        back = np.empty(hop + 3, np.int64)       # c -> a -> ... -> the source
+        back[0] = hop + 2
+        back[1:hop + 2] = route[1:hop + 2]
+        back[hop + 2] = c
+        arrived = _reply(cfg, rng, motion, counts, kinds, medium, back, t)
+        if not math.isnan(arrived):
+            shorter = np.empty(length + 1, np.int64)
+            shorter[0] = hop + 2 + length - j
+            shorter[1:hop + 2] = route[1:hop + 2]
+            shorter[hop + 2:shorter[0] + 1] = route[j:length + 1]
+            _learn(links, versions, src, shorter, arrived)
+        return
+
+
 def _break(cfg, links, versions, src, a, b, hop, t):
     """Link ``a -> b`` failed at ``t``: the route error reaches the source after crossing ``hop``
     hops back and removes the link from its cache."""
@@ -570,13 +631,16 @@ def _break(cfg, links, versions, src, a, b, hop, t):
 
 
 def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_spans, searches, search_times,
-         heard, sender, src, dst, t, size_bytes):
+         heard, held, shortcuts, sender, log, src, dst, t, size_bytes):
     """Delivery time [s] at ``dst`` of a packet ``src`` sends at ``t`` [s], NaN (lost), or
     NEEDS_ROOM before anything but drawing legs is done when ``motion`` lacks the rows for the
     way-point legs up to CFG_LOOKAHEAD after ``t`` and LEGS_PER_PACKET more for a node, or
     ``medium`` the CFG_MEDIUM_PER_PACKET reservations a fragment can add. ``sender[0]`` is then
     when ``src`` is done with the packet (its last fragment's first hop), ``sender[1]`` when the
-    last exchange of the packet along the route is (the medium it took is free again)."""
+    last exchange of the packet along the route is (the medium it took is free again); ``log``
+    its events. With ``CFG_HOLD`` a node that still holds its previous data packet for the next
+    hop (``held``) drops this one before its MAC sees it."""
+    log[0, 0] = 0.0
     sender[0] = t
     sender[1] = t
     _forget_before(medium, counts, t - MEDIUM_KEEP_S)
@@ -608,17 +672,28 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
         for hop in range(length - 1):
             a, b = route[1 + hop], route[2 + hop]
             queued = at
-            received, acked, done = _unicast(cfg, rng, motion, counts, kinds, medium, a, b, queued, frame)
+            if fragment == 0 and cfg[CFG_HOLD] > 0.0 and queued < held[a, b]:
+                return math.nan                   # DSR still holds the last one for b: this one never reaches the MAC
+            _note(log, EVENT_QUEUED, a, queued, -1)
+            received, acked, done, first, tries = _unicast(cfg, rng, motion, counts, kinds, medium, log, a, b, queued,
+                                                           frame)
+            if fragment == 0 and cfg[CFG_SHORTEN] > 0.0 and hop + 3 <= length:
+                _shorten(cfg, rng, motion, counts, kinds, medium, links, versions, shortcuts, route, hop, src, first,
+                         tries)
             for retry in range(1, int(cfg[CFG_MAINTENANCE_RETRIES]) + 1):
                 if acked:
                     break
-                again, acked, done = _unicast(cfg, rng, motion, counts, kinds, medium, a, b,
-                                              max(done, queued + retry * cfg[CFG_MAINTENANCE_TIMEOUT]), frame)
+                again_at = max(done, queued + retry * cfg[CFG_MAINTENANCE_TIMEOUT])
+                _note(log, EVENT_QUEUED, a, again_at, -1)
+                again, acked, done, _, _ = _unicast(cfg, rng, motion, counts, kinds, medium, log, a, b, again_at,
+                                                    frame)
                 received = again if math.isnan(received) else received
             if hop == 0:
                 sender[0] = done
                 start = done                              # the next fragment leaves when this one has
             sender[1] = max(sender[1], done)
+            if fragment == fragments - 1:
+                held[a, b] = max(held[a, b], done if math.isnan(received) else received)
             if not acked:                         # route maintenance gives up: the link is broken
                 _break(cfg, links, versions, src, a, b, hop, done)
             if math.isnan(received):
@@ -643,6 +718,7 @@ extend_legs = scalar_core(extend_legs)
 position = inline_core(position)
 distance = inline_core(distance)
 _received = inline_core(_received)
+_note = inline_core(_note)
 _earliest_idle = scalar_core(_earliest_idle)
 _reserve = scalar_core(_reserve)
 _forget_before = scalar_core(_forget_before)
@@ -653,5 +729,6 @@ _learn = scalar_core(_learn)
 _discover = scalar_core(_discover)
 _shortest = scalar_core(_shortest)
 _route = scalar_core(_route)
+_shorten = scalar_core(_shorten)
 _break = scalar_core(_break)
 send = scalar_core(send)

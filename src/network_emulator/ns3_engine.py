@@ -43,7 +43,7 @@ INSTALL_HINT = "install the ns-3 engine with `.venv/bin/pip install '.[ns3]'` (t
 NS3_OWN_SETTINGS = ("ack_rate_mbps", "broadcast_rate_mbps", "retry_limit", "cw_min", "cw_max", "broadcast_jitter_s",
                     "nonprop_request_timeout_s", "request_period_s", "max_request_period_s", "request_retries",
                     "maintenance_timeout_s", "maintenance_retries", "mac_queue_max_delay_s", "send_buffer_timeout_s",
-                    "mtu_bytes")
+                    "mtu_bytes", "hold_until_received", "shorten_routes", "gratuitous_reply_holdoff_s")
 _simulated_here = False
 USER_PRIORITY = {"control": 6, "state": 5, "status": 0, "video": 1}
 """The 802.1D user priority each traffic class's packets carry: voice, video, best effort, background."""
@@ -58,11 +58,17 @@ class Ns3Error(ChannelConfigError):
 @dataclasses.dataclass(frozen=True)
 class Ns3Run:
     """One engine run: its trace, the time to import ns-3 and compile the scenario, and the time
-    the simulation itself took [s, wall clock]."""
+    the simulation itself took [s, wall clock]; with ``events``, every reference packet's events at
+    the nodes' MACs and PHYs as (seq, answer, kind, node, t [s], peer) (kinds ``manet_core.EVENT_*``:
+    handed to the MAC, an attempt begins, received by a MAC, dropped by the MAC; answer 1 for the
+    control packet answering state packet seq; peer the node an attempt is addressed to), and
+    every other frame's start as (DSR option type or -1, size [bytes], 4, node, t, peer or -1 for a
+    broadcast): ``ns3_scenario.cc``'s AttemptBegins."""
 
     trace: PacketTrace
     setup_s: float
     run_s: float
+    events: tuple[tuple[int, int, int, int, float, int], ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -134,14 +140,18 @@ def scenario_in_this_process(params: Ns3Params, packets: int = 0, period_s: floa
 
 
 def _run_in_this_process(params: Ns3Params, packets: int, period_s: float, start_s: float,
-                         config_defaults: str = "") -> Ns3Run:
+                         config_defaults: str = "", events: bool = False) -> Ns3Run:
     """Run the reference protocol once in this process (see :func:`simulate`)."""
     started = time.perf_counter()
     code, scenario = scenario_in_this_process(params, packets, period_s, start_s)
     scenario.config_defaults = config_defaults
+    scenario.events = events
     ready = time.perf_counter()
     flat = list(code.Run(scenario))
     finished = time.perf_counter()
+    seen = list(code.TakeEvents())
+    kept = tuple((int(seen[k]), int(seen[k + 1]), int(seen[k + 2]), int(seen[k + 3]), float(seen[k + 4]),
+                  int(seen[k + 5])) for k in range(0, len(seen), 6))
     records = []
     for seq in range(packets):
         sent, received, answered, distance = flat[4 * seq:4 * seq + 4]
@@ -150,21 +160,27 @@ def _run_in_this_process(params: Ns3Params, packets: int, period_s: float, start
         state = received if received >= 0.0 else None
         ctrl = answered if state is not None and answered >= 0.0 else None
         records.append(TraceRecord(seq, sent, state, state, ctrl, distance))
-    return Ns3Run(PacketTrace(tuple(records)), ready - started, finished - ready)
+    return Ns3Run(PacketTrace(tuple(records)), ready - started, finished - ready, kept)
 
 
 def simulate(params: Ns3Params, *, packets: int = 2400, period_s: float = 0.05, start_s: float = 1.0,
-             timeout_s: float = 900.0, config_defaults: str = "") -> Ns3Run:
+             timeout_s: float = 900.0, config_defaults: str = "", events: bool = False) -> Ns3Run:
     """Run the reference protocol (a state packet every ``period_s`` from ``start_s``, answered at
-    once) through ns-3 in a child process; the trace of every packet. ``config_defaults``
+    once) through ns-3 in a child process; the trace of every packet (and with ``events`` their
+    events, :class:`Ns3Run`; the payload must then be at least 8 bytes). ``config_defaults``
     ("Name=Value;..."): ns-3 attribute defaults beyond the scenario's, for experiments."""
     require_ns3()
+    if events and 0 < params.payload_bytes < 8:
+        raise Ns3Error(f"the events need a payload of at least 8 bytes (sequence number and mark), "
+                       f"got payload_bytes {params.payload_bytes}")
     spec = json.dumps({"params": dataclasses.asdict(params), "packets": packets, "period_s": period_s,
-                       "start_s": start_s, "config_defaults": config_defaults})
+                       "start_s": start_s, "config_defaults": config_defaults, "events": events})
     with tempfile.TemporaryDirectory(prefix="excavator-ns3-") as tmp:
         out = Path(tmp) / "trace.csv"
         timing = _child("simulation", ["--spec", spec, "-o", str(out)], timeout_s)
-        return Ns3Run(load_trace(out), float(timing["setup_s"]), float(timing["run_s"]))
+        seen = json.loads(out.with_suffix(".events.json").read_text()) if events else []
+        return Ns3Run(load_trace(out), float(timing["setup_s"]), float(timing["run_s"]),
+                      tuple((int(q), int(a), int(k), int(n), float(t), int(p)) for q, a, k, n, t, p in seen))
 
 
 def _child(what: str, arguments: list[str], timeout_s: float) -> Any:
@@ -196,10 +212,11 @@ def simulate_movements(params: Ns3Params, until_s: float, *, timeout_s: float = 
 
 
 def simulate_seeds(params: Ns3Params, seeds: Sequence[int], *, packets: int = 2400,
-                   workers: int | None = None) -> list[Ns3Run]:
+                   workers: int | None = None, events: bool = False) -> list[Ns3Run]:
     """:func:`simulate` for several seeds, ``workers`` child processes at a time (default: all cores)."""
     with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-        return list(pool.map(lambda s: simulate(dataclasses.replace(params, seed=s), packets=packets), seeds))
+        return list(pool.map(lambda s: simulate(dataclasses.replace(params, seed=s), packets=packets, events=events),
+                             seeds))
 
 
 class Ns3CoSimulation:
@@ -426,11 +443,14 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         spec: dict[str, Any] = json.loads(options.spec)
         run = _run_in_this_process(Ns3Params(**spec["params"]), int(spec["packets"]), float(spec["period_s"]),
-                                   float(spec["start_s"]), str(spec.get("config_defaults", "")))
+                                   float(spec["start_s"]), str(spec.get("config_defaults", "")),
+                                   bool(spec.get("events", False)))
     except Ns3Error as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     write_trace(run.trace, options.output)
+    if run.events:
+        options.output.with_suffix(".events.json").write_text(json.dumps(run.events))
     print(json.dumps({"setup_s": run.setup_s, "run_s": run.run_s}))
     return 0
 

@@ -49,6 +49,8 @@ struct Scenario
     // ns-3 attribute defaults set before the network is built, "Name=Value;Name=Value" (e.g.
     // "ns3::dsr::DsrRouting::LinkAcknowledgment=true"): for experiments on the mechanisms.
     std::string config_defaults;
+    // Record every reference packet's events at the MACs and PHYs (TakeEvents).
+    bool events = false;
 };
 
 // One row per state packet: send, arrival at the remote side, arrival of the answer at the
@@ -75,13 +77,21 @@ CountEnqueue(uint32_t queue, Ptr<const WifiMpdu> mpdu)
     ++g_enqueued[queue];
 }
 
+// A reference packet's payload: its sequence number, then (when there is room) a mark that tells
+// the state packets from the answers wherever the packet is seen (only the size matters to ns-3).
+static const uint8_t MARK[2][3] = {{0xE7, 0x3C, 0x96}, {0x96, 0x3C, 0xE7}};
+
 static Ptr<Packet>
-Tagged(uint32_t seq)
+Tagged(uint32_t seq, uint32_t answer)
 {
     std::vector<uint8_t> bytes(g_payload < 4 ? 4 : g_payload, 0);
     for (int k = 0; k < 4; ++k)
     {
         bytes[k] = (seq >> (8 * k)) & 0xff;
+    }
+    for (uint32_t k = 0; k < 3 && 4 + k < bytes.size(); ++k)
+    {
+        bytes[4 + k] = MARK[answer][k];
     }
     return Create<Packet>(bytes.data(), bytes.size());
 }
@@ -99,7 +109,7 @@ SendState(uint32_t seq)
 {
     g_records->state_send[seq] = Simulator::Now().GetSeconds();
     g_records->dist_m[seq] = g_machine_pos->GetDistanceFrom(g_remote_pos);
-    g_machine->SendTo(Tagged(seq), 0, InetSocketAddress(g_remote_addr, PORT));
+    g_machine->SendTo(Tagged(seq, 0), 0, InetSocketAddress(g_remote_addr, PORT));
 }
 
 static void
@@ -113,7 +123,7 @@ RemoteReceives(Ptr<Socket> socket)
         if (seq < g_records->state_recv.size() && g_records->state_recv[seq] < 0)
         {
             g_records->state_recv[seq] = Simulator::Now().GetSeconds();
-            socket->SendTo(Tagged(seq), 0, InetSocketAddress(g_machine_addr, PORT));
+            socket->SendTo(Tagged(seq, 1), 0, InetSocketAddress(g_machine_addr, PORT));
         }
     }
 }
@@ -287,6 +297,139 @@ RunUntilAndDestroy(double until_s)
     g_remote_pos = nullptr;
 }
 
+// -- events: where a reference packet is at every moment, for the delay breakdown -----------------
+// (seq, answer, kind, node, t, peer) per event; kind 0: handed to the node's MAC (MacTx), 1: a
+// transmission attempt begins (PhyTxBegin), 2: received by the node's MAC (MacRx), 3: dropped by
+// the MAC (MacTxDrop); 4: any other frame begins (see AttemptBegins); 5: a PHY decoded its frame
+// (PhyRxEnd); 6: a PHY lost its frame (PhyRxDrop), followed by a kind 7 event with the reason.
+// peer: the node a frame is addressed to (-1: a broadcast, or not a frame).
+static std::vector<double> g_events;
+
+static void
+Note(double seq, double answer, double kind, std::string context, double peer)
+{
+    std::string::size_type first = context.find("/NodeList/") + 10;
+    double node = std::stoul(context.substr(first, context.find('/', first) - first));
+    for (double value : {seq, answer, kind, node, Simulator::Now().GetSeconds(), peer})
+    {
+        g_events.push_back(value);
+    }
+}
+
+// The node a frame (a PSDU: MAC header first) is addressed to, -1 for a broadcast; the nodes'
+// MAC addresses are 00:00:00:00:00:(node + 1).
+static double
+PeerOf(const std::vector<uint8_t>& psdu)
+{
+    return psdu.size() < 10 || psdu[9] == 0xff ? -1.0 : double(psdu[9]) - 1.0;
+}
+
+// Whether packet is a reference packet, noted as an event of the kind if so (psdu: a frame as
+// the PHY sends it, whose receiver is noted too).
+static bool
+Seen(uint32_t kind, std::string context, Ptr<const Packet> packet, bool psdu = false)
+{
+    uint32_t size = packet->GetSize();
+    if (g_payload < 8 || size < g_payload)
+    {
+        return false;
+    }
+    std::vector<uint8_t> bytes(size);
+    packet->CopyData(bytes.data(), size);
+    for (uint32_t trailer : {0u, 4u})          // a PSDU ends with the frame check sequence
+    {
+        if (size < g_payload + trailer)
+        {
+            continue;
+        }
+        const uint8_t* payload = bytes.data() + size - trailer - g_payload;
+        for (uint32_t answer = 0; answer < 2; ++answer)
+        {
+            if (payload[4] == MARK[answer][0] && payload[5] == MARK[answer][1] && payload[6] == MARK[answer][2])
+            {
+                uint32_t seq = payload[0] | (payload[1] << 8) | (payload[2] << 16) | (uint32_t(payload[3]) << 24);
+                Note(seq, answer, kind, context, psdu ? PeerOf(bytes) : -1.0);
+                return true;
+            }
+        }
+    }
+    return false;
+}
+
+static void
+HandedToMac(std::string context, Ptr<const Packet> packet)
+{
+    Seen(0, context, packet);
+}
+
+// Every other frame on the air (route discovery, DSR's own packets, ACKs) as kind 4, with the
+// type of its first DSR option in place of seq (-1: none; 1 route request, 2 reply, 3 error, 32
+// acknowledgement, 96 source route, 160 acknowledgement request) and its size [bytes] in place of
+// answer. A DSR frame: MAC header (24 bytes), LLC (8), IP (20), DSR fixed header (4), options.
+static void
+AttemptBegins(std::string context, Ptr<const Packet> packet, double power_w)
+{
+    if (!Seen(1, context, packet, true))
+    {
+        std::vector<uint8_t> bytes(packet->GetSize());
+        packet->CopyData(bytes.data(), bytes.size());
+        double option = bytes.size() > 60 ? double(bytes[56]) : -1.0;
+        Note(option, bytes.size(), 4, context, PeerOf(bytes));
+    }
+}
+
+static void
+MacReceived(std::string context, Ptr<const Packet> packet)
+{
+    Seen(2, context, packet);
+}
+
+static void
+MacDropped(std::string context, Ptr<const Packet> packet)
+{
+    Seen(3, context, packet);
+}
+
+// A PHY decoded a reference packet's frame (kind 5; peer: the node it is addressed to).
+static void
+PhyDecoded(std::string context, Ptr<const Packet> packet)
+{
+    Seen(5, context, packet, true);
+}
+
+// A PHY lost a reference packet's frame (kind 6; peer: the node it is addressed to), and why:
+// the reason (WifiPhyRxfailureReason) as a kind 7 event right after it, in place of peer.
+static void
+PhyLost(std::string context, Ptr<const Packet> packet, WifiPhyRxfailureReason reason)
+{
+    if (Seen(6, context, packet, true))
+    {
+        Note(-1.0, 0.0, 7, context, double(reason));
+    }
+}
+
+static void
+WatchEvents()
+{
+    g_events.clear();
+    std::string device = "/NodeList/*/DeviceList/*/$ns3::WifiNetDevice/";
+    Config::Connect(device + "Mac/MacTx", MakeCallback(&HandedToMac));
+    Config::Connect(device + "Phy/PhyTxBegin", MakeCallback(&AttemptBegins));
+    Config::Connect(device + "Mac/MacRx", MakeCallback(&MacReceived));
+    Config::Connect(device + "Mac/MacTxDrop", MakeCallback(&MacDropped));
+    Config::Connect(device + "Phy/PhyRxEnd", MakeCallback(&PhyDecoded));
+    Config::Connect(device + "Phy/PhyRxDrop", MakeCallback(&PhyLost));
+}
+
+// The events recorded by the last Run with Scenario::events, flat.
+std::vector<double>
+TakeEvents()
+{
+    std::vector<double> out;
+    out.swap(g_events);
+    return out;
+}
+
 // Run the scenario with the reference protocol and return its records as one flat vector:
 // state_send, state_recv, ctrl_recv, dist_m for each packet in turn.
 std::vector<double>
@@ -299,6 +442,10 @@ Run(const Scenario& s)
     records.dist_m.assign(s.packets, -1.0);
     g_records = &records;
     Build(s, MakeCallback(&MachineReceives), MakeCallback(&RemoteReceives));
+    if (s.events)
+    {
+        WatchEvents();
+    }
     for (uint32_t seq = 0; seq < s.packets; ++seq)
     {
         Simulator::Schedule(Seconds(s.start_s + seq * s.period_s), &SendState, seq);

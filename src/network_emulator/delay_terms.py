@@ -1,0 +1,247 @@
+"""Where a packet's one-way delay goes: the delay of each delivered packet split into terms from
+its events at the nodes' MACs and PHYs, for the fast MANET model and the ns-3 engine alike.
+
+An event is (kind, node, t [s], peer): the packet handed to ``node``'s MAC (``EVENT_QUEUED``), a
+transmission attempt of it beginning at ``node`` towards ``peer`` (``EVENT_ATTEMPT``), its
+reception by ``node``'s MAC (``EVENT_RECEIVED``) or its drop by the MAC (``EVENT_DROPPED``). The
+time from the send to the first reception at the destination is cut at every event, and each
+piece is named by the events at its two ends:
+
+* ``route``: sent, waiting for a route (DSR's send buffer during route discovery) until first
+  handed to a MAC;
+* ``queue``: handed to a MAC, waiting while that node transmits frames that were ahead of it
+  (the flows' own packets, DSR's control packets, another's retries): up to the end of the last
+  frame the node began in the meantime;
+* ``access``: the rest of the wait for the first attempt (DIFS, back-off, deferring to other
+  nodes' transmissions);
+* ``retry``: from one attempt to the next at the same node (the failed frame, the ACK timeout,
+  the back-off, deferring meanwhile);
+* ``air``: from the attempt that got through to its reception (the frame's air time);
+* ``relay``: received by a relay until handed to its MAC again;
+* ``maintenance``: anything after the MAC gave up or dropped it (DSR's re-sends of the hop).
+
+The terms add up to the MAC-to-MAC delay; ``hops`` counts the receptions on the way. A packet
+that never reaches the destination is counted by where it was last (:data:`LOSSES`): never handed
+to a MAC (no route, or dropped above the MAC), given up at the source's MAC, or at a relay's.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from network_emulator.manet import CONTROLLER, MACHINE, ManetNetwork
+from network_emulator.manet_core import (
+    ACK_BYTES,
+    DSR_FIXED_BYTES,
+    EVENT_ATTEMPT,
+    EVENT_DROPPED,
+    EVENT_QUEUED,
+    EVENT_RECEIVED,
+    IP_UDP_BYTES,
+    LLC_BYTES,
+    MAC_BYTES,
+    PLCP_S,
+)
+
+TERMS = ("route", "queue", "access", "retry", "air", "relay", "maintenance")
+LOSSES = ("never at a MAC", "at the source", "at a relay")
+EVENT_OTHER_FRAME = 4
+"""The ns-3 engine's event for a frame that is not a reference packet (route discovery, DSR's
+own packets, ACKs): see :class:`network_emulator.ns3_engine.Ns3Run`."""
+
+Event = tuple[int, int, float, int]
+"""(kind, node, t [s], peer)."""
+
+
+@dataclass(frozen=True)
+class PacketTerms:
+    """One delivered packet: its one-way delay [s] (send to reception at the destination's MAC),
+    the terms (:data:`TERMS`, seconds each) and the hops it took."""
+
+    delay_s: float
+    terms: tuple[float, ...]
+    hops: int
+
+
+class Airtime:
+    """Every node's transmissions as (start, end) [s], sorted: what a queued frame waits behind."""
+
+    def __init__(self, frames: Iterable[tuple[int, float, float]]) -> None:
+        by_node: dict[int, list[tuple[float, float]]] = {}
+        for node, start, end in frames:
+            by_node.setdefault(node, []).append((start, end))
+        self._frames = {n: np.asarray(sorted(v)) for n, v in by_node.items()}
+
+    def busy_until(self, node: int, after_s: float, before_s: float, own: frozenset[float] = frozenset()) -> float:
+        """The end of the last frame ``node`` began in (``after_s``, ``before_s``), not counting
+        those that began at the times ``own`` (a packet's own attempts), or ``after_s``."""
+        frames = self._frames.get(node)
+        if frames is None:
+            return after_s
+        first, last = np.searchsorted(frames[:, 0], after_s, "right"), np.searchsorted(frames[:, 0], before_s, "left")
+        end = after_s
+        for start, stop in frames[first:last]:
+            if float(start) not in own:
+                end = max(end, float(stop))
+        return end
+
+
+def frame_airtime_s(size_bytes: int, rate_bps: float) -> float:
+    """Air time of an 802.11b frame of ``size_bytes`` (MAC header and FCS included) [s]."""
+    return PLCP_S + size_bytes * 8 / rate_bps
+
+
+def reference_frame_bytes(payload_bytes: int = 98, hops: int = 2) -> int:
+    """A reference packet's data frame as the MAC sends it: payload, UDP/IP, DSR's source route,
+    LLC, MAC header and FCS [bytes]."""
+    return payload_bytes + IP_UDP_BYTES + DSR_FIXED_BYTES + 4 * (hops + 1) + LLC_BYTES + MAC_BYTES
+
+
+def where_lost(events: Sequence[Event], source: int, destination: int) -> int | None:
+    """Where a packet with ``events`` was lost, as an index into :data:`LOSSES`; None if it arrived."""
+    if any(e[0] == EVENT_RECEIVED and e[1] == destination for e in events):
+        return None
+    if not any(e[0] == EVENT_QUEUED for e in events):
+        return 0
+    return 2 if any(e[0] == EVENT_RECEIVED and e[1] != source for e in events) else 1
+
+
+def packet_terms(sent_s: float, events: Sequence[Event], destination: int, airtime: Airtime) -> PacketTerms | None:
+    """The terms of one packet sent at ``sent_s`` with ``events`` (time order); None when no MAC
+    delivered it to ``destination``."""
+    chain: list[Event] = []
+    for event in events:
+        chain.append(event)
+        if event[0] == EVENT_RECEIVED and event[1] == destination:
+            break
+    else:
+        return None
+    terms = dict.fromkeys(TERMS, 0.0)
+    own = frozenset(e[2] for e in chain if e[0] == EVENT_ATTEMPT)
+    given_up = False
+    previous: Event = (-1, -1, sent_s, -1)
+    for event in chain:
+        kind, node, t = event[0], event[1], event[2]
+        span = max(0.0, t - previous[2])
+        before = previous[0]
+        if kind == EVENT_DROPPED or before == EVENT_DROPPED:
+            given_up = True
+        if given_up and kind != EVENT_RECEIVED:
+            terms["maintenance"] += span
+        elif before == -1:
+            terms["route"] += span
+        elif before == EVENT_QUEUED and kind == EVENT_ATTEMPT:
+            ahead = min(t, airtime.busy_until(node, previous[2], t, own)) - previous[2]
+            terms["queue"] += ahead
+            terms["access"] += span - ahead
+        elif before == EVENT_ATTEMPT and kind == EVENT_ATTEMPT:
+            terms["retry"] += span
+        elif before == EVENT_ATTEMPT and kind == EVENT_RECEIVED:
+            terms["air"] += span
+        elif before == EVENT_RECEIVED and kind == EVENT_QUEUED:
+            terms["relay"] += span
+        elif before == EVENT_ATTEMPT and kind == EVENT_QUEUED:     # the MAC gave up; DSR sends it again
+            given_up = True
+            terms["maintenance"] += span
+        else:                                                    # e.g. a retry after the ACK was lost
+            terms["retry"] += span
+        if kind == EVENT_RECEIVED:
+            given_up = False
+        previous = event
+    hops = sum(1 for e in chain if e[0] == EVENT_RECEIVED)
+    return PacketTerms(chain[-1][2] - sent_s, tuple(terms[name] for name in TERMS), hops)
+
+
+@dataclass(frozen=True)
+class Breakdown:
+    """One run's state packets: the terms of those delivered, and where the others were lost
+    (a count per :data:`LOSSES`)."""
+
+    delivered: list[PacketTerms]
+    lost: list[int]
+
+
+@dataclass(frozen=True)
+class TermFigures:
+    """Pooled terms of delivered packets: the one-way delay's median and p95 [ms], each term's
+    mean over all packets and over the slowest 5 % [ms], the hops' mean, the packets; the lost
+    packets' share [%] by where they were lost (:data:`LOSSES`), of all sent."""
+
+    packets: int
+    delay_ms: tuple[float, float]
+    mean_ms: tuple[float, ...]
+    tail_ms: tuple[float, ...]
+    hops: float
+    lost_pct: tuple[float, ...]
+
+
+def term_figures(runs: Sequence[Breakdown]) -> TermFigures:
+    packets = [p for run in runs for p in run.delivered]
+    lost = [sum(run.lost[k] for run in runs) for k in range(len(LOSSES))]
+    sent = len(packets) + sum(lost)
+    lost_pct = tuple(100.0 * n / sent if sent else math.nan for n in lost)
+    if not packets:
+        nan = (math.nan,) * len(TERMS)
+        return TermFigures(0, (math.nan, math.nan), nan, nan, math.nan, lost_pct)
+    delays = np.asarray([p.delay_s for p in packets]) * 1e3
+    terms = np.asarray([p.terms for p in packets]) * 1e3
+    p95 = float(np.percentile(delays, 95))
+    tail = terms[delays >= p95]
+    return TermFigures(len(packets), (float(np.median(delays)), p95), tuple(terms.mean(axis=0).tolist()),
+                       tuple(tail.mean(axis=0).tolist()), float(np.mean([p.hops for p in packets])), lost_pct)
+
+
+def _breakdown(sends: Sequence[tuple[float, Sequence[Event]]], airtime: Airtime) -> Breakdown:
+    delivered, lost = [], [0] * len(LOSSES)
+    for sent, events in sends:
+        terms = packet_terms(sent, events, CONTROLLER, airtime)
+        if terms is not None:
+            delivered.append(terms)
+        else:
+            lost[where_lost(events, MACHINE, CONTROLLER) or 0] += 1
+    return Breakdown(delivered, lost)
+
+
+def ns3_terms(events: Sequence[tuple[int, int, int, int, float, int]], sends: Sequence[float],
+              data_rate_bps: float, payload_bytes: int = 98) -> Breakdown:
+    """The state packets' breakdown in one ns-3 run (``Ns3Run.events`` and the state packets' send
+    times, by sequence number)."""
+    frames = []
+    per_packet: dict[int, list[Event]] = {}
+    reference_s = frame_airtime_s(reference_frame_bytes(payload_bytes), data_rate_bps)
+    for seq, answer, kind, node, t, peer in events:
+        if kind == EVENT_OTHER_FRAME:
+            if answer != ACK_BYTES:          # an ACK is the exchange's own (as in the fast model), not a frame ahead
+                rate = 1e6 if peer < 0 else data_rate_bps       # broadcasts at 1 Mbps
+                frames.append((node, t, t + frame_airtime_s(answer, rate)))
+            continue
+        if kind == EVENT_ATTEMPT:
+            frames.append((node, t, t + reference_s))
+        if answer == 0:
+            per_packet.setdefault(seq, []).append((kind, node, t, peer))
+    return _breakdown([(sent, per_packet.get(seq, [])) for seq, sent in enumerate(sends)], Airtime(frames))
+
+
+def fast_terms(network: ManetNetwork, *, packets: int = 2400, period_s: float = 0.05, start_s: float = 1.0,
+               size_bytes: int = 98) -> Breakdown:
+    """The reference protocol through the fast model (as :func:`~network_emulator.traces.record_trace`)
+    and the breakdown of its state packets."""
+    network.keep_events()
+    rate = network.params.data_rate_mbps * 1e6
+    reference_s = frame_airtime_s(reference_frame_bytes(size_bytes), rate)
+    state: list[tuple[float, list[Event]]] = []
+    frames = []
+    for seq in range(packets):
+        sent = start_s + seq * period_s
+        arrived = network.send(MACHINE, CONTROLLER, sent, size_bytes)
+        events = sorted(network.last_events(), key=lambda e: e[2])
+        state.append((sent, events))
+        frames += [(n, t, t + reference_s) for k, n, t, _ in events if k == EVENT_ATTEMPT]
+        if arrived is not None:
+            network.send(CONTROLLER, MACHINE, arrived, size_bytes)
+            frames += [(n, t, t + reference_s) for k, n, t, _ in network.last_events() if k == EVENT_ATTEMPT]
+    return _breakdown(state, Airtime(frames))
