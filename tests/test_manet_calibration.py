@@ -27,6 +27,7 @@ SCENARIOS = {  # name: (trace stem, the scenario's parameters)
     "mobile": ("mobile_ld", {"scenario": "mobile", "fading": "none"}),
     "fixed30-fading": ("fixed30_ray", {"scenario": "fixed", "fixed_distance_m": 30.0, "fading": "rayleigh"}),
     "mobile-fading": ("mobile_ray", {"scenario": "mobile", "fading": "rayleigh"}),
+    "fixed110-fading": ("fixed110_ray", {"scenario": "fixed", "fixed_distance_m": 110.0, "fading": "rayleigh"}),
 }
 REFERENCE_SEEDS, HELD_OUT_SEEDS = range(1, 6), range(6, 11)
 
@@ -37,9 +38,10 @@ def movements_of(settings: dict[str, object], seed: int):
 
 
 def ns3_trace(stem: str, rate: float, seed: int) -> PacketTrace:
+    """The reference's trace where there is one, else the engine's run."""
     name = f"{stem}_n3_arpstatic_r{rate:g}_s{seed}.csv.gz"
-    folder = "ns3-traces" if seed in REFERENCE_SEEDS else "ns3-engine-traces"
-    return load_trace(DATA / folder / name)
+    reference = DATA / "ns3-traces" / name
+    return load_trace(reference if reference.exists() else DATA / "ns3-engine-traces" / name)
 
 
 def both(name: str, rate: float, seeds: range | tuple[int, ...]) -> tuple[list[PacketTrace], list[PacketTrace]]:
@@ -85,6 +87,20 @@ def test_connected_scenarios_meet_every_goal_on_each_set_of_five_seeds(runs, nam
     assert stats.ks_2samp(distances(fast), distances(ns3)).statistic <= 0.1
     shares = [burst_shares(fast), burst_shares(ns3)]
     assert max(abs(a - b) for a, b in zip(*shares, strict=True)) <= (15.0 if seeds == HELD_OUT_SEEDS else 40.0), shares
+
+
+@pytest.mark.parametrize("rate", RATES)
+def test_relays_at_110_m_with_fading_pooled_over_ten_seeds(runs, rate):
+    """Every packet crosses relays: the round-trip loss within a factor of two, the outages over
+    a like share of the run (within a factor of two), the loss bursts of the same shape (each bin
+    within 15 points)."""
+    fast, ns3 = runs[("fixed110-fading", rate)]
+    f, n = trace_figures(fast), trace_figures(ns3)
+    assert 0.5 <= f.round_trip_loss_pct / n.round_trip_loss_pct <= 2.0, (f.round_trip_loss_pct, n.round_trip_loss_pct)
+    shares = [burst_shares(fast), burst_shares(ns3)]
+    assert max(abs(a - b) for a, b in zip(*shares, strict=True)) <= 15.0, (BURST_BINS, shares)
+    paired = both_connected(fast, ns3)
+    assert 0.5 <= paired.outage_pct[0] / paired.outage_pct[1] <= 2.0, paired
 
 
 @pytest.mark.parametrize("rate", RATES)

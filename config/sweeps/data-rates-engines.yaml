@@ -1,6 +1,7 @@
 # Figure 13 on both network engines side by side: the fast model and the real ns-3, co-simulated
-# packet by packet (pip install '.[ns3]'; an ns-3 run takes 10-20 s, so 40 runs take about
-# 5 minutes on 2 cores). Same settings as data-rates.yaml, 5 seeds per rate and engine.
+# packet by packet (pip install '.[ns3]'; an ns-3 run takes 10-20 s, so 80 runs take about
+# 10 minutes on 2 cores). Same settings as data-rates.yaml, 10 seeds per rate and engine (a run
+# of the mobile network may lose its route for good; five seeds decide little).
 #   excavator-sweep config/sweeps/data-rates-engines.yaml
 #   excavator-sweep report reports/sweeps/data-rates-engines --metric error_mean_m --metric odom_loss_pct
 name: data-rates-engines
@@ -22,5 +23,5 @@ axes:
     values: [1.0, 2.0, 5.5, 11.0]
   seed:
     params: [network_emulator/channel.seed]
-    range: [1, 6]
+    range: [1, 11]
 report: {metric: error_mean_m, x: data_rate_mbps, by: engine}

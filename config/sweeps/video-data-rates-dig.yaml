@@ -12,6 +12,10 @@ set:
   network_emulator/channel.model: manet
   network_emulator/channel.fading: rayleigh
   network_emulator/channel.payload_bytes: 0
+  # A radio that queues: ns-3's DSR (the model's default) drops a packet that comes while the last
+  # one for that next hop is still on its way, whatever its class, which leaves the classes
+  # nothing to order (docs/network.md); this experiment is about the classes.
+  network_emulator/channel.hold_until_received: false
 axes:
   data_rate_mbps:
     params: [network_emulator/channel.data_rate_mbps]

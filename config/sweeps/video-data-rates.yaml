@@ -15,6 +15,10 @@ set:
   network_emulator/channel.model: manet
   network_emulator/channel.fading: rayleigh
   network_emulator/channel.payload_bytes: 0
+  # A radio that queues: ns-3's DSR (the model's default) drops a packet that comes while the last
+  # one for that next hop is still on its way, whatever its class, which leaves the classes
+  # nothing to order (docs/network.md); this experiment is about the classes.
+  network_emulator/channel.hold_until_received: false
   velocity_controller/loop.resume_policy: automatic
   position_controller/mission.comm_loss_abort_s: 0.0
 axes:

@@ -477,6 +477,20 @@ SECTIONS: tuple[Section, ...] = (
                       "-o reports/sweeps/data-rates-engines >/dev/null; .venv/bin/excavator-sweep report --no-plots "
                       "reports/sweeps/data-rates-engines --metric error_mean_m --metric odom_loss_pct "
                       "--metric cmd_vel_loss_pct"], lambda line: not line.startswith("wrote "))),
+    Section("arm-manet-engines", "The arm's delay margin over the radio, on both engines",
+            "excavator-sweep config/sweeps/arm-manet-engines.yaml", "measured",
+            measured(["bash", "-c", "set -e; .venv/bin/excavator-sweep config/sweeps/arm-manet-engines.yaml "
+                      "-o reports/sweeps/arm-manet-engines >/dev/null; .venv/bin/excavator-sweep report --no-plots "
+                      "reports/sweeps/arm-manet-engines --metric o3_mean_m --metric o3_max_m"],
+                     lambda line: not line.startswith("wrote "))),
+    Section("manet-calibration", "The fast MANET model against ns-3",
+            "bench/manet_calibration.py --same-movements --seeds 1-10 --rates 1,2,5.5,11", "measured",
+            measured(["bash", "-c", f"set -e; {PY} bench/manet_calibration.py --same-movements --seeds 1-10 "
+                      f"--rates 1,2,5.5,11; {PY} bench/manet_calibration.py --seeds 1-5 --distance-floor 6-10"])),
+    Section("manet-terms", "Where the delay goes, term by term",
+            "bench/manet_calibration.py --terms --scenarios mobile-fading,fixed110-fading --rates 1,11", "measured",
+            measured(_bench("manet_calibration.py", "--terms", "--scenarios", "mobile-fading,fixed110-fading",
+                            "--rates", "1,11"))),
     Section("ns3-speed", "The fast model against ns-3: speed", "bench/ns3_speed.py --seeds 1,2", "measured",
             measured(_bench("ns3_speed.py", "--seeds", "1,2"))),
     Section("sweep-speed", "Campaign throughput", "bench/sweep_speed.py", "measured", measured(_bench("sweep_speed.py"))),
