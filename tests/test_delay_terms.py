@@ -120,7 +120,8 @@ def test_ns3_events_name_the_state_packets_and_the_other_frames():
               (-1, 14, 4, 2, 1.0019, 0),                              # node 2's ACK: part of the exchange
               (0, 0, EVENT_RECEIVED, 2, 1.0018, -1), (0, 0, EVENT_QUEUED, 2, 1.0018, -1),
               (2, 80, 4, 2, 1.0025, 0),                               # node 2's route reply, 80 bytes at 11 Mbps
-              (0, 0, EVENT_ATTEMPT, 2, 1.0040, 1), (0, 0, EVENT_RECEIVED, 1, 1.0045, -1),
+              (0, 0, 5, 3, 1.0036, 2),                                # node 3 overhears it: a PHY's decode
+              (0, 0, EVENT_ATTEMPT, 2, 1.0040, 1), (0, 0, 5, 1, 1.0045, 1), (0, 0, EVENT_RECEIVED, 1, 1.0045, -1),
               (0, 1, EVENT_QUEUED, 1, 1.0045, -1)]
     run = ns3_terms(events, [1.0, 1.05, 1.1], 11e6)
     got = run.delivered
@@ -131,3 +132,4 @@ def test_ns3_events_name_the_state_packets_and_the_other_frames():
     assert terms["queue"] == pytest.approx(behind)
     assert terms["access"] == pytest.approx(1.0040 - 1.0018 - behind + 0.0001)
     assert got[0].hops == 2
+    assert terms["air"] == pytest.approx(0.0017 + 0.0005) and terms["retry"] == 0.0

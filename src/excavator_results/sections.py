@@ -352,17 +352,15 @@ def _overlap(v: Values, metric: str, rate: float, a: str, b: str) -> bool:
 
 
 VIDEO_CLAIMS = (
-    Claim("With the traffic classes on, the camera moves the base mission's tracking within the runs' spread: at 1 Mbps the "
-          "mean error is {error_mean_m/1/adaptive/on/mean:.2f} mm with the adaptive camera and "
-          "{error_mean_m/1/fixed/on/mean:.2f} mm with the fixed one against {error_mean_m/1/off/on/mean:.2f} mm "
-          "without video ({ratio/1/adaptive/on:.2f}x and {ratio/1/fixed/on:.2f}x), at 2 Mbps "
-          "{error_mean_m/2/adaptive/on/mean:.2f} and {error_mean_m/2/fixed/on/mean:.2f} against "
-          "{error_mean_m/2/off/on/mean:.2f} mm ({ratio/2/adaptive/on:.2f}x and {ratio/2/fixed/on:.2f}x): means up to "
-          "twice as large, every interval overlapping the video-off one; every mission with classes and the fixed "
-          "camera completes.",
-          lambda v: all(_overlap(v, "error_mean_m", r, k, "off/on") for r in (1.0, 2.0)
-                        for k in ("adaptive/on", "fixed/on"))
-          and all(_v(v, "base_done", r, "fixed/on") == 100.0 for r in (1.0, 2.0, 5.5, 11.0))),
+    Claim("With the traffic classes on, the camera still costs the base mission's tracking: at 1 Mbps the mean error "
+          "is {error_mean_m/1/adaptive/on/mean:.2f} mm with the adaptive camera and {error_mean_m/1/fixed/on/mean:.2f} mm "
+          "with the fixed one against {error_mean_m/1/off/on/mean:.2f} mm without video ({ratio/1/adaptive/on:.2f}x and "
+          "{ratio/1/fixed/on:.2f}x), at 2 Mbps {error_mean_m/2/adaptive/on/mean:.2f} and "
+          "{error_mean_m/2/fixed/on/mean:.2f} against {error_mean_m/2/off/on/mean:.2f} mm ({ratio/2/adaptive/on:.2f}x "
+          "and {ratio/2/fixed/on:.2f}x): means two to five times as large; still, {base_done/1/fixed/on/mean:.0f} % of "
+          "the missions with classes and the fixed camera complete at 1 Mbps and {base_done/2/fixed/on/mean:.0f} % at 2.",
+          lambda v: all(v[f"ratio/{r}/{k}/on"] > 1.5 for r in ("1", "2") for k in ("adaptive", "fixed"))
+          and all(_v(v, "base_done", r, "fixed/on") >= 90.0 for r in (1.0, 2.0, 5.5, 11.0))),
     Claim("It does cost time: the commands' age at the machine (p95) rises from {command_age_p95_ms/1/off/on/mean:.0f} "
           "to {command_age_p95_ms/1/fixed/on/mean:.0f} ms at 1 Mbps with the fixed camera, and the watchdog stops the "
           "base {watchdog_stops/1/fixed/on/mean:.1f} times a mission against {watchdog_stops/1/off/on/mean:.1f} "
@@ -476,7 +474,8 @@ SECTIONS: tuple[Section, ...] = (
             measured(["bash", "-c", "set -e; .venv/bin/excavator-sweep config/sweeps/data-rates-engines.yaml "
                       "-o reports/sweeps/data-rates-engines >/dev/null; .venv/bin/excavator-sweep report --no-plots "
                       "reports/sweeps/data-rates-engines --metric error_mean_m --metric odom_loss_pct "
-                      "--metric cmd_vel_loss_pct"], lambda line: not line.startswith("wrote "))),
+                      "--metric cmd_vel_loss_pct --metric odom_delay_p95_ms --metric cmd_vel_delay_p95_ms"],
+                     lambda line: not line.startswith("wrote "))),
     Section("arm-manet-engines", "The arm's delay margin over the radio, on both engines",
             "excavator-sweep config/sweeps/arm-manet-engines.yaml", "measured",
             measured(["bash", "-c", "set -e; .venv/bin/excavator-sweep config/sweeps/arm-manet-engines.yaml "

@@ -51,7 +51,8 @@ TERMS = ("route", "queue", "access", "retry", "air", "relay", "maintenance")
 LOSSES = ("never at a MAC", "at the source", "at a relay")
 EVENT_OTHER_FRAME = 4
 """The ns-3 engine's event for a frame that is not a reference packet (route discovery, DSR's
-own packets, ACKs): see :class:`network_emulator.ns3_engine.Ns3Run`."""
+own packets, ACKs): see :class:`network_emulator.ns3_engine.Ns3Run`; its PHY's decodes, drops and
+their reasons are kinds 5-7, which the terms leave out."""
 
 Event = tuple[int, int, float, int]
 """(kind, node, t [s], peer)."""
@@ -218,6 +219,8 @@ def ns3_terms(events: Sequence[tuple[int, int, int, int, float, int]], sends: Se
             if answer != ACK_BYTES:          # an ACK is the exchange's own (as in the fast model), not a frame ahead
                 rate = 1e6 if peer < 0 else data_rate_bps       # broadcasts at 1 Mbps
                 frames.append((node, t, t + frame_airtime_s(answer, rate)))
+            continue
+        if kind > EVENT_DROPPED:             # the PHY's decodes and drops (overheard ones too): not the path
             continue
         if kind == EVENT_ATTEMPT:
             frames.append((node, t, t + reference_s))
