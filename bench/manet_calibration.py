@@ -31,12 +31,10 @@ tests to check the model on seeds it was not tuned on.
 from __future__ import annotations
 
 import argparse
-import gzip
 import json
 import math
 import os
 import random
-import shutil
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -48,10 +46,13 @@ from scipy import stats
 from network_emulator.calibration import (
     BURST_BINS,
     OUTAGE_PACKETS,
+    SCENARIOS,
     both_connected,
     burst_shares,
     distances,
+    movements_name,
     round_trip_lost,
+    trace_name,
 )
 from network_emulator.delay_terms import LOSSES, TERMS, fast_terms, ns3_terms, term_figures
 from network_emulator.manet import (
@@ -72,25 +73,18 @@ REFERENCE = Path(__file__).resolve().parents[1] / "tests" / "data" / "ns3-traces
 ENGINE_TRACES = REFERENCE.with_name("ns3-engine-traces")   # the engine's runs beyond the reference's seeds
 MOVEMENTS = Path(__file__).resolve().parents[1] / "reports" / "ns3-movements"
 TEST_MOVEMENTS = Path(__file__).resolve().parents[1] / "tests" / "data" / "ns3-movements"   # the tests' seeds
-SCENARIOS = {"mobile-fading": ("mobile_ray", {"scenario": "mobile", "fading": "rayleigh"}),
-             "mobile": ("mobile_ld", {"scenario": "mobile", "fading": "none"}),
-             "fixed30-fading": ("fixed30_ray", {"scenario": "fixed", "fixed_distance_m": 30.0, "fading": "rayleigh"}),
-             "fixed110-fading": ("fixed110_ray", {"scenario": "fixed", "fixed_distance_m": 110.0, "fading": "rayleigh"})}
+
+
 def seeds_of(text: str) -> list[int]:
     first, _, last = text.partition("-")
     return list(range(int(first), int(last or first) + 1)) if "," not in text else [int(s) for s in text.split(",")]
-
-
-def movements_file(settings: dict[str, object], seed: int) -> str:
-    """The file name of one scenario's and seed's ns-3 movements (tests/data keeps the tests' ones)."""
-    return "_".join(f"{k}-{v}" for k, v in sorted(settings.items())) + f"_s{seed}.json"
 
 
 def ns3_movements(settings: dict[str, object], seeds: list[int]) -> list[Movements]:
     """ns-3's node movements of each seed (they do not depend on the data rate), from the cache or
     recorded by the engine (in parallel, one child process per seed)."""
     def one(seed: int) -> Movements:
-        name = movements_file(settings, seed)
+        name = movements_name(settings, seed)
         for kept in (TEST_MOVEMENTS / name, MOVEMENTS / name):
             if kept.exists():
                 return read_movements(kept)
@@ -117,15 +111,15 @@ def fast_traces(settings: dict[str, object], rate: float, seeds: list[int],
     return traces
 
 
-def trace_name(stem: str, rate: float, seed: int) -> str:
-    return f"{stem}_n3_arpstatic_r{rate:g}_s{seed}.csv.gz"
+def kept_trace(stem: str, rate: float, seed: int) -> Path | None:
+    """ns-3's trace of a scenario, rate and seed if one is kept: the reference's, else the engine's."""
+    return next((d / trace_name(stem, rate, seed) for d in (REFERENCE, ENGINE_TRACES)
+                 if (d / trace_name(stem, rate, seed)).exists()), None)
 
 
 def ns3_traces(stem: str, settings: dict[str, object], rate: float, seeds: list[int]) -> list[PacketTrace]:
-    """ns-3's traces of the seeds: the reference's, else the engine's kept ones
-    (``--record-engine``), else run by the engine now."""
-    kept = [next((d / trace_name(stem, rate, seed) for d in (REFERENCE, ENGINE_TRACES)
-                  if (d / trace_name(stem, rate, seed)).exists()), None) for seed in seeds]
+    """ns-3's traces of the seeds: the kept ones (:func:`kept_trace`), else run by the engine now."""
+    kept = [kept_trace(stem, rate, seed) for seed in seeds]
     missing = [seed for seed, path in zip(seeds, kept, strict=True) if path is None]
     params = Ns3Params(data_rate_mbps=rate, **settings)  # type: ignore[arg-type]
     ran = dict(zip(missing, (run.trace for run in simulate_seeds(params, missing)), strict=True)) if missing else {}
@@ -139,20 +133,15 @@ def record_engine(labels: list[str], rates: list[float], seeds: list[int]) -> No
     for label in labels:
         stem, settings = SCENARIOS[label]
         for seed in seeds:
-            name = movements_file(settings, seed)
+            name = movements_name(settings, seed)
             if not (TEST_MOVEMENTS / name).exists():
                 write_movements(ns3_movements(settings, [seed])[0], TEST_MOVEMENTS / name)
         for rate in rates:
-            missing = [s for s in seeds if not (REFERENCE / trace_name(stem, rate, s)).exists()
-                       and not (ENGINE_TRACES / trace_name(stem, rate, s)).exists()]
+            missing = [s for s in seeds if kept_trace(stem, rate, s) is None]
             runs = simulate_seeds(Ns3Params(data_rate_mbps=rate, **settings), missing)  # type: ignore[arg-type]
             for seed, run in zip(missing, runs, strict=True):
-                plain = ENGINE_TRACES / trace_name(stem, rate, seed).removesuffix(".gz")
-                write_trace(run.trace, plain)
-                with plain.open("rb") as source, gzip.GzipFile(f"{plain}.gz", "wb", mtime=0) as target:
-                    shutil.copyfileobj(source, target)
-                plain.unlink()
-                print(f"kept {plain.name}.gz", flush=True)
+                write_trace(run.trace, ENGINE_TRACES / trace_name(stem, rate, seed))
+                print(f"kept {trace_name(stem, rate, seed)}", flush=True)
 
 
 DISTANCE_BINS_M = (0.0, 40.0, 60.0, 79.0, 100.0, 130.0, math.inf)

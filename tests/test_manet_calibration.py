@@ -17,29 +17,26 @@ from pathlib import Path
 import pytest
 from scipy import stats
 
-from network_emulator.calibration import BURST_BINS, both_connected, burst_shares, distances
+from network_emulator.calibration import (
+    BURST_BINS,
+    SCENARIOS,
+    both_connected,
+    burst_shares,
+    distances,
+    movements_name,
+    trace_name,
+)
 from network_emulator.manet import ManetChannel, ManetNetwork, ManetParams, read_movements
 from network_emulator.traces import PacketTrace, load_trace, record_trace, trace_figures
 
 DATA = Path(__file__).with_name("data")
 RATES = (1.0, 2.0, 5.5, 11.0)
-SCENARIOS = {  # name: (trace stem, the scenario's parameters)
-    "mobile": ("mobile_ld", {"scenario": "mobile", "fading": "none"}),
-    "fixed30-fading": ("fixed30_ray", {"scenario": "fixed", "fixed_distance_m": 30.0, "fading": "rayleigh"}),
-    "mobile-fading": ("mobile_ray", {"scenario": "mobile", "fading": "rayleigh"}),
-    "fixed110-fading": ("fixed110_ray", {"scenario": "fixed", "fixed_distance_m": 110.0, "fading": "rayleigh"}),
-}
 REFERENCE_SEEDS, HELD_OUT_SEEDS = range(1, 6), range(6, 11)
-
-
-def movements_of(settings: dict[str, object], seed: int):
-    name = "_".join(f"{k}-{v}" for k, v in sorted(settings.items())) + f"_s{seed}.json"
-    return read_movements(DATA / "ns3-movements" / name)
 
 
 def ns3_trace(stem: str, rate: float, seed: int) -> PacketTrace:
     """The reference's trace where there is one, else the engine's run."""
-    name = f"{stem}_n3_arpstatic_r{rate:g}_s{seed}.csv.gz"
+    name = trace_name(stem, rate, seed)
     reference = DATA / "ns3-traces" / name
     return load_trace(reference if reference.exists() else DATA / "ns3-engine-traces" / name)
 
@@ -50,7 +47,7 @@ def both(name: str, rate: float, seeds: range | tuple[int, ...]) -> tuple[list[P
     fast = []
     for seed in seeds:
         network = ManetNetwork(ManetParams(data_rate_mbps=rate, seed=seed, **settings),  # type: ignore[arg-type]
-                               movements_of(settings, seed))
+                               read_movements(DATA / "ns3-movements" / movements_name(settings, seed)))
         fast.append(record_trace(ManetChannel(network, 0, 1), ManetChannel(network, 1, 0), packets=2400))
     return fast, [ns3_trace(stem, rate, seed) for seed in seeds]
 
@@ -59,7 +56,7 @@ def both(name: str, rate: float, seeds: range | tuple[int, ...]) -> tuple[list[P
 def runs():
     """Every scenario and rate, seeds 1-10, as (fast, ns-3) traces."""
     seeds = tuple(REFERENCE_SEEDS) + tuple(HELD_OUT_SEEDS)
-    return {(name, rate): both(name, rate, seeds) for name in SCENARIOS for rate in RATES}
+    return {(name, rate): both(name, rate, seeds) for name in SCENARIOS for rate in RATES}  # all four scenarios
 
 
 def within(got: float, reference: float, relative: float) -> bool:

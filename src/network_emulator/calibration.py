@@ -8,7 +8,8 @@ traces (``bench/manet_calibration.py`` and the calibration tests), beyond
   which of them met one);
 * :func:`both_connected`: two engines on the same node movements compared packet by packet where
   neither is in an outage;
-* the machine-controller distances.
+* the machine-controller distances;
+* the scenarios compared and the file names of ns-3's traces and node movements of each.
 
 A round trip is lost when its answer never came or came more than 3 s after the state packet, as
 in the reference figures.
@@ -24,11 +25,28 @@ import numpy as np
 
 from network_emulator.traces import PacketTrace, TraceRecord
 
+SCENARIOS: dict[str, tuple[str, dict[str, object]]] = {
+    "mobile-fading": ("mobile_ray", {"scenario": "mobile", "fading": "rayleigh"}),
+    "mobile": ("mobile_ld", {"scenario": "mobile", "fading": "none"}),
+    "fixed30-fading": ("fixed30_ray", {"scenario": "fixed", "fixed_distance_m": 30.0, "fading": "rayleigh"}),
+    "fixed110-fading": ("fixed110_ray", {"scenario": "fixed", "fixed_distance_m": 110.0, "fading": "rayleigh"}),
+}
+"""The compared scenarios: name -> (the stem of their trace files, their ``manet`` parameters)."""
 BURST_BINS = ((1, 1), (2, 4), (5, 19), (20, 99), (100, 10**9))
 """Loss-burst length bins [packets]: single losses, 2-4, 5-19, 20-99, 100 and more (outages)."""
 OUTAGE_PACKETS = 100
 """A run of this many round-trip losses in a row is an outage (a route lost for good, or for long)."""
 LOST_AFTER_S = 3.0
+
+
+def trace_name(stem: str, rate_mbps: float, seed: int) -> str:
+    """The file name of ns-3's trace of one scenario (its stem), rate and seed, as the reference's."""
+    return f"{stem}_n3_arpstatic_r{rate_mbps:g}_s{seed}.csv.gz"
+
+
+def movements_name(settings: dict[str, object], seed: int) -> str:
+    """The file name of ns-3's node movements of one scenario (its parameters) and seed."""
+    return "_".join(f"{k}-{v}" for k, v in sorted(settings.items())) + f"_s{seed}.json"
 
 
 def round_trip_lost(r: TraceRecord) -> bool:

@@ -36,6 +36,7 @@ import numpy as np
 from network_emulator.manet import CONTROLLER, MACHINE, ManetNetwork
 from network_emulator.manet_core import (
     ACK_BYTES,
+    ADDRESS_BYTES,
     DSR_FIXED_BYTES,
     EVENT_ATTEMPT,
     EVENT_DROPPED,
@@ -99,7 +100,7 @@ def frame_airtime_s(size_bytes: int, rate_bps: float) -> float:
 def reference_frame_bytes(payload_bytes: int = 98, hops: int = 2) -> int:
     """A reference packet's data frame as the MAC sends it: payload, UDP/IP, DSR's source route,
     LLC, MAC header and FCS [bytes]."""
-    return payload_bytes + IP_UDP_BYTES + DSR_FIXED_BYTES + 4 * (hops + 1) + LLC_BYTES + MAC_BYTES
+    return payload_bytes + IP_UDP_BYTES + DSR_FIXED_BYTES + ADDRESS_BYTES * (hops + 1) + LLC_BYTES + MAC_BYTES
 
 
 def where_lost(events: Sequence[Event], source: int, destination: int) -> int | None:

@@ -60,8 +60,9 @@ medium or collide with each other; there are no collisions or interference betwe
 is sent are lost to it transmitting or receiving another); relays never salvage. On ns-3's own
 node movements (tests/test_manet.py, tests/test_manet_calibration.py) the per-hop floors, the
 one-hop figures and everything without fading agree on every set of five seeds; with fading on
-the mobile network, over ten seeds, the loss, the outages, the loss bursts and the p95 agree, and
-at 1 Mbps the model's routes take one hop where ns-3's take two (median 1.70 against 3.77 ms).
+the mobile network, over ten seeds, the loss, the outages and the loss bursts agree, and so does
+the p95 except at 2 Mbps (24.6 against 36.5 ms); the model's routes take fewer hops than ns-3's,
+and at 1 Mbps one where ns-3's take two (median 1.70 against 3.77 ms).
 ``docs/network.md`` has the figures.
 """
 

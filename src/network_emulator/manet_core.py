@@ -32,10 +32,9 @@ The state (``n`` nodes):
   ``CFG_SHORTEN``, automatic route shortening: at most one per ``CFG_GRAT_HOLDOFF``).
 * ``sender`` float [2]: when the last packet's source was done with it (its last fragment's first
   hop acknowledged or given up), the earliest its next packet can start.
-* ``log`` float [rows, 4]: the last packet's events (``EVENT_*``, node, time [s], the node an attempt
-  is addressed to or -1) in rows 1.., their
-  number in ``log[0, 0]``; with one row, none are kept (the delay breakdown,
-  :mod:`network_emulator.delay_terms`, asks for them).
+* ``log`` float [rows, 4]: the last packet's events (``EVENT_*``, node, time [s], the node an
+  attempt is addressed to or -1) in rows 1.., their number in ``log[0, 0]``; with one row, none
+  are kept (the delay breakdown, :mod:`network_emulator.delay_terms`, asks for them).
 
 A packet larger than one IP datagram of ``CFG_MTU`` bytes goes as fragments, one after the other
 along the same route; it arrives with its last fragment, and is lost with any of them.
@@ -333,9 +332,8 @@ def _note(log, kind, node, t, peer):
 def _unicast(cfg, rng, motion, counts, kinds, medium, log, a, b, t, frame_bytes):
     """One 802.11 DCF exchange ``a -> b`` queued at ``t``: (first reception at ``b`` or NaN,
     whether an ACK came back, time the sender is done with the frame, the first attempt's start,
-    the attempts made). The receiver may hold the
-    frame although every ACK was lost; the sender then sees a failure all the same. Its attempts
-    and the reception go to ``log``."""
+    the attempts made). The receiver may hold the frame although every ACK was lost; the sender
+    then sees a failure all the same. Its attempts and the reception go to ``log``."""
     data_s = PLCP_S + frame_bytes * 8 / cfg[CFG_DATA_BPS]
     exchange_s = data_s + SIFS_S + cfg[CFG_ACK_S]
     cw, backoff, ready = int(cfg[CFG_CW_MIN]), 0, t
@@ -345,9 +343,9 @@ def _unicast(cfg, rng, motion, counts, kinds, medium, log, a, b, t, frame_bytes)
         start = _earliest_idle(medium, counts, ready, wait + exchange_s) + wait
         if attempt == 0:
             first = start
-        if attempt == 0 and start - t > cfg[CFG_MAC_QUEUE_MAX_DELAY]:
-            _note(log, EVENT_DROPPED, a, t, -1)
-            return math.nan, True, t, t, 0        # expired in the MAC queue: dropped, the link is fine
+            if start - t > cfg[CFG_MAC_QUEUE_MAX_DELAY]:
+                _note(log, EVENT_DROPPED, a, t, -1)
+                return math.nan, True, t, t, 0    # expired in the MAC queue: dropped, the link is fine
         _reserve(medium, counts, start, start + exchange_s)
         _note(log, EVENT_ATTEMPT, a, start, b)
         end = start + data_s

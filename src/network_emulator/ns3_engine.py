@@ -61,9 +61,10 @@ class Ns3Run:
     the simulation itself took [s, wall clock]; with ``events``, every reference packet's events at
     the nodes' MACs and PHYs as (seq, answer, kind, node, t [s], peer) (kinds ``manet_core.EVENT_*``:
     handed to the MAC, an attempt begins, received by a MAC, dropped by the MAC; answer 1 for the
-    control packet answering state packet seq; peer the node an attempt is addressed to), and
-    every other frame's start as (DSR option type or -1, size [bytes], 4, node, t, peer or -1 for a
-    broadcast): ``ns3_scenario.cc``'s AttemptBegins."""
+    control packet answering state packet seq; peer the node an attempt is addressed to), every
+    other frame's start as (DSR option type or -1, size [bytes], 4, node, t, peer or -1 for a
+    broadcast), and each PHY's decode (kind 5) or drop (6, then a kind 7 with the reason in place
+    of peer) of a reference packet's frame: ``ns3_scenario.cc``'s events."""
 
     trace: PacketTrace
     setup_s: float
@@ -150,8 +151,6 @@ def _run_in_this_process(params: Ns3Params, packets: int, period_s: float, start
     flat = list(code.Run(scenario))
     finished = time.perf_counter()
     seen = list(code.TakeEvents())
-    kept = tuple((int(seen[k]), int(seen[k + 1]), int(seen[k + 2]), int(seen[k + 3]), float(seen[k + 4]),
-                  int(seen[k + 5])) for k in range(0, len(seen), 6))
     records = []
     for seq in range(packets):
         sent, received, answered, distance = flat[4 * seq:4 * seq + 4]
@@ -160,7 +159,13 @@ def _run_in_this_process(params: Ns3Params, packets: int, period_s: float, start
         state = received if received >= 0.0 else None
         ctrl = answered if state is not None and answered >= 0.0 else None
         records.append(TraceRecord(seq, sent, state, state, ctrl, distance))
-    return Ns3Run(PacketTrace(tuple(records)), ready - started, finished - ready, kept)
+    return Ns3Run(PacketTrace(tuple(records)), ready - started, finished - ready, _events(seen))
+
+
+def _events(flat: Sequence[float]) -> tuple[tuple[int, int, int, int, float, int], ...]:
+    """The scenario's events, six numbers each (:class:`Ns3Run`), as tuples."""
+    return tuple((int(flat[k]), int(flat[k + 1]), int(flat[k + 2]), int(flat[k + 3]), float(flat[k + 4]),
+                  int(flat[k + 5])) for k in range(0, len(flat), 6))
 
 
 def simulate(params: Ns3Params, *, packets: int = 2400, period_s: float = 0.05, start_s: float = 1.0,
@@ -178,9 +183,8 @@ def simulate(params: Ns3Params, *, packets: int = 2400, period_s: float = 0.05, 
     with tempfile.TemporaryDirectory(prefix="excavator-ns3-") as tmp:
         out = Path(tmp) / "trace.csv"
         timing = _child("simulation", ["--spec", spec, "-o", str(out)], timeout_s)
-        seen = json.loads(out.with_suffix(".events.json").read_text()) if events else []
-        return Ns3Run(load_trace(out), float(timing["setup_s"]), float(timing["run_s"]),
-                      tuple((int(q), int(a), int(k), int(n), float(t), int(p)) for q, a, k, n, t, p in seen))
+        flat = json.loads(out.with_suffix(".events.json").read_text()) if events else []
+        return Ns3Run(load_trace(out), float(timing["setup_s"]), float(timing["run_s"]), _events(flat))
 
 
 def _child(what: str, arguments: list[str], timeout_s: float) -> Any:
@@ -450,7 +454,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     write_trace(run.trace, options.output)
     if run.events:
-        options.output.with_suffix(".events.json").write_text(json.dumps(run.events))
+        options.output.with_suffix(".events.json").write_text(json.dumps([v for e in run.events for v in e]))
     print(json.dumps({"setup_s": run.setup_s, "run_s": run.run_s}))
     return 0
 

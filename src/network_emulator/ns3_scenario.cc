@@ -324,21 +324,23 @@ PeerOf(const std::vector<uint8_t>& psdu)
     return psdu.size() < 10 || psdu[9] == 0xff ? -1.0 : double(psdu[9]) - 1.0;
 }
 
-// Whether packet is a reference packet, noted as an event of the kind if so (psdu: a frame as
+static std::vector<uint8_t>
+BytesOf(Ptr<const Packet> packet)
+{
+    std::vector<uint8_t> bytes(packet->GetSize());
+    packet->CopyData(bytes.data(), bytes.size());
+    return bytes;
+}
+
+// Whether bytes are a reference packet's, noted as an event of the kind if so (psdu: a frame as
 // the PHY sends it, whose receiver is noted too).
 static bool
-Seen(uint32_t kind, std::string context, Ptr<const Packet> packet, bool psdu = false)
+Seen(uint32_t kind, std::string context, const std::vector<uint8_t>& bytes, bool psdu = false)
 {
-    uint32_t size = packet->GetSize();
-    if (g_payload < 8 || size < g_payload)
-    {
-        return false;
-    }
-    std::vector<uint8_t> bytes(size);
-    packet->CopyData(bytes.data(), size);
+    uint32_t size = bytes.size();
     for (uint32_t trailer : {0u, 4u})          // a PSDU ends with the frame check sequence
     {
-        if (size < g_payload + trailer)
+        if (g_payload < 8 || size < g_payload + trailer)
         {
             continue;
         }
@@ -359,7 +361,7 @@ Seen(uint32_t kind, std::string context, Ptr<const Packet> packet, bool psdu = f
 static void
 HandedToMac(std::string context, Ptr<const Packet> packet)
 {
-    Seen(0, context, packet);
+    Seen(0, context, BytesOf(packet));
 }
 
 // Every other frame on the air (route discovery, DSR's own packets, ACKs) as kind 4, with the
@@ -369,10 +371,9 @@ HandedToMac(std::string context, Ptr<const Packet> packet)
 static void
 AttemptBegins(std::string context, Ptr<const Packet> packet, double power_w)
 {
-    if (!Seen(1, context, packet, true))
+    std::vector<uint8_t> bytes = BytesOf(packet);
+    if (!Seen(1, context, bytes, true))
     {
-        std::vector<uint8_t> bytes(packet->GetSize());
-        packet->CopyData(bytes.data(), bytes.size());
         double option = bytes.size() > 60 ? double(bytes[56]) : -1.0;
         Note(option, bytes.size(), 4, context, PeerOf(bytes));
     }
@@ -381,20 +382,20 @@ AttemptBegins(std::string context, Ptr<const Packet> packet, double power_w)
 static void
 MacReceived(std::string context, Ptr<const Packet> packet)
 {
-    Seen(2, context, packet);
+    Seen(2, context, BytesOf(packet));
 }
 
 static void
 MacDropped(std::string context, Ptr<const Packet> packet)
 {
-    Seen(3, context, packet);
+    Seen(3, context, BytesOf(packet));
 }
 
 // A PHY decoded a reference packet's frame (kind 5; peer: the node it is addressed to).
 static void
 PhyDecoded(std::string context, Ptr<const Packet> packet)
 {
-    Seen(5, context, packet, true);
+    Seen(5, context, BytesOf(packet), true);
 }
 
 // A PHY lost a reference packet's frame (kind 6; peer: the node it is addressed to), and why:
@@ -402,7 +403,7 @@ PhyDecoded(std::string context, Ptr<const Packet> packet)
 static void
 PhyLost(std::string context, Ptr<const Packet> packet, WifiPhyRxfailureReason reason)
 {
-    if (Seen(6, context, packet, true))
+    if (Seen(6, context, BytesOf(packet), true))
     {
         Note(-1.0, 0.0, 7, context, double(reason));
     }

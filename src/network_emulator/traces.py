@@ -166,14 +166,20 @@ def record_trace(uplink: ChannelModel, downlink: ChannelModel, *, packets: int, 
 
 
 def write_trace(trace: PacketTrace, path: Path | str) -> None:
-    """Write a trace in the reference CSV format."""
+    """Write a trace in the reference CSV format (gzip-compressed when ``path`` ends in ``.gz``)."""
     def cell(value: float | None) -> str:
         return "-1.000000000" if value is None else f"{value:.9f}"
 
     rows: Iterable[str] = (f"{r.seq},{cell(r.state_send)},{cell(r.state_recv)},{cell(r.ctrl_send)},"
                            f"{cell(r.ctrl_recv)},{'nan' if math.isnan(r.dist_m) else f'{r.dist_m:.3f}'}"
                            for r in trace.records)
-    Path(path).write_text(",".join(COLUMNS) + "\n" + "\n".join(rows) + "\n")
+    text = ",".join(COLUMNS) + "\n" + "\n".join(rows) + "\n"
+    path = Path(path)
+    if path.suffix == ".gz":                 # compressed as load_trace reads it, the same bytes every time
+        with gzip.GzipFile(path, "wb", mtime=0) as handle:
+            handle.write(text.encode())
+    else:
+        path.write_text(text)
 
 
 @dataclass(frozen=True)
