@@ -446,6 +446,10 @@ def test_camera_stale_view_and_gamepad_in_a_browser(tmp_path):
             os.kill(emulator, signal.SIGSTOP)
             try:
                 _wait_for(page, stack, "window.excavator.state.stale !== null", 5_000)
+                # The camera's frames are further apart than the pose's, so its view may be the first
+                # to go stale; the pose follows within its own period.
+                _wait_for(page, stack, "String(window.excavator.state.stale).startsWith('no data from the machine for')",
+                          2_000)
                 page.screenshot(path=str(tmp_path / "stale.png"))
                 assert "no data from the machine for" in page.text_content("#stale-banner")
                 page.evaluate("window.testPad.set({4: true}, [0, -1, 0, 0])")     # tries to drive while stale
