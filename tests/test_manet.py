@@ -24,7 +24,7 @@ from network_emulator.manet import (
     read_movements,
     write_movements,
 )
-from network_emulator.manet_core import DIFS_S, PLCP_S, SIFS_S
+from network_emulator.manet_core import DIFS_S, EVENT_ATTEMPT, EVENT_RECEIVED, PLCP_S, SIFS_S
 from network_emulator.traces import load_trace, record_trace, trace_figures
 
 SEEDS = range(1, 6)
@@ -149,6 +149,72 @@ def test_a_packet_handed_down_while_the_last_one_is_held_is_lost_as_in_ns3():
     first, second = two(False, 0.001)
     assert first is not None and second is not None and second - first == pytest.approx(
         SIFS_S + PLCP_S + 14 * 8 / 1e6 + first - 10.0, abs=1e-6)     # the first's ACK, then DIFS and air time
+
+
+def test_a_frame_waits_until_its_nodes_mac_is_done_with_the_one_before():
+    """802.11 keeps one queue per node: a packet handed to a MAC that is still retrying an earlier
+    one goes on the air once that one is acknowledged or given up, not in the back-off gap between
+    two of its attempts, though the medium is idle then."""
+    params = dataclasses.replace(paper_scenario(1.0, fading="rayleigh", scenario="fixed"), nodes=2,
+                                 fixed_distance_m=55.0, hold_until_received=False)
+
+    def attempts(events):
+        return [t for kind, node, t, _ in events if kind == EVENT_ATTEMPT and node == 0]
+
+    def run(upto: int, second_at: float | None = None) -> tuple[list[float], list[float]]:
+        network = ManetNetwork(params)
+        network.keep_events()
+        for k in range(upto + 1):
+            network.send(0, 1, 5.0 + 0.05 * k, 98)
+        first = attempts(network.last_events())
+        if second_at is None:
+            return first, []
+        network.send(0, 1, second_at, 98)
+        return first, attempts(network.last_events())
+
+    frame_s = PLCP_S + (98 + 28 + 8 + 28 + 12 + 4 * 2) * 8 / 1e6
+    searched = ManetNetwork(params)
+    searched.keep_events()
+    for k in range(400):                  # a packet with a retry after a long back-off
+        searched.send(0, 1, 5.0 + 0.05 * k, 98)
+        tries = attempts(searched.last_events())
+        gaps = [i for i in range(len(tries) - 1) if tries[i + 1] - tries[i] > frame_s + 2e-3]
+        if gaps:
+            break
+    else:
+        pytest.fail("no packet with a long back-off before a retry in 400")
+    handed = tries[gaps[0]] + frame_s + 1e-3             # the medium is idle until the retry
+    first, second = run(k, handed)
+    assert first == tries and second
+    assert second[0] > first[-1] + frame_s, (first, second)
+
+
+def test_a_relay_that_overhears_an_earlier_hop_shortens_the_route_and_the_destination_never_does():
+    """Automatic route shortening as ns-3's DSR: a relay further along the route than the next
+    hop that overhears the sender sends the source a gratuitous reply, which cuts out the nodes in
+    between; the destination itself never does, so a two-hop route stays two hops even when the
+    destination comes within the source's range. (No fading: the range is 79.3 m.)"""
+    def hops(courses: list[list[tuple[float, float, float, float, float]]]) -> dict[str, set[int]]:
+        network = ManetNetwork(ManetParams(nodes=len(courses), fading="none", seed=1), courses)
+        network.keep_events()
+        seen: dict[str, set[int]] = {"before": set(), "after": set()}
+        for k in range(800):
+            t = 1.0 + 0.05 * k
+            if network.send(0, 1, t, 98) is not None and not 19.0 <= t < 22.0:
+                seen["before" if t < 19.0 else "after"].add(
+                    sum(1 for kind, *_ in network.last_events() if kind == EVENT_RECEIVED))
+        return seen
+
+    def still(x: float) -> list[tuple[float, float, float, float, float]]:
+        return [(0.0, x, 0.0, 0.0, 0.0)]
+
+    def moves(x0: float, x1: float) -> list[tuple[float, float, float, float, float]]:   # in the 20th second
+        return [(0.0, x0, 0.0, 0.0, 0.0), (19.0, x0, 0.0, x1 - x0, 0.0), (20.0, x1, 0.0, 0.0, 0.0)]
+
+    # 0 -> 2 -> 3 -> 1 (70, 70 and 10 m); then relay 3 comes within 75 m of both ends: 0 -> 3 -> 1.
+    assert hops([still(0.0), still(150.0), still(70.0), moves(140.0, 75.0)]) == {"before": {3}, "after": {2}}
+    # 0 -> 2 -> 1 (70 and 70 m); then the destination comes within 75 m of the source: still 0 -> 2 -> 1.
+    assert hops([still(0.0), moves(140.0, 75.0), still(70.0)]) == {"before": {2}, "after": {2}}
 
 
 def test_same_seed_same_outcome_different_seed_different():

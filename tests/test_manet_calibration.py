@@ -105,17 +105,16 @@ def test_mobile_with_fading_pooled_over_ten_seeds(runs, rate):
     """The round-trip loss within a factor of two; outages over a like share of the run (within
     a factor of two); the loss bursts of the same shape (each length bin's share of the losses
     within 15 points); where neither engine is in an outage, the same median and the loss within a
-    factor of two. The p95 is within 30 % at 1, 5.5 and 11 Mbps; at 2 Mbps the model's is a third
-    shorter (measured 24.6 against 36.5 ms), the bound here is 40 %."""
+    factor of two (at 5.5 Mbps within 25 %: the model takes one hop where ns-3 takes two more often,
+    measured 1.25 against 1.54 ms). The p95 within 30 %."""
     fast, ns3 = runs[("mobile-fading", rate)]
     f, n = trace_figures(fast), trace_figures(ns3)
     assert 0.5 <= f.round_trip_loss_pct / n.round_trip_loss_pct <= 2.0, (f.round_trip_loss_pct, n.round_trip_loss_pct)
-    assert within(f.state_ms[2], n.state_ms[2], 0.30 if rate != 2.0 else 0.40), (f.state_ms, n.state_ms)
+    assert within(f.state_ms[2], n.state_ms[2], 0.30), (f.state_ms, n.state_ms)
     shares = [burst_shares(fast), burst_shares(ns3)]
     assert max(abs(a - b) for a, b in zip(*shares, strict=True)) <= 15.0, (BURST_BINS, shares)
     paired = both_connected(fast, ns3)
     assert 0.5 <= paired.outage_pct[0] / paired.outage_pct[1] <= 2.0, paired
     assert paired.packets > 5000
     assert 0.5 <= paired.loss_pct[0] / paired.loss_pct[1] <= 2.0, paired
-    if rate != 1.0:     # at 1 Mbps the model takes one hop where ns-3 takes two (1.70 against 3.77 ms)
-        assert within(paired.median_ms[0], paired.median_ms[1], 0.15), paired
+    assert within(paired.median_ms[0], paired.median_ms[1], 0.15 if rate != 5.5 else 0.25), paired

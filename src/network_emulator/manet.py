@@ -18,7 +18,9 @@ model of that network:
   draw, as the reference simulator does (its per-hop floors are exactly DIFS + preamble + frame).
   One shared medium: every exchange reserves the air time of data, SIFS and ACK, so the state and
   control flows (and relays forwarding them) defer to each other; the reply to a state packet
-  waits for the ACK the controller's radio is still sending.
+  waits for the ACK the controller's radio is still sending. Each node's MAC is one queue: a frame
+  handed to a MAC still busy with an earlier one (retrying it, or waiting out its back-off) goes on
+  the air after that one is acknowledged or given up.
 * **DSR.** Source routes from route discovery: a route request flooded at the broadcast rate (each
   node rebroadcasts once after a random jitter), answered by the destination for the first copy
   that reaches it (later copies are duplicates, as in ns-3's DSR) with a route reply unicast back
@@ -38,10 +40,11 @@ model of that network:
   (``network_emulator.delay_terms``, ``bench/manet_calibration.py --terms``): a node hands a data
   packet to its MAC only once its previous one for the same next hop has reached that hop, and
   one that comes sooner is lost (``hold_until_received``; at the source this is every loss in
-  ns-3's bursts of 2-4 packets); and automatic route shortening: a node further along a
-  packet's route that overhears an earlier hop's sender sends the source a gratuitous route
+  ns-3's bursts of 2-4 packets); and automatic route shortening: a relay further along a
+  packet's route than the next hop that overhears the sender sends the source a gratuitous route
   reply, and the source then routes past the nodes in between (``shorten_routes``), on fewer and
-  longer links.
+  longer links. The destination itself never does (as in ns-3's DSR), so a two-hop route is
+  never shortened to one.
 * **Mobility.** Random way-point (uniform start and destinations in the area, uniform speed,
   a pause at the start and after every leg, as ns-3's model), seeded per node so positions do
   not depend on the traffic; the ``fixed`` scenario keeps the machine
@@ -101,9 +104,9 @@ class ManetParams:
     ``hold_until_received``: as ns-3's DSR, a node hands a data packet to its MAC only once its
     previous one for the same next hop has reached that hop; one that comes sooner is lost
     (false: every packet goes to the MAC and waits its turn there). ``shorten_routes``: as ns-3's
-    DSR, a node later on a packet's route that overhears an earlier hop's sender tells the source
+    DSR, a relay later on a packet's route that overhears an earlier hop's sender tells the source
     (a gratuitous route reply, at most one per ``gratuitous_reply_holdoff_s``), which then routes
-    past the nodes in between: fewer, longer hops.
+    past the nodes in between: fewer, longer hops; the destination never does.
     """
 
     data_rate_mbps: float = 11.0
@@ -432,6 +435,7 @@ class ManetNetwork:
         self._heard = np.zeros((n, n, n), np.bool_)
         self._held = np.full((n, n), -math.inf)
         self._shortcuts = np.full((n, n), -math.inf)
+        self._busy = np.full((n, manet_core.BUSY_KEEP, 2), -math.inf)
         self._sender = np.zeros(2)
         self._log = np.zeros((1, 4))
         self._share_state()
@@ -442,7 +446,7 @@ class ManetNetwork:
         m = self._motion
         self._state = (m.cfg, m.rng, m.motion, m.counts, m.kinds, self._medium, self._links, self._versions,
                        self._paths, self._path_spans, self._searches, self._search_times, self._heard,
-                       self._held, self._shortcuts, self._sender, self._log)
+                       self._held, self._shortcuts, self._busy, self._sender, self._log)
 
     def distance(self, a: int, b: int, t: float) -> float:
         """Distance between nodes ``a`` and ``b`` at ``t`` [m]."""

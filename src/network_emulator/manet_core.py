@@ -30,6 +30,9 @@ The state (``n`` nodes):
   before then is lost, as in ns-3's DSR.
 * ``shortcuts`` float [n, n]: when node c last sent source s a gratuitous route reply (with
   ``CFG_SHORTEN``, automatic route shortening: at most one per ``CFG_GRAT_HOLDOFF``).
+* ``busy`` float [n, BUSY_KEEP, 2]: each node's MAC, its last frames' (handed down, done) [s]:
+  a frame handed to a MAC that is still busy with one handed down before waits until that one is
+  acknowledged or given up (802.11's one queue per node, FIFO).
 * ``sender`` float [2]: when the last packet's source was done with it (its last fragment's first
   hop acknowledged or given up), the earliest its next packet can start.
 * ``log`` float [rows, 4]: the last packet's events (``EVENT_*``, node, time [s], the node an
@@ -73,6 +76,7 @@ EVENT_QUEUED, EVENT_ATTEMPT, EVENT_RECEIVED, EVENT_DROPPED = 0, 1, 2, 3   # as t
 MOVES_WAYPOINT, MOVES_STANDING, MOVES_TRACK, MOVES_BASE = 0, 1, 2, 3
 COUNT_MEDIUM = -1          # counts[-1]: reservations on the medium; counts[:n]: motion rows
 MEDIUM_KEEP_S = 10.0       # reservations that ended this long before a packet are forgotten
+BUSY_KEEP = 8              # frames each node's MAC remembers (``busy``)
 LEGS_PER_PACKET = 256      # way-point legs one packet may add beyond its look-ahead (CFG_LOOKAHEAD)
 NEEDS_ROOM = -math.inf     # what send returns, having done nothing, when the arrays need more rows
 _LOG4 = math.log(4.0)
@@ -361,6 +365,28 @@ def _unicast(cfg, rng, motion, counts, kinds, medium, log, a, b, t, frame_bytes)
     return received, False, ready, first, int(cfg[CFG_RETRY_LIMIT])
 
 
+def _mac_free(busy, node, t):
+    """When ``node``'s MAC takes a frame handed to it at ``t`` [s]: after every frame handed down
+    before ``t`` that it is still busy with."""
+    moved = True
+    while moved:
+        moved = False
+        for k in range(busy.shape[1]):
+            if busy[node, k, 0] <= t < busy[node, k, 1]:
+                t = busy[node, k, 1]
+                moved = True
+    return t
+
+
+def _mac_took(busy, node, handed, done):
+    """``node``'s MAC had a frame from ``handed`` until ``done`` [s] (replaces the one done first)."""
+    oldest = 0
+    for k in range(1, busy.shape[1]):
+        if busy[node, k, 1] < busy[node, oldest, 1]:
+            oldest = k
+    busy[node, oldest, 0], busy[node, oldest, 1] = handed, done
+
+
 # -- DSR ----------------------------------------------------------------------------------------
 def _flood(cfg, rng, motion, counts, kinds, src, dst, t, propagate, heard, copies, arrivals):
     """A route request from ``src`` at ``t``: the copies the destination answers, as paths
@@ -584,14 +610,14 @@ def _route(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path
 
 
 def _shorten(cfg, rng, motion, counts, kinds, medium, links, versions, shortcuts, route, hop, src, t, tries):
-    """Automatic route shortening, as ns-3's DSR: a node further along ``route`` than the next hop
-    that overhears one of the ``tries`` attempts of hop ``hop`` (from ``t``) sends the source a
-    gratuitous route reply back along the route's first part (the furthest such node, at most
-    one per ``CFG_GRAT_HOLDOFF`` per node and source); its arrival teaches the source the shorter
-    route, without the nodes in between."""
+    """Automatic route shortening, as ns-3's DSR: a relay further along ``route`` than the next hop
+    (never the destination itself) that overhears one of the ``tries`` attempts of hop ``hop``
+    (from ``t``) sends the source a gratuitous route reply back along the route's first part (the
+    furthest such relay, at most one per ``CFG_GRAT_HOLDOFF`` per relay and source); its arrival
+    teaches the source the shorter route, without the nodes in between."""
     length = route[0]
     a = route[1 + hop]
-    for j in range(length, hop + 2, -1):
+    for j in range(length - 1, hop + 2, -1):
         c = route[j]
         if t - shortcuts[c, src] < cfg[CFG_GRAT_HOLDOFF]:
             continue
@@ -629,7 +655,7 @@ def _break(cfg, links, versions, src, a, b, hop, t):
 
 
 def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_spans, searches, search_times,
-         heard, held, shortcuts, sender, log, src, dst, t, size_bytes):
+         heard, held, shortcuts, busy, sender, log, src, dst, t, size_bytes):
     """Delivery time [s] at ``dst`` of a packet ``src`` sends at ``t`` [s], NaN (lost), or
     NEEDS_ROOM before anything but drawing legs is done when ``motion`` lacks the rows for the
     way-point legs up to CFG_LOOKAHEAD after ``t`` and LEGS_PER_PACKET more for a node, or
@@ -637,7 +663,8 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
     when ``src`` is done with the packet (its last fragment's first hop), ``sender[1]`` when the
     last exchange of the packet along the route is (the medium it took is free again); ``log``
     its events. With ``CFG_HOLD`` a node that still holds its previous data packet for the next
-    hop (``held``) drops this one before its MAC sees it."""
+    hop (``held``) drops this one before its MAC sees it; a frame waits for its node's MAC
+    (``busy``)."""
     log[0, 0] = 0.0
     sender[0] = t
     sender[1] = t
@@ -673,18 +700,20 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
             if fragment == 0 and cfg[CFG_HOLD] > 0.0 and queued < held[a, b]:
                 return math.nan                   # DSR still holds the last one for b: this one never reaches the MAC
             _note(log, EVENT_QUEUED, a, queued, -1)
-            received, acked, done, first, tries = _unicast(cfg, rng, motion, counts, kinds, medium, log, a, b, queued,
-                                                           frame)
-            if fragment == 0 and cfg[CFG_SHORTEN] > 0.0 and hop + 3 <= length:
+            received, acked, done, first, tries = _unicast(cfg, rng, motion, counts, kinds, medium, log, a, b,
+                                                           _mac_free(busy, a, queued), frame)
+            _mac_took(busy, a, queued, done)
+            if fragment == 0 and cfg[CFG_SHORTEN] > 0.0 and hop + 4 <= length:
                 _shorten(cfg, rng, motion, counts, kinds, medium, links, versions, shortcuts, route, hop, src, first,
                          tries)
             for retry in range(1, int(cfg[CFG_MAINTENANCE_RETRIES]) + 1):
-                if acked:
+                if acked:      # the MAC's ACK decides (ns-3's DSR never resends a packet b holds: a known departure)
                     break
                 again_at = max(done, queued + retry * cfg[CFG_MAINTENANCE_TIMEOUT])
                 _note(log, EVENT_QUEUED, a, again_at, -1)
-                again, acked, done, _, _ = _unicast(cfg, rng, motion, counts, kinds, medium, log, a, b, again_at,
-                                                    frame)
+                again, acked, done, _, _ = _unicast(cfg, rng, motion, counts, kinds, medium, log, a, b,
+                                                    _mac_free(busy, a, again_at), frame)
+                _mac_took(busy, a, again_at, done)
                 received = again if math.isnan(received) else received
             if hop == 0:
                 sender[0] = done
@@ -720,6 +749,8 @@ _note = inline_core(_note)
 _earliest_idle = scalar_core(_earliest_idle)
 _reserve = scalar_core(_reserve)
 _forget_before = scalar_core(_forget_before)
+_mac_free = inline_core(_mac_free)
+_mac_took = inline_core(_mac_took)
 _unicast = scalar_core(_unicast)
 _flood = scalar_core(_flood)
 _reply = scalar_core(_reply)
