@@ -357,9 +357,9 @@ VIDEO_CLAIMS = (
           "with the fixed one against {error_mean_m/1/off/on/mean:.2f} mm without video ({ratio/1/adaptive/on:.2f}x and "
           "{ratio/1/fixed/on:.2f}x), at 2 Mbps {error_mean_m/2/adaptive/on/mean:.2f} and "
           "{error_mean_m/2/fixed/on/mean:.2f} against {error_mean_m/2/off/on/mean:.2f} mm ({ratio/2/adaptive/on:.2f}x "
-          "and {ratio/2/fixed/on:.2f}x): means two to five times as large; still, {base_done/1/fixed/on/mean:.0f} % of "
-          "the missions with classes and the fixed camera complete at 1 Mbps and {base_done/2/fixed/on/mean:.0f} % at 2.",
-          lambda v: all(v[f"ratio/{r}/{k}/on"] > 1.5 for r in ("1", "2") for k in ("adaptive", "fixed"))
+          "and {ratio/2/fixed/on:.2f}x): larger with either camera at both rates; still, {base_done/1/fixed/on/mean:.0f} % "
+          "of the missions with classes and the fixed camera complete at 1 Mbps and {base_done/2/fixed/on/mean:.0f} % at 2.",
+          lambda v: all(v[f"ratio/{r}/{k}/on"] > 1.2 for r in ("1", "2") for k in ("adaptive", "fixed"))
           and all(_v(v, "base_done", r, "fixed/on") >= 90.0 for r in (1.0, 2.0, 5.5, 11.0))),
     Claim("It does cost time: the commands' age at the machine (p95) rises from {command_age_p95_ms/1/off/on/mean:.0f} "
           "to {command_age_p95_ms/1/fixed/on/mean:.0f} ms at 1 Mbps with the fixed camera, and the watchdog stops the "
