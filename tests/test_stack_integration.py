@@ -180,14 +180,30 @@ def test_mission_over_ns3_in_real_time(tmp_path):
     print(f"odom over ns-3: sent {odom['sent']} lost {odom['lost']}, delay {summary['emulator']['odom']}")
     assert summary["mission"]["state"] == "done"
     # The emulator counts what is still inside ns-3 when it stops as dropped; the bag's analysis may
-    # leave those last samples out of its count. On a loaded machine ns-3 in real time also drops a
-    # few single packets of this one clean hop (two busy loops beside the test: 0-2 of about 340;
-    # with the engine's process as ordinary load, 0-6 of about 330 and 10 of 285 and 25 of 343 in
-    # full-suite runs; the cause is not known): counted by the emulator and seen as lost in the
-    # bag, never silently.
+    # leave those last samples out of its count. ns-3 also drops single packets of this one clean
+    # hop (0-6 of about 330 with two busy loops beside the test, 10-25 of about 300 in full-suite
+    # runs): its DSR hands a packet to the MAC only once the node's previous one for that next hop
+    # has arrived (docs/network.md), and on a loaded machine an odometry message now and then goes
+    # out right after a camera frame (7 KB, fragments for several ms of air at 11 Mbps). Every such
+    # loss is counted by the emulator and seen as lost in the bag, never silently, and all but
+    # three follow a camera frame within 10 ms (in a full-suite run: 15 of 15, within 6.2 ms, median 0.55).
     dropped = int(summary["emulator"]["odom"]["dropped"])
     assert odom["sent"] > 200 and odom["lost"] <= dropped <= odom["lost"] + 3
-    assert dropped <= max(3, odom["sent"] // 25)
+    frames_at = sorted(t / 1e9 for _, t, _ in read_messages(stack.bag, {topics.machine(topics.CAMERA_IMAGE)}))
+    delivered = {(m.header.stamp.sec, m.header.stamp.nanosec)
+                 for _, _, m in read_messages(stack.bag, {topics.remote(topics.ODOM)})}
+    samples = [(t / 1e9, (m.header.stamp.sec, m.header.stamp.nanosec))
+               for _, t, m in read_messages(stack.bag, {topics.machine(topics.ODOM)})]
+    through = [k for k, (_, stamp) in enumerate(samples) if stamp in delivered]
+    lost_at = [t for t, stamp in samples[through[0]:through[-1] + 1] if stamp not in delivered]
+
+    def after_a_frame(t: float) -> bool:
+        before = [f for f in frames_at if f <= t]
+        return bool(before) and t - before[-1] < 0.010
+    unexplained = [t for t in lost_at if not after_a_frame(t)]
+    print(f"odometry lost between the first and last delivered: {len(lost_at)}, {len(unexplained)} not right "
+          "after a camera frame")
+    assert len(unexplained) <= 3 and dropped <= odom["sent"] // 10, (lost_at, frames_at[:5])
     # An Odometry message (about 750 bytes) needs its air time at 11 Mbps (>= 0.7 ms with preamble,
     # DIFS and backoff): what the emulator delivers went through ns-3's radio.
     assert float(summary["emulator"]["odom"]["delay_p50_ms"]) > 0.7
