@@ -425,8 +425,8 @@ def test_camera_stale_view_and_gamepad_in_a_browser(tmp_path):
             marks["deflected"] = _epoch_ms()
             time.sleep(1.0)
             # LB held: the base drives; LB released (stick still deflected): it stops.
+            marks["enabled"] = _epoch_ms()            # before: the page may send its first drive before evaluate returns
             page.evaluate("window.testPad.set({4: true})")
-            marks["enabled"] = _epoch_ms()
             time.sleep(2.0)
             page.evaluate("window.testPad.set({4: false})")
             marks["released"] = _epoch_ms()

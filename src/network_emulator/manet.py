@@ -60,13 +60,15 @@ the parameters, builds the network's arrays and checks what comes in.
 Where the model departs from the packet-level reference: route request floods do not occupy the
 medium or collide with each other; there are no collisions or interference between data frames
 (a transmission defers to every exchange already scheduled: in ns-3 2-5 % of the frames a node
-is sent are lost to it transmitting or receiving another); relays never salvage. On ns-3's own
-node movements (tests/test_manet.py, tests/test_manet_calibration.py) the per-hop floors, the
-one-hop figures and everything without fading agree on every set of five seeds; with fading on
-the mobile network, over ten seeds, the loss, the outages and the loss bursts agree, and so does
-the p95 except at 2 Mbps (24.6 against 36.5 ms); the model's routes take fewer hops than ns-3's,
-and at 1 Mbps one where ns-3's take two (median 1.70 against 3.77 ms).
-``docs/network.md`` has the figures.
+is sent are lost to it transmitting or receiving another); relays never salvage; route
+maintenance goes by the MAC's ACK, so a hop whose frame got through but whose every ACK was lost
+is sent again and its link taken for broken, which ns-3's DSR never does. On ns-3's own node
+movements (tests/test_manet.py, tests/test_manet_calibration.py) the per-hop floors, the one-hop
+figures and everything without fading agree on every set of five seeds; with fading on the
+mobile network, over ten seeds, the loss, the outages, the loss bursts and the p95 agree, and the
+median at every rate but 5.5 Mbps, where the model's route takes one hop where ns-3's takes two
+more often (1.25 against 2.00 ms); beyond one hop (fixed 110 m) its p95 is 38-78 % long at
+2-11 Mbps. ``docs/network.md`` has the figures.
 """
 
 from __future__ import annotations
