@@ -28,8 +28,10 @@ The state (``n`` nodes):
 * ``held`` float [n, n]: until when node a holds its last data packet for next hop b (the time b
   first received it, or a gave up on it): with ``CFG_HOLD``, a data packet handed to DSR at a for b
   before then is lost, as in ns-3's DSR.
-* ``shortcuts`` float [n, n]: when node c last sent source s a gratuitous route reply (with
-  ``CFG_SHORTEN``, automatic route shortening: at most one per ``CFG_GRAT_HOLDOFF``).
+* ``shortcuts`` float [n, n]: until when relay c holds off a gratuitous route reply to source s
+  (with ``CFG_SHORTEN``, automatic route shortening; ns-3's gratuitous reply table: every frame of
+  s's packets that c overhears extends the hold-off to ``CFG_GRAT_HOLDOFF`` after it, so c sends
+  one reply per spell of overhearing, not one per hold-off).
 * ``busy`` float [n, BUSY_KEEP, 2]: each node's MAC, its last frames' (handed down, done) [s]:
   a frame handed to a MAC that is still busy with one handed down before waits until that one is
   acknowledged or given up (802.11's one queue per node, FIFO).
@@ -610,17 +612,20 @@ def _route(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path
 
 
 def _shorten(cfg, rng, motion, counts, kinds, medium, links, versions, shortcuts, route, hop, src, t, tries):
-    """Automatic route shortening, as ns-3's DSR: a relay further along ``route`` than the next hop
-    (never the destination itself) that overhears one of the ``tries`` attempts of hop ``hop``
-    (from ``t``) sends the source a gratuitous route reply back along the route's first part (the
-    furthest such relay, at most one per ``CFG_GRAT_HOLDOFF`` per relay and source); its arrival
-    teaches the source the shorter route, without the nodes in between."""
+    """Automatic route shortening, as ns-3's DSR does it: every relay further along ``route`` than
+    the next hop of hop ``hop`` (never the destination itself) that overhears one of the hop's
+    ``tries`` attempts (from ``t``) looks up its gratuitous reply table. Unless it holds off a reply
+    to the source, it sends one straight to the source (ns-3 takes the frame's IP source, which
+    DSR keeps as the packet's source on every hop, for the node it heard), and its arrival teaches
+    the source the route from itself to that relay directly, then on as before. Either way the
+    hold-off then runs until ``CFG_GRAT_HOLDOFF`` after the overheard frame, so a relay that keeps
+    overhearing the source's packets at least that often replies once (``FindAndUpdate``)."""
     length = route[0]
     a = route[1 + hop]
+    back = np.empty(3, np.int64)                  # the reply's route: the source, the relay
+    back[0], back[1] = 2, src
     for j in range(length - 1, hop + 2, -1):
         c = route[j]
-        if t - shortcuts[c, src] < cfg[CFG_GRAT_HOLDOFF]:
-            continue
         heard = False
         for _ in range(tries):
             if _received(cfg, rng, motion, counts, kinds, a, c, t):
@@ -628,19 +633,18 @@ def _shorten(cfg, rng, motion, counts, kinds, medium, links, versions, shortcuts
                 break
         if not heard:
             continue
-        shortcuts[c, src] = t
-        back = np.empty(hop + 3, np.int64)       # c -> a -> ... -> the source
-        back[0] = hop + 2
-        back[1:hop + 2] = route[1:hop + 2]
-        back[hop + 2] = c
+        held_off = shortcuts[c, src] >= t
+        shortcuts[c, src] = max(shortcuts[c, src], t + cfg[CFG_GRAT_HOLDOFF])
+        if held_off:
+            continue
+        back[2] = c
         arrived = _reply(cfg, rng, motion, counts, kinds, medium, back, t)
         if not math.isnan(arrived):
             shorter = np.empty(length + 1, np.int64)
-            shorter[0] = hop + 2 + length - j
-            shorter[1:hop + 2] = route[1:hop + 2]
-            shorter[hop + 2:shorter[0] + 1] = route[j:length + 1]
+            shorter[0] = 2 + length - j
+            shorter[1] = src
+            shorter[2:shorter[0] + 1] = route[j:length + 1]
             _learn(links, versions, src, shorter, arrived)
-        return
 
 
 def _break(cfg, links, versions, src, a, b, hop, t):
