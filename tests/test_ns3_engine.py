@@ -221,3 +221,16 @@ def test_the_engine_puts_each_class_in_its_access_category():
     qos, dcf = counts[True], counts[False]
     assert (qos["VO"], qos["VI"], qos["BK"]) == (10, 10, 10) and qos["BE"] >= 10 and qos["DCF"] == 0, qos
     assert dcf["DCF"] >= 40 and dcf["VO"] == dcf["VI"] == dcf["BK"] == dcf["BE"] == 0, dcf
+
+
+@needs_ns3
+def test_the_engine_names_the_dsr_option_of_every_other_frame():
+    """The events' other frames carry the type of their first DSR option, read after DSR's 8-byte
+    fixed header: the broadcasts are route requests (1); the unicasts replies (2), errors (3) or
+    acknowledgements (32). (The recorder read the destination id's low byte before.)"""
+    run = ns3_engine.simulate(ns3_engine.Ns3Params(data_rate_mbps=1.0, fading="rayleigh", seed=1), packets=300,
+                              events=True)
+    other = [(int(option), peer) for option, size, kind, _, _, peer in run.events if kind == 4 and size > 14]
+    assert {option for option, peer in other if peer == -1} == {1}
+    assert {option for option, peer in other if peer != -1} and \
+        {option for option, peer in other if peer != -1} <= {2, 3, 32}

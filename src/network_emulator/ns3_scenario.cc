@@ -367,14 +367,15 @@ HandedToMac(std::string context, Ptr<const Packet> packet)
 // Every other frame on the air (route discovery, DSR's own packets, ACKs) as kind 4, with the
 // type of its first DSR option in place of seq (-1: none; 1 route request, 2 reply, 3 error, 32
 // acknowledgement, 96 source route, 160 acknowledgement request) and its size [bytes] in place of
-// answer. A DSR frame: MAC header (24 bytes), LLC (8), IP (20), DSR fixed header (4), options.
+// answer. A DSR frame: MAC header (24 bytes), LLC (8), IP (20), DSR fixed header (8: next header,
+// message type, source and destination ids, payload length), options.
 static void
 AttemptBegins(std::string context, Ptr<const Packet> packet, double power_w)
 {
     std::vector<uint8_t> bytes = BytesOf(packet);
     if (!Seen(1, context, bytes, true))
     {
-        double option = bytes.size() > 60 ? double(bytes[56]) : -1.0;
+        double option = bytes.size() > 60 ? double(bytes[60]) : -1.0;
         Note(option, bytes.size(), 4, context, PeerOf(bytes));
     }
 }
