@@ -217,30 +217,39 @@ def test_a_relay_that_overhears_an_earlier_hop_shortens_the_route_and_the_destin
     assert hops([still(0.0), moves(140.0, 75.0), still(70.0)]) == {"before": {2}, "after": {2}}
 
 
-def test_a_relay_sends_its_gratuitous_reply_straight_to_the_source():
+def test_a_relay_sends_its_gratuitous_reply_straight_to_the_source_once_while_it_overhears():
     """As ns-3's DSR, whose forwarded packets keep the source's IP address: a relay that overhears
     a later hop replies to the source itself, so one beyond the source's range never shortens the
-    route. 0 -> 2 -> 3 -> 4 -> 1 (70 m hops); then relay 4 comes within 72 m of relay 2, 136 m from
-    the source, and the destination follows it: the route stays four hops (a reply back through 2
-    would have made it 0 -> 2 -> 4 -> 1). (No fading: the range is 79.3 m.)"""
-    def course(x0: float, y0: float, x1: float, y1: float) -> list[tuple[float, float, float, float, float]]:
-        return [(0.0, x0, y0, 0.0, 0.0), (19.0, x0, y0, x1 - x0, y1 - y0), (20.0, x1, y1, 0.0, 0.0)]
+    route; and every frame it overhears renews its hold-off, so while it keeps overhearing it does
+    not reply again. 0 -> 2 -> 3 -> 4 -> 1 (70 m hops); in the 20th second relay 4 comes within
+    72 m of relay 2, 136 m from the source, and the destination follows it: the route stays four
+    hops (a reply back through 2 would have made it 0 -> 2 -> 4 -> 1). In the 30th second relay 4
+    comes within 78 m of the source, still overhearing 2 and the source: still four hops (a reply
+    a second after the last, as the model once sent, would have made it 0 -> 4 -> 1). (No fading:
+    the range is 79.3 m.)"""
+    def course(*legs: tuple[float, float]) -> list[tuple[float, float, float, float, float]]:
+        """Standing at legs[0], then moving to each next one over the 20th, 30th ... second."""
+        rows = [(0.0, legs[0][0], legs[0][1], 0.0, 0.0)]
+        for k, ((x0, y0), (x1, y1)) in enumerate(zip(legs, legs[1:])):
+            rows += [(19.0 + 10 * k, x0, y0, x1 - x0, y1 - y0), (20.0 + 10 * k, x1, y1, 0.0, 0.0)]
+        return rows
 
-    courses = [course(0.0, 0.0, 0.0, 0.0), course(280.0, 0.0, 190.0, 60.0), course(70.0, 0.0, 70.0, 0.0),
-               course(140.0, 0.0, 140.0, 0.0), course(210.0, 0.0, 130.0, 40.0)]
+    courses = [course((0.0, 0.0)), course((280.0, 0.0), (190.0, 60.0), (120.0, 90.0)), course((70.0, 0.0)),
+               course((140.0, 0.0), (140.0, 0.0), (100.0, 40.0)), course((210.0, 0.0), (130.0, 40.0), (60.0, 50.0))]
     network = ManetNetwork(ManetParams(nodes=5, fading="none", seed=1), courses)
     assert network.distance(2, 4, 25.0) < 79.3 < network.distance(0, 4, 25.0)
+    assert network.distance(0, 4, 35.0) < 79.3 and network.distance(2, 4, 35.0) < 79.3
     network.keep_events()
-    seen: dict[str, set[tuple[int, ...]]] = {"before": set(), "after": set()}
-    for k in range(800):
+    seen: dict[str, set[tuple[int, ...]]] = {"before": set(), "away": set(), "near": set()}
+    for k in range(1000):
         t = 1.0 + 0.05 * k
-        if network.send(0, 1, t, 98) is not None and not 19.0 <= t < 25.0:
+        if network.send(0, 1, t, 98) is not None and not (19.0 <= t < 25.0 or 29.0 <= t < 35.0):
             path = [0]
             for kind, node, *_ in network.last_events():
                 if kind == EVENT_RECEIVED and node not in path:
                     path.append(node)
-            seen["before" if t < 19.0 else "after"].add(tuple(path))
-    assert seen == {"before": {(0, 2, 3, 4, 1)}, "after": {(0, 2, 3, 4, 1)}}, seen
+            seen["before" if t < 19.0 else "away" if t < 29.0 else "near"].add(tuple(path))
+    assert seen == {"before": {(0, 2, 3, 4, 1)}, "away": {(0, 2, 3, 4, 1)}, "near": {(0, 2, 3, 4, 1)}}, seen
 
 
 def test_same_seed_same_outcome_different_seed_different():

@@ -107,8 +107,7 @@ def test_mobile_with_fading_pooled_over_ten_seeds(runs, rate):
     a factor of two); the loss bursts of the same shape (each length bin's share of the losses
     within 15 points); where neither engine is in an outage, the loss within a factor of two (at
     11 Mbps measured 0.50 of ns-3's, 2.6 against 5.2 %, so the bound there is 0.45) and the median
-    within 15 % (at 5.5 Mbps within 25 %: the model takes one hop where ns-3 takes two more often,
-    measured 1.25 against 1.54 ms). The p95 within 30 % at 1 Mbps; at 2-11 Mbps the model's is
+    within 15 %. The p95 within 30 % at 1 Mbps; at 2-11 Mbps the model's is
     short (a known departure: route maintenance by the MAC's ACK; measured 0.52-0.68 of ns-3's),
     bounded here so that it cannot fall further unnoticed."""
     fast, ns3 = runs[("mobile-fading", rate)]
@@ -124,4 +123,4 @@ def test_mobile_with_fading_pooled_over_ten_seeds(runs, rate):
     assert 0.5 <= paired.outage_pct[0] / paired.outage_pct[1] <= 2.0, paired
     assert paired.packets > 5000
     assert (0.5 if rate != 11.0 else 0.45) <= paired.loss_pct[0] / paired.loss_pct[1] <= 2.0, paired
-    assert within(paired.median_ms[0], paired.median_ms[1], 0.15 if rate != 5.5 else 0.25), paired
+    assert within(paired.median_ms[0], paired.median_ms[1], 0.15), paired

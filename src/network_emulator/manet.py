@@ -40,11 +40,13 @@ model of that network:
   (``network_emulator.delay_terms``, ``bench/manet_calibration.py --terms``): a node hands a data
   packet to its MAC only once its previous one for the same next hop has reached that hop, and
   one that comes sooner is lost (``hold_until_received``; at the source this is every loss in
-  ns-3's bursts of 2-4 packets); and automatic route shortening: a relay further along a
-  packet's route than the next hop that overhears the sender sends the source a gratuitous route
-  reply, and the source then routes past the nodes in between (``shorten_routes``), on fewer and
-  longer links. The destination itself never does (as in ns-3's DSR), so a two-hop route is
-  never shortened to one.
+  ns-3's bursts of 2-4 packets); and automatic route shortening (``shorten_routes``): a relay
+  further along a packet's route than the next hop of a frame it overhears sends a gratuitous
+  route reply straight to the source (ns-3 replies to the frame's IP source, which DSR keeps as
+  the packet's source on every hop), which then routes to that relay directly, on fewer and
+  longer links; once per spell of overhearing, every overheard frame renewing the relay's
+  hold-off. The destination itself never does (as in ns-3's DSR), so a two-hop route is never
+  shortened to one.
 * **Mobility.** Random way-point (uniform start and destinations in the area, uniform speed,
   a pause at the start and after every leg, as ns-3's model), seeded per node so positions do
   not depend on the traffic; the ``fixed`` scenario keeps the machine
@@ -65,10 +67,10 @@ maintenance goes by the MAC's ACK, so a hop whose frame got through but whose ev
 is sent again and its link taken for broken, which ns-3's DSR never does. On ns-3's own node
 movements (tests/test_manet.py, tests/test_manet_calibration.py) the per-hop floors, the one-hop
 figures and everything without fading agree on every set of five seeds; with fading on the
-mobile network, over ten seeds, the loss, the outages, the loss bursts and the p95 agree, and the
-median at every rate but 5.5 Mbps, where the model's route takes one hop where ns-3's takes two
-more often (1.25 against 2.00 ms); beyond one hop (fixed 110 m) its p95 is 38-78 % long at
-2-11 Mbps. ``docs/network.md`` has the figures.
+mobile network, over ten seeds, the loss, the outages and the loss bursts agree, the median at
+every rate but 5.5 Mbps (1.25 against 2.00 ms) and the p95 at 1 Mbps, while at 2-11 Mbps the
+model's p95 is 32-48 % short; beyond one hop (fixed 110 m) the p95 agrees at every rate and the
+median at all but 2 Mbps. ``docs/network.md`` has the figures.
 """
 
 from __future__ import annotations
