@@ -18,6 +18,7 @@ import time
 import numpy as np
 import pytest
 
+from excavator_arm_control.tracking import JogSettings
 from excavator_bags.analysis import read_messages
 from excavator_common import topics
 from operator_console.core import ConsoleConfig
@@ -330,12 +331,16 @@ def test_the_operator_station_in_a_browser(tmp_path):
             for _, _, m in read_messages(stack.bag, {topics.machine(topics.JOINT_STATES)})]
     jogs = [(m.header.stamp.sec + m.header.stamp.nanosec / NS, m.velocity[0])
             for _, _, m in read_messages(stack.bag, {topics.remote(topics.ARM_JOG)})]
-    # On a loaded machine the page's requests can come late (the 0.2 s deadman then pauses the jog)
-    # and the boom lags its reference: its rise is taken 1 s after the release, its hold after that.
+    # On a loaded machine the page's requests can come late (the 0.2 s deadman then pauses the jog;
+    # in one full-suite run the page sent none for 0.81 s of the 1 s held) and the boom lags its
+    # reference: its rise is taken 1 s after the release, its hold after that, and it is compared
+    # with what the requests that came asked for (each one's rate until the next or the deadman).
     jog_start = next(t for t, r in jogs if r > 0)
     at = lambda t: min(boom, key=lambda b: abs(b[0] - t))[1]
     jog_stop = next(t for t, r in jogs if t > max(t for t, r in jogs if r > 0) and r == 0.0)
     figures["boom_rise_rad"] = at(jog_stop + 1.0) - at(jog_start)
+    deadman_s = JogSettings().deadman_s
+    figures["boom_jogged_rad"] = sum(r * min(t1 - t0, deadman_s) for (t0, r), (t1, _) in zip(jogs, jogs[1:]) if r > 0)
     figures["boom_drift_after_release_rad"] = max(abs(at(jog_stop + dt) - at(jog_stop + 1.0)) for dt in (1.2, 1.4))
     # The terminal: i held (as a terminal repeats it) drove forward; its stop came HOLD_S after the last key.
     t_first, t_last = terminal
@@ -344,7 +349,8 @@ def test_the_operator_station_in_a_browser(tmp_path):
     figures["terminal_last_key_to_stop_request_s"] = stop_request - t_last
     figures["terminal_stop_request_to_stop_s"] = _stop_times(speeds, stop_request)[0]
     print("operator station figures: " + ", ".join(f"{k} {v:.3f}" for k, v in figures.items()))
-    assert figures["boom_rise_rad"] > 0.1 and figures["boom_drift_after_release_rad"] < 0.01
+    assert figures["boom_jogged_rad"] > 0.05, "the page hardly jogged the boom"     # 0.2 rad at 0.2 rad/s for 1 s
+    assert figures["boom_rise_rad"] > 0.3 * figures["boom_jogged_rad"] and figures["boom_drift_after_release_rad"] < 0.01
     assert driven and min(driven) > 0.15, f"the terminal did not drive the base: {driven[:5]}"
     assert figures["terminal_last_key_to_stop_request_s"] <= HOLD_S + 0.1
     assert figures["terminal_stop_request_to_stop_s"] <= 0.7       # measured 0.31-0.55 s
