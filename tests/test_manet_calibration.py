@@ -107,9 +107,9 @@ def test_mobile_with_fading_pooled_over_ten_seeds(runs, rate):
     a factor of two); the loss bursts of the same shape (each length bin's share of the losses
     within 15 points); where neither engine is in an outage, the loss within a factor of two (at
     11 Mbps measured 0.50 of ns-3's, 2.6 against 5.2 %, so the bound there is 0.45) and the median
-    within 15 %. The p95 within 30 % at 1 Mbps; at 2-11 Mbps the model's is
-    short (a known departure: route maintenance by the MAC's ACK; measured 0.52-0.68 of ns-3's),
-    bounded here so that it cannot fall further unnoticed."""
+    within 15 %. The p95 within 30 % at 1 Mbps; at 2-11 Mbps the model's is short (a known
+    departure: route maintenance by the MAC's ACK; measured 0.52-0.68 of ns-3's), bounded here so
+    that it cannot fall further unnoticed."""
     fast, ns3 = runs[("mobile-fading", rate)]
     f, n = trace_figures(fast), trace_figures(ns3)
     assert 0.5 <= f.round_trip_loss_pct / n.round_trip_loss_pct <= 2.0, (f.round_trip_loss_pct, n.round_trip_loss_pct)

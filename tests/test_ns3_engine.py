@@ -231,6 +231,6 @@ def test_the_engine_names_the_dsr_option_of_every_other_frame():
     run = ns3_engine.simulate(ns3_engine.Ns3Params(data_rate_mbps=1.0, fading="rayleigh", seed=1), packets=300,
                               events=True)
     other = [(int(option), peer) for option, size, kind, _, _, peer in run.events if kind == 4 and size > 14]
+    unicast = {option for option, peer in other if peer != -1}
     assert {option for option, peer in other if peer == -1} == {1}
-    assert {option for option, peer in other if peer != -1} and \
-        {option for option, peer in other if peer != -1} <= {2, 3, 32}
+    assert unicast and unicast <= {2, 3, 32}, unicast

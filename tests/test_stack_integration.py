@@ -204,8 +204,8 @@ def test_mission_over_ns3_in_real_time(tmp_path):
         before = [f for f in frames_at if f <= t]
         return bool(before) and t - before[-1] < 0.010
     unexplained = [t for t in lost_at if not after_a_frame(t)]
-    print(f"odometry lost between the first and last delivered: {len(lost_at)}, {len(unexplained)} not right "
-          "after a camera frame")
+    print(f"odometry lost from a second after the first delivered to the last: {len(lost_at)}, "
+          f"{len(unexplained)} not right after a camera frame")
     assert len(unexplained) <= 3 and dropped <= odom["sent"] // 10, (lost_at, frames_at[:5])
     # An Odometry message (about 750 bytes) needs its air time at 11 Mbps (>= 0.7 ms with preamble,
     # DIFS and backoff): what the emulator delivers went through ns-3's radio.

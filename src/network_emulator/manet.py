@@ -108,10 +108,10 @@ class ManetParams:
     ``hold_until_received``: as ns-3's DSR, a node hands a data packet to its MAC only once its
     previous one for the same next hop has reached that hop; one that comes sooner is lost
     (false: every packet goes to the MAC and waits its turn there). ``shorten_routes``: as ns-3's
-    DSR, a relay later on a packet's route that overhears an earlier hop's sender tells the source
-    (a gratuitous route reply, then none about the same sender until it has not overheard it for
-    ``gratuitous_reply_holdoff_s``), which then routes past the nodes in between: fewer, longer
-    hops; the destination never does.
+    DSR, a relay later on a packet's route that overhears an earlier hop tells the source (a
+    gratuitous route reply straight to it, then none until the relay has not overheard the
+    source's packets for ``gratuitous_reply_holdoff_s``), which then routes to that relay
+    directly: fewer, longer hops; the destination never does.
     """
 
     data_rate_mbps: float = 11.0
@@ -288,7 +288,7 @@ def _config(params: ManetParams) -> np.ndarray:
                          # every attempt of every hop, the route replies of one discovery's requests included
                          (manet_core.CFG_MEDIUM_PER_PACKET,
                           (p.nodes - 1) * p.retry_limit * (p.request_retries + p.maintenance_retries + 2)
-                          + (p.nodes - 1) * p.nodes * p.retry_limit),     # and the gratuitous replies
+                          + p.nodes * (p.nodes - 1) * p.retry_limit),     # and the gratuitous replies
                          # how far one packet's work looks ahead: its discovery, then its delivery, with margin
                          (manet_core.CFG_LOOKAHEAD,
                           p.send_buffer_timeout_s + p.max_request_period_s + p.lost_after_s + 10.0),
