@@ -98,7 +98,7 @@ def test_one_clean_hop_in_the_fast_model_is_difs_and_air_time():
 def test_fast_model_terms_add_up_to_the_delays_of_its_trace():
     """Mobile with fading: every delivered state packet's terms sum to its delay, and the delays are
     those the same network gives without keeping events (keeping them changes nothing)."""
-    params = ManetParams(data_rate_mbps=2.0, fading="rayleigh", seed=1)
+    params = ManetParams(data_rate_mbps=2.0, fading="rayleigh", seed=5)
     run = fast_terms(ManetNetwork(params), packets=600)
     got = run.delivered
     trace = record_trace(*(lambda n: (ManetChannel(n, 0, 1), ManetChannel(n, 1, 0)))(ManetNetwork(params)),

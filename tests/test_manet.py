@@ -24,7 +24,7 @@ from network_emulator.manet import (
     read_movements,
     write_movements,
 )
-from network_emulator.manet_core import DIFS_S, EVENT_ATTEMPT, EVENT_RECEIVED, PLCP_S, SIFS_S
+from network_emulator.manet_core import DIFS_S, EVENT_ATTEMPT, EVENT_QUEUED, EVENT_RECEIVED, PLCP_S, SIFS_S
 from network_emulator.traces import load_trace, record_trace, trace_figures
 
 SEEDS = range(1, 6)
@@ -187,6 +187,42 @@ def test_a_frame_waits_until_its_nodes_mac_is_done_with_the_one_before():
     first, second = run(k, handed)
     assert first == tries and second
     assert second[0] > first[-1] + frame_s, (first, second)
+
+
+def test_dsr_sends_a_hop_again_only_when_the_next_hop_never_got_it():
+    """Route maintenance as ns-3's DSR: when the MAC gives up on a hop (every one of its 7
+    attempts without an ACK), the hop goes down again after the maintenance timeout (100 ms) only
+    if the next hop never received the frame; one whose frame got through though every ACK was
+    lost is not sent again, and the link stays in use (the next packet goes straight to the MAC
+    without a route discovery). One hop at 70 m with Rayleigh fading: about half the frames and
+    half the ACKs are lost, so both cases come up."""
+    params = dataclasses.replace(paper_scenario(11.0, fading="rayleigh", scenario="fixed"), nodes=2,
+                                 fixed_distance_m=70.0)
+    network = ManetNetwork(params)
+    network.keep_events()
+    cases = {"got it": 0, "never got it": 0}
+    t = 5.0
+    for _ in range(4000):
+        t += 0.05
+        network.send(0, 1, t, 98)
+        events = network.last_events()
+        handed = [e_t for kind, node, e_t, _ in events if kind == EVENT_QUEUED and node == 0]
+        first_try = [e_t for kind, node, e_t, _ in events if kind == EVENT_ATTEMPT and node == 0][:7]
+        if len(handed) == 0 or len(first_try) < 7:
+            continue                      # dropped above the MAC, or acknowledged within 7 attempts
+        got = any(kind == EVENT_RECEIVED and node == 1 and e_t < first_try[-1] + 0.01 for kind, node, e_t, _ in events)
+        if got:
+            cases["got it"] += 1
+            assert handed == [handed[0]], events                        # not handed down again
+            t = max(e_t for _, _, e_t, _ in events) + 0.01
+            network.send(0, 1, t, 98)                                   # the link is still in use
+            assert [kind for kind, *_ in network.last_events()][:2] == [EVENT_QUEUED, EVENT_ATTEMPT]
+        else:
+            cases["never got it"] += 1
+            assert len(handed) >= 2 and handed[1] == pytest.approx(handed[0] + 0.1, abs=0.05), events
+        if min(cases.values()) >= 5:
+            break
+    assert min(cases.values()) >= 5, cases
 
 
 def test_a_relay_that_overhears_an_earlier_hop_shortens_the_route_and_the_destination_never_does():

@@ -31,11 +31,12 @@ model of that network:
   up to a maximum). Discovery is one schedule per destination, which every packet without a route
   joins; its retries carry the first request's id, so the nodes that forwarded that one drop them
   as duplicates, and after ``request_retries`` requests it ends and the next packet starts a new
-  one. Route maintenance: when the MAC gives up on a hop (no ACK after the retry limit), the hop
-  is retried after the maintenance timeout up to the maintenance retry count; then the link is
-  declared broken, a route error removes it from the source's link cache, and a packet that never
-  got across is dropped (as the reference simulator's losses in bursts of about five packets per
-  break show; relays do not salvage). A frame that waits longer than ``mac_queue_max_delay_s`` for
+  one. Route maintenance, as ns-3's DSR does it: when the MAC gives up on a hop (no ACK after the
+  retry limit) and the next hop never got the frame, the hop is sent again after the maintenance
+  timeout, up to the maintenance retry count; then the link is declared broken, a route error
+  removes it from the source's link cache, and the packet is dropped (relays do not salvage). A
+  hop whose frame got through though every ACK was lost is neither sent again nor taken for
+  broken. A frame that waits longer than ``mac_queue_max_delay_s`` for
   the medium is dropped from the MAC queue. Two behaviours of ns-3's DSR that its traces show
   (``network_emulator.delay_terms``, ``bench/manet_calibration.py --terms``): a node hands a data
   packet to its MAC only once its previous one for the same next hop has reached that hop, and
@@ -62,15 +63,15 @@ the parameters, builds the network's arrays and checks what comes in.
 Where the model departs from the packet-level reference: route request floods do not occupy the
 medium or collide with each other; there are no collisions or interference between data frames
 (a transmission defers to every exchange already scheduled: in ns-3 2-5 % of the frames a node
-is sent are lost to it transmitting or receiving another); relays never salvage; route
-maintenance goes by the MAC's ACK, so a hop whose frame got through but whose every ACK was lost
-is sent again and its link taken for broken, which ns-3's DSR never does. On ns-3's own node
+is sent are lost to it transmitting or receiving another); relays never salvage. On ns-3's own node
 movements (tests/test_manet.py, tests/test_manet_calibration.py) the per-hop floors, the one-hop
-figures and everything without fading agree on every set of five seeds; with fading on the
-mobile network, over ten seeds, the loss, the outages and the loss bursts agree, the median at
-every rate but 5.5 Mbps (1.25 against 2.00 ms) and the p95 at 1 Mbps, while at 2-11 Mbps the
-model's p95 is 32-48 % short; beyond one hop (fixed 110 m) the p95 agrees at every rate and the
-median at all but 2 Mbps. ``docs/network.md`` has the figures.
+figures and everything without fading agree on every set of five seeds. With fading on the
+mobile network and at 110 m, where whether a seed meets an outage decides most of its figures,
+over forty seeds the loss, the outages, the median and the loss outside outages agree at every
+rate (the median at 2 Mbps within 17-20 %), the loss bursts at all but 1 and 11 Mbps on the
+mobile network (where the model loses more in bursts of 2-4), and the p95 at 1 Mbps (and at
+2 Mbps on the mobile network); at the higher rates the model's p95 is long (1.3-1.8 times ns-3's).
+``docs/network.md`` has the figures.
 """
 
 from __future__ import annotations

@@ -711,8 +711,8 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
                 _shorten(cfg, rng, motion, counts, kinds, medium, links, versions, shortcuts, route, hop, src, first,
                          tries)
             for retry in range(1, int(cfg[CFG_MAINTENANCE_RETRIES]) + 1):
-                if acked:      # the MAC's ACK decides (ns-3's DSR never resends a packet b holds: a known departure)
-                    break
+                if acked or not math.isnan(received):   # as ns-3's DSR: again only if the next hop never
+                    break                                # got it (though its every ACK may have been lost)
                 again_at = max(done, queued + retry * cfg[CFG_MAINTENANCE_TIMEOUT])
                 _note(log, EVENT_QUEUED, a, again_at, -1)
                 again, acked, done, _, _ = _unicast(cfg, rng, motion, counts, kinds, medium, log, a, b,
@@ -725,9 +725,9 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
             sender[1] = max(sender[1], done)
             if fragment == fragments - 1:
                 held[a, b] = max(held[a, b], done if math.isnan(received) else received)
-            if not acked:                         # route maintenance gives up: the link is broken
-                _break(cfg, links, versions, src, a, b, hop, done)
             if math.isnan(received):
+                if not acked:                     # route maintenance gives up: the link is broken
+                    _break(cfg, links, versions, src, a, b, hop, done)
                 return math.nan
             at = received
         arrival = max(arrival, at)
