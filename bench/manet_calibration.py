@@ -10,7 +10,10 @@ seeds pooled: state one-way median (goal within 15 %) and p95 (within 30 %), rou
 (within a factor 2), the loss bursts (share of lost packets in bursts of 1, 2-4, 5-19, 20-99 and
 100+ packets) and the machine-controller distance (two-sample KS statistic, goal <= 0.1). The
 ns-3 side is the packet-level reference traces where they exist (the engine reproduces them byte
-for byte: bench/ns3_reference.py), and the engine itself for fixed 110 m (``pip install '.[ns3]'``).
+for byte: bench/ns3_reference.py), else the engine's runs kept in ``tests/data/ns3-engine-traces``
+(seeds 6-10 of every scenario, 11-40 of the two where a run may lose its route for good, mobile
+with fading and fixed 110 m, whose figures only 40 seeds settle), else the engine itself
+(``pip install '.[ns3]'``).
 
 The reference's distances come from ten node pairs (five seeds, two mobility draws), too few to
 tell two random way-point implementations apart; ``--mobility`` compares the fast model's random

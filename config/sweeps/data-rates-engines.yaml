@@ -1,7 +1,8 @@
 # Figure 13 on both network engines side by side: the fast model and the real ns-3, co-simulated
-# packet by packet (pip install '.[ns3]'; an ns-3 run takes 10-20 s, so 80 runs take about
-# 10 minutes on 2 cores). Same settings as data-rates.yaml, 10 seeds per rate and engine (a run
-# of the mobile network may lose its route for good; five seeds decide little).
+# packet by packet (pip install '.[ns3]'; an ns-3 run takes 10-20 s, so 320 runs take about
+# 40 minutes on 2 cores). Same settings as data-rates.yaml, 40 seeds per rate and engine (a run
+# of the mobile network may lose its route for good, and whether a seed meets such an outage
+# decides most of its figures: ten seeds do not settle them).
 #   excavator-sweep config/sweeps/data-rates-engines.yaml
 #   excavator-sweep report reports/sweeps/data-rates-engines --metric error_mean_m --metric odom_loss_pct
 name: data-rates-engines
@@ -23,5 +24,5 @@ axes:
     values: [1.0, 2.0, 5.5, 11.0]
   seed:
     params: [network_emulator/channel.seed]
-    range: [1, 11]
+    range: [1, 41]
 report: {metric: error_mean_m, x: data_rate_mbps, by: engine}
