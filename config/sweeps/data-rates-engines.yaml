@@ -1,6 +1,6 @@
 # Figure 13 on both network engines side by side: the fast model and the real ns-3, co-simulated
 # packet by packet (pip install '.[ns3]'; an ns-3 run takes 10-20 s, so 320 runs take about
-# 40 minutes on 2 cores). Same settings as data-rates.yaml, 40 seeds per rate and engine (a run
+# 25 minutes on 2 cores). Same settings as data-rates.yaml, 40 seeds per rate and engine (a run
 # of the mobile network may lose its route for good, and whether a seed meets such an outage
 # decides most of its figures: ten seeds do not settle them).
 #   excavator-sweep config/sweeps/data-rates-engines.yaml

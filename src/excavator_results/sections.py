@@ -483,8 +483,8 @@ SECTIONS: tuple[Section, ...] = (
                       "reports/sweeps/arm-manet-engines --metric o3_mean_m --metric o3_max_m"],
                      lambda line: not line.startswith("wrote "))),
     Section("manet-calibration", "The fast MANET model against ns-3",
-            "bench/manet_calibration.py --same-movements --seeds 1-10 --rates 1,2,5.5,11 (and --seeds 1-40 for the "
-            "scenarios with outages)", "measured",
+            "bench/manet_calibration.py --same-movements --rates 1,2,5.5,11, --seeds 1-10 for the connected "
+            "scenarios and 1-40 for those with outages", "measured",
             measured(["bash", "-c", f"set -e; {PY} bench/manet_calibration.py --same-movements --seeds 1-10 "
                       f"--rates 1,2,5.5,11 --scenarios mobile,fixed30-fading; {PY} bench/manet_calibration.py "
                       "--same-movements --seeds 1-40 --rates 1,2,5.5,11 --scenarios mobile-fading,fixed110-fading; "

@@ -62,8 +62,9 @@ the parameters, builds the network's arrays and checks what comes in.
 
 Where the model departs from the packet-level reference: route request floods do not occupy the
 medium or collide with each other; there are no collisions or interference between data frames
-(a transmission defers to every exchange already scheduled: in ns-3 2-5 % of the frames a node
-is sent are lost to it transmitting or receiving another); relays never salvage. On ns-3's own node
+(a transmission defers to every exchange already scheduled: in ns-3 a frame reaches its addressee
+about 10 points less often than fading alone says, most of those lost to interference); relays
+never salvage. On ns-3's own node
 movements (tests/test_manet.py, tests/test_manet_calibration.py) the per-hop floors, the one-hop
 figures and everything without fading agree on every set of five seeds. With fading on the
 mobile network and at 110 m, where whether a seed meets an outage decides most of its figures,
