@@ -6,9 +6,11 @@ For every scenario (mobile with and without fading, fixed 30 m with fading, fixe
 relays carry every packet) at 1 and 11 Mbps, runs the reference protocol (2400 state packets,
 each answered) through the fast model in process and through ns-3 (one child process per run),
 alternately, and prints the wall time of each, the ratio (ns-3's simulation alone, and with its
-7-15 s of import and set-up), and the round-trip loss of both. Needs ``pip install '.[ns3]'``.
-The fast model's compiled core is loaded (or compiled) once before the first run, as a node does
-when it starts.
+7-15 s of import and set-up), and the round-trip loss of both. The fast model runs the protocol
+as ``record_trace`` does, in one compiled call; "per packet" is the same run sent packet by
+packet from Python, as the emulator and the batch runner send theirs (the same packets, checked).
+Needs ``pip install '.[ns3]'``. The fast model's compiled core is loaded (or compiled) once before
+the first run, as a node does when it starts.
 """
 
 from __future__ import annotations
@@ -36,15 +38,15 @@ def main() -> None:
     options = parser.parse_args()
     seeds = [int(s) for s in options.seeds.split(",")]
     chosen = options.scenario or list(SCENARIOS)
-    print(f"{'scenario':22s} {'Mbps':>4s} {'fast [s]':>9s} {'ns-3 sim [s]':>12s} {'ns-3 total [s]':>14s} "
-          f"{'ratio sim':>9s} {'ratio total':>11s}  round-trip loss fast / ns-3")
+    print(f"{'scenario':22s} {'Mbps':>4s} {'fast [s]':>9s} {'per packet [s]':>14s} {'ns-3 sim [s]':>12s} "
+          f"{'ns-3 total [s]':>14s} {'ratio sim':>9s} {'ratio total':>11s}  round-trip loss fast / ns-3")
     worst = float("inf")
     warm_up()
     for label, settings in SCENARIOS.items():
         if label not in chosen:
             continue
         for rate in (1.0, 11.0):
-            fast_s, sim_s, total_s, fast_traces, ns3_traces = [], [], [], [], []
+            fast_s, packet_s, sim_s, total_s, fast_traces, ns3_traces = [], [], [], [], [], []
             for seed in seeds:
                 params = ManetParams(data_rate_mbps=rate, seed=seed, **settings)  # type: ignore[arg-type]
                 started = time.perf_counter()
@@ -53,13 +55,21 @@ def main() -> None:
                                                 ManetChannel(network, CONTROLLER, MACHINE), packets=2400))
                 fast_s.append(time.perf_counter() - started)
                 started = time.perf_counter()
+                network = ManetNetwork(params)
+                one_by_one = record_trace(ManetChannel(network, MACHINE, CONTROLLER),
+                                          ManetChannel(network, CONTROLLER, MACHINE), packets=2400, in_core=False)
+                packet_s.append(time.perf_counter() - started)
+                if one_by_one != fast_traces[-1]:
+                    raise SystemExit(f"{label}, {rate} Mbps, seed {seed}: the compiled protocol's packets differ "
+                                     "from those sent one by one")
+                started = time.perf_counter()
                 run = simulate(Ns3Params(**dataclasses.asdict(params)))
                 total_s.append(time.perf_counter() - started)
                 sim_s.append(run.run_s)
                 ns3_traces.append(run.trace)
-            fast, sim, total = (statistics.median(v) for v in (fast_s, sim_s, total_s))
+            fast, packet, sim, total = (statistics.median(v) for v in (fast_s, packet_s, sim_s, total_s))
             worst = min(worst, sim / fast)
-            print(f"{label:22s} {rate:4.0f} {fast:9.3f} {sim:12.2f} {total:14.1f} {sim / fast:9.0f}x "
+            print(f"{label:22s} {rate:4.0f} {fast:9.3f} {packet:14.3f} {sim:12.2f} {total:14.1f} {sim / fast:9.0f}x "
                   f"{total / fast:10.0f}x  {trace_figures(fast_traces).round_trip_loss_pct:5.1f} % / "
                   f"{trace_figures(ns3_traces).round_trip_loss_pct:5.1f} %", flush=True)
     print(f"smallest ratio (ns-3 simulation time / fast model): {worst:.0f}x (goal >= 100x)")

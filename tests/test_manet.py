@@ -14,6 +14,8 @@ from excavator_batch.data_rates import manet_overrides, run_rates, table
 from network_emulator.channels import ChannelConfigError
 from network_emulator.factory import make_channel, make_channels
 from network_emulator.manet import (
+    CONTROLLER,
+    MACHINE,
     ManetChannel,
     ManetNetwork,
     ManetParams,
@@ -297,6 +299,28 @@ def test_same_seed_same_outcome_different_seed_different():
     assert outcomes(3) != outcomes(4)
 
 
+@pytest.mark.parametrize("spec", [{"scenario": "mobile", "fading": "rayleigh", "seed": 2},
+                                  {"scenario": "mobile", "fading": "none", "data_rate_mbps": 11.0},
+                                  {"scenario": "fixed", "fixed_distance_m": 110.0, "fading": "rayleigh", "seed": 4},
+                                  {"scenario": "mobile", "fading": "rayleigh", "payload_bytes": 0, "seed": 5,
+                                   "speed_min_mps": 300.0, "speed_max_mps": 900.0, "pause_s": 0.0}])
+def test_the_reference_protocol_in_the_core_gives_the_packets_sent_one_by_one(spec):
+    """record_trace runs the protocol through one MANET in a single compiled call: every packet's
+    fate, time and distance as when each is sent through its channel, also across the stops where
+    the way-point rows run out and grow."""
+    def trace(in_core):
+        network = ManetNetwork(ManetParams(**spec))
+        rows_before = network._motion.motion.shape[1]
+        recorded = record_trace(ManetChannel(network, MACHINE, CONTROLLER), ManetChannel(network, CONTROLLER, MACHINE),
+                                packets=2400, size_bytes=700, in_core=in_core)
+        return recorded, network._motion.motion.shape[1] > rows_before
+    whole, grew = trace(True)
+    one_by_one, _ = trace(False)
+    assert whole == one_by_one
+    assert 0 < sum(r.ctrl_recv is not None for r in whole.records) < 2400     # some lost, some not
+    assert grew                                                                  # the core stopped and went on
+
+
 def test_out_of_range_without_relays_loses_everything_and_relays_carry_it():
     far = ManetParams(nodes=2, scenario="fixed", fixed_distance_m=120.0, send_buffer_timeout_s=2.0)
     assert far.range_m == pytest.approx(79.3, abs=0.2)
@@ -528,6 +552,8 @@ def runs():
             down = None if up is None else network.send(CONTROLLER, MACHINE, up, 40 + (13 * seq) % 300)
             out.append((up, down, network.distance(MACHINE, CONTROLLER, sent)))
         out.append(network.distance(2, 3, 5000.0))    # far ahead: the legs up to then need more rows
+        rows = ManetNetwork(ManetParams(**spec)).reference_protocol(MACHINE, CONTROLLER, 300, 0.05, 1.0, 98)
+        out.append(repr(rows.tolist()))
     return out
 """
 
@@ -549,7 +575,7 @@ def test_the_compiled_core_equals_its_python_source_bit_for_bit():
                            text=True, timeout=600, env={**os.environ, "NUMBA_DISABLE_JIT": "1"}, check=True)
     assert plain.stdout.strip() == repr(compiled)
     assert sum(up is None for up, _, _ in compiled[:300]) < 300          # not a trace of losses only
-    assert len(compiled) == 4 * 301
+    assert len(compiled) == 4 * 302
 
 
 def test_the_core_draws_pythons_random_numbers():

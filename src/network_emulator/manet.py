@@ -473,6 +473,19 @@ class ManetNetwork:
             return self.send(src, dst, t, size_bytes)
         return None                       # NaN: lost
 
+    def reference_protocol(self, src: int, dst: int, packets: int, period_s: float, start_s: float,
+                           size_bytes: int) -> np.ndarray:
+        """The reference protocol in compiled code, the same packets as :meth:`send` for each in
+        turn: a ``size_bytes`` packet from ``src`` every ``period_s`` from ``start_s`` [s], answered
+        by ``dst`` the moment it arrives. Rows (arrival, answer's arrival, NaN where lost, the
+        ``src``-``dst`` distance [m] at sending)."""
+        out = np.empty((packets, 3))
+        progress = np.zeros(2, np.int64)
+        while not _core_reference_protocol(*self._state, src, dst, float(start_s), float(period_s),
+                                           int(size_bytes), out, progress):
+            self._make_room(size_bytes)
+        return out
+
     def keep_events(self, rows: int = 4096) -> None:
         """From now on keep each packet's events (up to ``rows``) for :meth:`last_events`."""
         self._log = np.zeros((rows + 1, 4))
@@ -511,6 +524,7 @@ class ManetNetwork:
 
 
 _core_send = manet_core.send
+_core_reference_protocol = manet_core.reference_protocol
 
 
 class ManetChannel:
@@ -561,3 +575,4 @@ def warm_up() -> None:
     network = ManetNetwork(ManetParams(scenario="fixed", nodes=2))
     network.send(MACHINE, CONTROLLER, 1.0, 98)
     network.distance(MACHINE, CONTROLLER, 1.0)
+    network.reference_protocol(MACHINE, CONTROLLER, 1, 0.05, 2.0, 98)

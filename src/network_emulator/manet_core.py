@@ -734,6 +734,39 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
     return arrival if arrival - t <= cfg[CFG_LOST_AFTER] else math.nan
 
 
+def reference_protocol(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_spans, searches,
+                       search_times, heard, held, shortcuts, busy, sender, log, src, dst, start, period, size_bytes,
+                       out, progress):
+    """The reference protocol in one call, packet by packet as :func:`send` called for each: a
+    ``size_bytes`` packet ``src`` sends every ``period`` [s] from ``start``, answered by ``dst``
+    the moment it arrives. Row k of ``out`` becomes (its arrival, its answer's arrival, NaN where
+    lost, the ``src``-``dst`` distance [m] when it was sent). Goes on from packet ``progress[0]``
+    (its answer alone when ``progress[1]`` is 1) and stops there, returning False, where a send
+    needs room; True when every row is done."""
+    for k in range(progress[0], out.shape[0]):
+        sent = start + k * period
+        if progress[1] == 0:
+            arrived = send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_spans, searches,
+                           search_times, heard, held, shortcuts, busy, sender, log, src, dst, sent, size_bytes)
+            if arrived == NEEDS_ROOM:
+                progress[0] = k
+                return False
+            out[k, 0] = arrived
+            out[k, 1] = math.nan
+            progress[1] = 1
+        if not math.isnan(out[k, 0]):
+            answered = send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_spans, searches,
+                            search_times, heard, held, shortcuts, busy, sender, log, dst, src, out[k, 0], size_bytes)
+            if answered == NEEDS_ROOM:
+                progress[0] = k
+                return False
+            out[k, 1] = answered
+        out[k, 2] = distance(cfg, rng, motion, counts, kinds, src, dst, sent)
+        progress[1] = 0
+    progress[0] = out.shape[0]
+    return True
+
+
 _twist = scalar_core(_twist)
 _genrand = inline_core(_genrand)
 _random = inline_core(_random)
@@ -765,3 +798,4 @@ _route = scalar_core(_route)
 _shorten = scalar_core(_shorten)
 _break = scalar_core(_break)
 send = scalar_core(send)
+reference_protocol = scalar_core(reference_protocol)

@@ -19,12 +19,13 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 
 from excavator_common.stats import percentiles
 from network_emulator.channels import ChannelConfigError, ChannelModel
+from network_emulator.manet import ManetChannel
 
 COLUMNS = ("seq", "state_send", "state_recv", "ctrl_send", "ctrl_recv", "dist_m")
 Flow = Literal["state", "control"]
@@ -34,8 +35,10 @@ class TraceError(ChannelConfigError):
     """A trace file is missing, malformed or inconsistent; the message names the file and line."""
 
 
-@dataclass(frozen=True)
-class TraceRecord:
+class TraceRecord(NamedTuple):
+    """One state packet of the reference protocol and its answer: times [s], None where lost
+    (a named tuple: traces of 100 000 records are built and read in campaigns)."""
+
     seq: int
     state_send: float
     state_recv: float | None
@@ -151,9 +154,19 @@ def trace_channel(trace_file: str, flow: str = "state", loop: bool = True) -> Tr
 
 
 def record_trace(uplink: ChannelModel, downlink: ChannelModel, *, packets: int, period_s: float = 0.05,
-                 start_s: float = 1.0, size_bytes: int = 98) -> PacketTrace:
+                 start_s: float = 1.0, size_bytes: int = 98, in_core: bool = True) -> PacketTrace:
     """Run the reference protocol through two channel models: a state packet every ``period_s``
-    from ``start_s``, answered by a control packet the moment it arrives."""
+    from ``start_s``, answered by a control packet the moment it arrives. Through the two
+    directions of one MANET model the whole protocol runs in its compiled core (``in_core``: the
+    same packets as sent one by one through ``transmit``, in about half the time)."""
+    if in_core and isinstance(uplink, ManetChannel) and isinstance(downlink, ManetChannel) and \
+            uplink.network is downlink.network and \
+            (uplink.source, uplink.destination) == (downlink.destination, downlink.source):
+        rows = uplink.network.reference_protocol(uplink.source, uplink.destination, packets, period_s, start_s,
+                                                 size_bytes)
+        return PacketTrace(tuple(TraceRecord(seq, start_s + seq * period_s, _core_time(arrived), _core_time(arrived),
+                                             _core_time(answered), float(distance))
+                                 for seq, (arrived, answered, distance) in enumerate(rows.tolist())))
     network = getattr(uplink, "network", None)       # a manet channel knows the machine-controller distance
     records = []
     for seq in range(packets):
@@ -163,6 +176,11 @@ def record_trace(uplink: ChannelModel, downlink: ChannelModel, *, packets: int, 
         distance = network.distance(0, 1, sent) if network is not None else math.nan
         records.append(TraceRecord(seq, sent, arrived, arrived, answered, distance))
     return PacketTrace(tuple(records))
+
+
+def _core_time(value: float) -> float | None:
+    """A time [s] from the MANET core, None where it is NaN (lost)."""
+    return None if math.isnan(value) else value
 
 
 def write_trace(trace: PacketTrace, path: Path | str) -> None:
