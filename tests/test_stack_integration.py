@@ -187,6 +187,9 @@ def test_mission_over_ns3_in_real_time(tmp_path):
     # out right after a camera frame (7 KB, fragments for several ms of air at 11 Mbps). Every such
     # loss is counted by the emulator and seen as lost in the bag, never silently, and all but
     # three follow a camera frame within 10 ms (in a full-suite run: 15 of 15, within 6.2 ms, median 0.55).
+    # How many do depends on the phase between the camera's timer and the odometry's, which a run
+    # draws: 55 of 351 in one run, every one right after a frame. So the total is not bounded;
+    # what is not explained by a frame is.
     dropped = int(summary["emulator"]["odom"]["dropped"])
     assert odom["sent"] > 200 and odom["lost"] <= dropped <= odom["lost"] + 3
     frames_at = sorted(t / 1e9 for _, t, _ in read_messages(stack.bag, {topics.machine(topics.CAMERA_IMAGE)}))
@@ -206,7 +209,9 @@ def test_mission_over_ns3_in_real_time(tmp_path):
     unexplained = [t for t in lost_at if not after_a_frame(t)]
     print(f"odometry lost from a second after the first delivered to the last: {len(lost_at)}, "
           f"{len(unexplained)} not right after a camera frame")
-    assert len(unexplained) <= 3 and dropped <= odom["sent"] // 10, (lost_at, frames_at[:5])
+    assert len(unexplained) <= 3, (unexplained, frames_at[:5])
+    # Every drop but those of ns-3's first second and the last few still in it is one of those.
+    assert dropped <= len(lost_at) + 10, (dropped, lost_at)
     # An Odometry message (about 750 bytes) needs its air time at 11 Mbps (>= 0.7 ms with preamble,
     # DIFS and backoff): what the emulator delivers went through ns-3's radio.
     assert float(summary["emulator"]["odom"]["delay_p50_ms"]) > 0.7
