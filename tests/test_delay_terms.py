@@ -80,11 +80,22 @@ def test_a_packet_that_never_reached_the_destination_has_no_terms_but_a_place_of
     assert term_figures([]).packets == 0
 
 
+def test_a_packet_later_than_the_traces_allow_is_lost_too_late_not_delivered():
+    """As the traces' figures count it: a packet that reaches the destination more than 3 s after
+    it was sent (e.g. held in DSR's send buffer through an outage) adds nothing to the terms."""
+    late = [(0, 0, EVENT_QUEUED, 0, 31.0, -1), (0, 0, EVENT_ATTEMPT, 0, 31.0001, 1), (0, 0, EVENT_RECEIVED, 1, 31.0018, -1),
+            (1, 0, EVENT_QUEUED, 0, 1.05, -1), (1, 0, EVENT_ATTEMPT, 0, 1.0501, 1), (1, 0, EVENT_RECEIVED, 1, 1.0518, -1)]
+    run = ns3_terms(late, [1.0, 1.05], 11e6)
+    assert [round(p.delay_s, 4) for p in run.delivered] == [0.0018]
+    assert run.lost == [0, 0, 0, 1] and LOSSES[3] == "too late"
+    assert ns3_terms(late, [1.0, 1.05], 11e6, lost_after_s=40.0).lost == [0, 0, 0, 0]
+
+
 def test_one_clean_hop_in_the_fast_model_is_difs_and_air_time():
     network = ManetNetwork(ManetParams(scenario="fixed", fixed_distance_m=30.0, fading="none", data_rate_mbps=1.0))
     run = fast_terms(network, packets=50)
     got = run.delivered
-    assert len(got) == 50 and run.lost == [0, 0, 0]
+    assert len(got) == 50 and run.lost == [0, 0, 0, 0]
     assert got[0].terms[TERMS.index("route")] > 0.0                # the first one waits for route discovery
     air = frame_airtime_s(reference_frame_bytes(hops=1), 1e6)
     for packet in got[1:]:
@@ -126,7 +137,7 @@ def test_ns3_events_name_the_state_packets_and_the_other_frames():
     run = ns3_terms(events, [1.0, 1.05, 1.1], 11e6)
     got = run.delivered
     assert len(got) == 1
-    assert run.lost == [2, 0, 0]                                     # the other two never reached a MAC
+    assert run.lost == [2, 0, 0, 0]                                  # the other two never reached a MAC
     terms = dict(zip(TERMS, got[0].terms, strict=True))
     behind = 1.0025 + frame_airtime_s(80, 11e6) - 1.0018
     assert terms["queue"] == pytest.approx(behind)

@@ -22,7 +22,9 @@ piece is named by the events at its two ends:
 
 The terms add up to the MAC-to-MAC delay; ``hops`` counts the receptions on the way. A packet
 that never reaches the destination is counted by where it was last (:data:`LOSSES`): never handed
-to a MAC (no route, or dropped above the MAC), given up at the source's MAC, or at a relay's.
+to a MAC (no route, or dropped above the MAC), given up at the source's MAC, or at a relay's; one
+that reaches it later than ``lost_after_s`` (3 s) is lost as the traces' figures count it, "too
+late" (e.g. held in DSR's send buffer through a long outage).
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ from network_emulator.manet_core import (
 )
 
 TERMS = ("route", "queue", "access", "retry", "air", "relay", "maintenance")
-LOSSES = ("never at a MAC", "at the source", "at a relay")
+LOSSES = ("never at a MAC", "at the source", "at a relay", "too late")
 EVENT_OTHER_FRAME = 4
 """The ns-3 engine's event for a frame that is not a reference packet (route discovery, DSR's
 own packets, ACKs): see :class:`network_emulator.ns3_engine.Ns3Run`; its PHY's decodes, drops and
@@ -197,11 +199,13 @@ def term_figures(runs: Sequence[Breakdown]) -> TermFigures:
                        tuple(tail.mean(axis=0).tolist()), float(np.mean([p.hops for p in packets])), lost_pct)
 
 
-def _breakdown(sends: Sequence[tuple[float, Sequence[Event]]], airtime: Airtime) -> Breakdown:
+def _breakdown(sends: Sequence[tuple[float, Sequence[Event]]], airtime: Airtime, lost_after_s: float) -> Breakdown:
     delivered, lost = [], [0] * len(LOSSES)
     for sent, events in sends:
         terms = packet_terms(sent, events, CONTROLLER, airtime)
-        if terms is not None:
+        if terms is not None and terms.delay_s > lost_after_s:
+            lost[LOSSES.index("too late")] += 1
+        elif terms is not None:
             delivered.append(terms)
         else:
             lost[where_lost(events, MACHINE, CONTROLLER) or 0] += 1
@@ -209,7 +213,7 @@ def _breakdown(sends: Sequence[tuple[float, Sequence[Event]]], airtime: Airtime)
 
 
 def ns3_terms(events: Sequence[tuple[int, int, int, int, float, int]], sends: Sequence[float],
-              data_rate_bps: float, payload_bytes: int = 98) -> Breakdown:
+              data_rate_bps: float, payload_bytes: int = 98, lost_after_s: float = 3.0) -> Breakdown:
     """The state packets' breakdown in one ns-3 run (``Ns3Run.events`` and the state packets' send
     times, by sequence number)."""
     frames = []
@@ -227,7 +231,8 @@ def ns3_terms(events: Sequence[tuple[int, int, int, int, float, int]], sends: Se
             frames.append((node, t, t + reference_s))
         if answer == 0:
             per_packet.setdefault(seq, []).append((kind, node, t, peer))
-    return _breakdown([(sent, per_packet.get(seq, [])) for seq, sent in enumerate(sends)], Airtime(frames))
+    return _breakdown([(sent, per_packet.get(seq, [])) for seq, sent in enumerate(sends)], Airtime(frames),
+                      lost_after_s)
 
 
 def fast_terms(network: ManetNetwork, *, packets: int = 2400, period_s: float = 0.05, start_s: float = 1.0,
@@ -248,4 +253,4 @@ def fast_terms(network: ManetNetwork, *, packets: int = 2400, period_s: float = 
         if arrived is not None:
             network.send(CONTROLLER, MACHINE, arrived, size_bytes)
             frames += [(n, t, t + reference_s) for k, n, t, _ in network.last_events() if k == EVENT_ATTEMPT]
-    return _breakdown(state, Airtime(frames))
+    return _breakdown(state, Airtime(frames), network.params.lost_after_s)
