@@ -499,6 +499,36 @@ def test_bad_movements_are_refused_naming_the_problem(tmp_path):
         read_movements(tmp_path / "bad.json")
 
 
+def test_a_movements_file_replays_the_courses_of_its_seed_through_the_channel_spec():
+    """``movements_file`` (with ``{seed}``) gives the network of that seed's recorded courses: the
+    packets of a network handed those courses, and the reference run's distances."""
+    spec = {"model": "manet", "fading": "rayleigh", "data_rate_mbps": 11.0, "seed": 3,
+            "movements_file": str(MOVEMENTS / "fading-rayleigh_scenario-mobile_s{seed}.json")}
+    up, down = make_channels(spec, spec)
+    replayed = record_trace(up, down, packets=600)
+    given = ManetNetwork(paper_scenario(11.0, seed=3), ns3_movements("mobile", "rayleigh", 3))
+    assert replayed == record_trace(ManetChannel(given, 0, 1), ManetChannel(given, 1, 0), packets=600)
+    reference = load_trace(REFERENCE_TRACES / "mobile_ray_n3_arpstatic_r11_s3.csv.gz").records[:600]
+    assert max(abs(a.dist_m - b.dist_m) for a, b in zip(replayed.records, reference, strict=True)) < 1e-3
+    own = ManetNetwork(paper_scenario(11.0, seed=3))           # its own way-points: another geometry
+    assert abs(own.distance(0, 1, 20.0) - given.distance(0, 1, 20.0)) > 1.0
+
+
+def test_a_missing_or_malformed_movements_file_is_refused_naming_it(tmp_path):
+    with pytest.raises(ChannelConfigError, match=r"movements_file '.*nowhere_s7.json': no such file .*--same-movements"):
+        ManetParams(seed=7, movements_file=str(tmp_path / "nowhere_s{seed}.json"))
+    with pytest.raises(ChannelConfigError, match=r"only \{seed\} may stand in braces"):
+        ManetParams(movements_file=str(tmp_path / "m_{run}.json"))
+    with pytest.raises(ChannelConfigError, match="must be a path"):
+        ManetParams(movements_file=3)  # type: ignore[arg-type]
+    (tmp_path / "m.json").write_text("[]")
+    with pytest.raises(ChannelConfigError, match="0 courses for 13 nodes"):
+        ManetNetwork(ManetParams(movements_file=str(tmp_path / "m.json")))
+    from network_emulator.ns3_engine import Ns3Error, Ns3Params
+    with pytest.raises(Ns3Error, match="movements_file"):
+        Ns3Params(movements_file=str(tmp_path / "m.json"))
+
+
 def test_the_target_answers_only_the_first_copy_of_a_flood():
     """As ns-3's DSR: the target records the request's id with its first propagating copy and
     drops the later ones, and the retries, as duplicates; a non-propagating request (TTL 0) it

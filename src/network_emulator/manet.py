@@ -113,7 +113,11 @@ class ManetParams:
     DSR, a relay later on a packet's route that overhears an earlier hop tells the source (a
     gratuitous route reply straight to it, then none until the relay has not overheard the
     source's packets for ``gratuitous_reply_holdoff_s``), which then routes to that relay
-    directly: fewer, longer hops; the destination never does.
+    directly: fewer, longer hops; the destination never does. ``movements_file``: the nodes
+    follow the courses recorded in this file (as :func:`write_movements` writes them, e.g. ns-3's
+    own of the same scenario and seed) instead of their random way-points, so that the model and
+    the ns-3 engine are compared on one geometry; ``{seed}`` in the name stands for ``seed`` (a
+    sweep over seeds replays each seed's), a relative path is from the working directory.
     """
 
     data_rate_mbps: float = 11.0
@@ -151,6 +155,7 @@ class ManetParams:
     shorten_routes: bool = True
     gratuitous_reply_holdoff_s: float = 1.0
     lost_after_s: float = 3.0
+    movements_file: str = ""
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -188,6 +193,23 @@ class ManetParams:
             raise ChannelConfigError(f"manet needs 1 <= cw_min <= cw_max, got {self.cw_min}, {self.cw_max}")
         if not 576 <= self.mtu_bytes <= 65535:
             raise ChannelConfigError(f"manet mtu_bytes must be in 576..65535 (an IP datagram), got {self.mtu_bytes!r}")
+        if not isinstance(self.movements_file, str):
+            raise ChannelConfigError(f"manet movements_file must be a path (or empty: random way-points), "
+                                     f"got {self.movements_file!r}")
+        if self.movements_file and not self.movements_path.is_file():
+            raise ChannelConfigError(f"manet movements_file {str(self.movements_path)!r}: no such file (ns-3's "
+                                     "movements of a scenario and seed: bench/manet_calibration.py --same-movements "
+                                     "records them in reports/ns3-movements, tests/data/ns3-movements keeps the "
+                                     "tests' seeds)")
+
+    @property
+    def movements_path(self) -> Path:
+        """``movements_file`` for this seed (``{seed}`` replaced)."""
+        try:
+            return Path(self.movements_file.format(seed=self.seed))
+        except (KeyError, IndexError, ValueError) as exc:
+            raise ChannelConfigError(f"manet movements_file {self.movements_file!r}: only {{seed}} may stand in "
+                                     f"braces ({exc})") from exc
 
     @property
     def range_m(self) -> float:
@@ -419,6 +441,8 @@ class ManetNetwork:
         fixed = {MACHINE: (centre - p.fixed_distance_m / 2.0, centre),
                  CONTROLLER: (centre + p.fixed_distance_m / 2.0, centre)} if p.scenario == "fixed" else {}
         nodes: list[RandomWaypoint | Track]
+        if movements is None and p.movements_file:
+            movements = read_movements(p.movements_path)
         if movements is None:
             nodes = [RandomWaypoint(p, random.Random(f"mobility-{p.seed}-{k}"), fixed.get(k)) for k in range(n)]
         elif len(movements) != n:

@@ -39,11 +39,13 @@ from network_emulator.traces import PacketTrace, TraceRecord, load_trace, write_
 
 SCENARIO_SOURCE = Path(__file__).with_name("ns3_scenario.cc")
 INSTALL_HINT = "install the ns-3 engine with `.venv/bin/pip install '.[ns3]'` (the `ns3` wheel from PyPI)"
-# The fast model's MAC and DSR settings; the engine uses ns-3's own values for them.
+# The fast model's MAC and DSR settings; the engine uses ns-3's own values for them (and moves its
+# nodes itself).
 NS3_OWN_SETTINGS = ("ack_rate_mbps", "broadcast_rate_mbps", "retry_limit", "cw_min", "cw_max", "broadcast_jitter_s",
                     "nonprop_request_timeout_s", "request_period_s", "max_request_period_s", "request_retries",
                     "maintenance_timeout_s", "maintenance_retries", "mac_queue_max_delay_s", "send_buffer_timeout_s",
-                    "mtu_bytes", "hold_until_received", "shorten_routes", "gratuitous_reply_holdoff_s")
+                    "mtu_bytes", "hold_until_received", "shorten_routes", "gratuitous_reply_holdoff_s",
+                    "movements_file")
 _simulated_here = False
 USER_PRIORITY = {"control": 6, "state": 5, "status": 0, "video": 1}
 """The 802.1D user priority each traffic class's packets carry: voice, video, best effort, background."""
