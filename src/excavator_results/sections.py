@@ -480,7 +480,9 @@ SECTIONS: tuple[Section, ...] = (
             "excavator-sweep config/sweeps/arm-manet-engines.yaml", "measured",
             measured(["bash", "-c", "set -e; .venv/bin/excavator-sweep config/sweeps/arm-manet-engines.yaml "
                       "-o reports/sweeps/arm-manet-engines >/dev/null; .venv/bin/excavator-sweep report --no-plots "
-                      "reports/sweeps/arm-manet-engines --metric o3_mean_m --metric o3_max_m"],
+                      "reports/sweeps/arm-manet-engines --metric o3_mean_m --metric o3_max_m "
+                      "--metric joint_states_loss_pct --metric arm_torque_cmd_loss_pct "
+                      "--metric joint_states_delay_p95_ms --metric arm_torque_cmd_delay_p95_ms"],
                      lambda line: not line.startswith("wrote "))),
     Section("manet-calibration", "The fast MANET model against ns-3",
             "bench/manet_calibration.py --same-movements --rates 1,2,5.5,11, --seeds 1-10 for the connected "
