@@ -164,9 +164,12 @@ def record_trace(uplink: ChannelModel, downlink: ChannelModel, *, packets: int, 
             (uplink.source, uplink.destination) == (downlink.destination, downlink.source):
         rows = uplink.network.reference_protocol(uplink.source, uplink.destination, packets, period_s, start_s,
                                                  size_bytes)
-        return PacketTrace(tuple(TraceRecord(seq, start_s + seq * period_s, _core_time(arrived), _core_time(arrived),
-                                             _core_time(answered), float(distance))
-                                 for seq, (arrived, answered, distance) in enumerate(rows.tolist())))
+        times = rows[:, :2].astype(object)
+        times[np.isnan(rows[:, :2])] = None                  # NaN in the core: lost
+        arrived, answered = times.T.tolist()
+        sent = (start_s + np.arange(packets) * period_s).tolist()
+        return PacketTrace(tuple(map(TraceRecord, range(packets), sent, arrived, arrived, answered,
+                                     rows[:, 2].tolist())))
     network = getattr(uplink, "network", None)       # a manet channel knows the machine-controller distance
     records = []
     for seq in range(packets):
@@ -176,11 +179,6 @@ def record_trace(uplink: ChannelModel, downlink: ChannelModel, *, packets: int, 
         distance = network.distance(0, 1, sent) if network is not None else math.nan
         records.append(TraceRecord(seq, sent, arrived, arrived, answered, distance))
     return PacketTrace(tuple(records))
-
-
-def _core_time(value: float) -> float | None:
-    """A time [s] from the MANET core, None where it is NaN (lost)."""
-    return None if math.isnan(value) else value
 
 
 def write_trace(trace: PacketTrace, path: Path | str) -> None:
