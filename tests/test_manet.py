@@ -227,6 +227,42 @@ def test_dsr_sends_a_hop_again_only_when_the_next_hop_never_got_it():
     assert min(cases.values()) >= 5, cases
 
 
+def test_a_broken_hop_is_sent_again_once_then_its_packet_is_salvaged_over_another_cached_route():
+    """As ns-3's traces show it: a hop whose next hop never got the frame goes down once more
+    100 ms later (or once the MAC is done with it), never a third time to the same next hop; when
+    that fails too, the link is broken and the node sends the packet on over another route from
+    its own cache another 100 ms on (ns-3's salvage). Without salvage the packet is dropped there. Mobile network with
+    fading at 1 Mbps, the reference protocol's state packets of two seeds."""
+    def handed_downs(salvage: bool, seed: int) -> list[list[tuple[float, set[int]]]]:
+        network = ManetNetwork(dataclasses.replace(paper_scenario(1.0, fading="rayleigh", scenario="mobile"),
+                                                   seed=seed, salvage_packets=salvage))
+        network.keep_events()
+        found = []
+        for seq in range(2400):
+            sent = 1.0 + 0.05 * seq
+            arrived = network.send(MACHINE, CONTROLLER, sent, 98)
+            events = sorted(network.last_events(), key=lambda e: e[2])
+            at_source = [t for kind, node, t, _ in events if kind == EVENT_QUEUED and node == MACHINE]
+            if len(at_source) >= 2:
+                found.append([(t, {peer for kind, node, e_t, peer in events if kind == EVENT_ATTEMPT
+                                   and node == MACHINE and t <= e_t < (at_source + [math.inf])[k + 1]})
+                              for k, t in enumerate(at_source)])
+            if arrived is not None:
+                network.send(CONTROLLER, MACHINE, arrived, 98)
+        return found
+
+    salvaged = 0
+    for hands in handed_downs(True, 5) + handed_downs(True, 7):
+        assert hands[1][0] >= hands[0][0] + 0.1 - 1e-9                       # the re-send, 100 ms on or later
+        assert hands[1][1] == hands[0][1]
+        if len(hands) > 2:                                                   # salvaged: another next hop
+            salvaged += 1
+            assert hands[2][0] >= max(hands[0][0] + 0.2 - 1e-9, hands[1][0])
+            assert not hands[2][1] & hands[0][1], hands
+    assert salvaged >= 2
+    assert all(len(hands) == 2 for hands in handed_downs(False, 5) + handed_downs(False, 7))
+
+
 def test_a_relay_that_overhears_an_earlier_hop_shortens_the_route_and_the_destination_never_does():
     """Automatic route shortening as ns-3's DSR: a relay further along the route than the next
     hop that overhears the sender sends the source a gratuitous reply, which cuts out the nodes in

@@ -79,9 +79,9 @@ def within(got: float, reference: float, relative: float) -> bool:
 def test_connected_scenarios_meet_every_goal_on_each_set_of_five_seeds(runs, name, seeds, rate):
     """State one-way median within 15 %, p95 within 30 %, round-trip loss within a factor of two
     (or both below 0.1 %), the distances replayed (KS <= 0.1). The loss bursts: on seeds 6-10 each
-    length bin's share within 15 points; on seeds 1-5 ns-3 loses 23 % of its packets in bursts of
-    2-4 around a route break where the model loses all in bursts of 5-19 (measured 37 points
-    apart), so the bound is 40."""
+    length bin's share within 15 points; on seeds 1-5, around a route break, ns-3 loses 63-65 % of
+    its packets in bursts of 5-19 and 22-24 % in bursts of 2-4, the model 39-44 % and 56-61 %
+    (measured 32-38 points apart), so the bound is 40."""
     fast_all, ns3_all = runs[(name, rate)]
     picked = [k for k, seed in enumerate(tuple(REFERENCE_SEEDS) + tuple(HELD_OUT_SEEDS)) if seed in seeds]
     fast, ns3 = [fast_all[k] for k in picked], [ns3_all[k] for k in picked]
@@ -99,21 +99,19 @@ def test_connected_scenarios_meet_every_goal_on_each_set_of_five_seeds(runs, nam
 @pytest.mark.parametrize("rate", RATES)
 def test_relays_at_110_m_with_fading_pooled_over_forty_seeds(many_runs, rate):
     """Every packet crosses relays: the round-trip loss within a factor of two, the outages over
-    a like share of the run (within a factor of two), the loss bursts of the same shape (each bin
-    within 15 points), the median within 15 % (at 2 Mbps measured 1.20 of ns-3's, so 1.25 there)
-    and the p95 within 30 % at 1 Mbps. At 2-11 Mbps the model's p95 is long (a known departure:
-    more of its packets wait for DSR's re-send of a hop, 100 ms; measured 1.52-1.80 of ns-3's),
-    bounded here so that it cannot grow further unnoticed."""
+    a like share of the run (within a factor of two), the median within 15 %, the p95 within 30 %,
+    the loss bursts of the same shape (each bin within 15 points) but at 1 Mbps, where the model
+    has more of its losses in outages (85 % against ns-3's 65 %: after a relay's link breaks the
+    source often has no other route, and the new discovery's reply is lost), so the bound there
+    is 25."""
     fast, ns3 = many_runs[("fixed110-fading", rate)]
     f, n = trace_figures(fast), trace_figures(ns3)
     assert 0.5 <= f.round_trip_loss_pct / n.round_trip_loss_pct <= 2.0, (f.round_trip_loss_pct, n.round_trip_loss_pct)
-    assert within(f.state_ms[1], n.state_ms[1], 0.25 if rate == 2.0 else 0.15), (f.state_ms, n.state_ms)
-    if rate == 1.0:
-        assert within(f.state_ms[2], n.state_ms[2], 0.30), (f.state_ms, n.state_ms)
-    else:
-        assert 0.7 <= f.state_ms[2] / n.state_ms[2] <= 1.9, (f.state_ms, n.state_ms)
+    assert within(f.state_ms[1], n.state_ms[1], 0.15), (f.state_ms, n.state_ms)
+    assert within(f.state_ms[2], n.state_ms[2], 0.30), (f.state_ms, n.state_ms)
     shares = [burst_shares(fast), burst_shares(ns3)]
-    assert max(abs(a - b) for a, b in zip(*shares, strict=True)) <= 15.0, (BURST_BINS, shares)
+    assert max(abs(a - b) for a, b in zip(*shares, strict=True)) <= (25.0 if rate == 1.0 else 15.0), \
+        (BURST_BINS, shares)
     paired = both_connected(fast, ns3)
     assert 0.5 <= paired.outage_pct[0] / paired.outage_pct[1] <= 2.0, paired
 
@@ -122,23 +120,15 @@ def test_relays_at_110_m_with_fading_pooled_over_forty_seeds(many_runs, rate):
 def test_mobile_with_fading_pooled_over_forty_seeds(many_runs, rate):
     """The round-trip loss within a factor of two; outages over a like share of the run (within
     a factor of two); where neither engine is in an outage, the loss within a factor of two and
-    the median within 15 %; the median within 15 % (at 2 Mbps measured 1.17 of ns-3's, so 1.25
-    there). The p95 within 30 % at 1 and 2 Mbps; at 5.5 and 11 Mbps the model's is long (a known
-    departure, measured 1.31 and 1.43 of ns-3's), bounded so that it cannot grow unnoticed. The
-    loss bursts: each length bin's share within 15 points at 2 and 5.5 Mbps; at 1 and 11 Mbps the
-    model loses more in bursts of 2-4 (30-31 % of its losses against ns-3's 16-19 %; measured 16
-    and 24 points apart), so the bound there is 30."""
+    the median within 15 %; the median within 15 %, the p95 within 30 %, the loss bursts of the
+    same shape (each length bin's share within 15 points)."""
     fast, ns3 = many_runs[("mobile-fading", rate)]
     f, n = trace_figures(fast), trace_figures(ns3)
     assert 0.5 <= f.round_trip_loss_pct / n.round_trip_loss_pct <= 2.0, (f.round_trip_loss_pct, n.round_trip_loss_pct)
-    assert within(f.state_ms[1], n.state_ms[1], 0.25 if rate == 2.0 else 0.15), (f.state_ms, n.state_ms)
-    if rate in (1.0, 2.0):
-        assert within(f.state_ms[2], n.state_ms[2], 0.30), (f.state_ms, n.state_ms)
-    else:
-        assert 0.7 <= f.state_ms[2] / n.state_ms[2] <= 1.6, (f.state_ms, n.state_ms)
+    assert within(f.state_ms[1], n.state_ms[1], 0.15), (f.state_ms, n.state_ms)
+    assert within(f.state_ms[2], n.state_ms[2], 0.30), (f.state_ms, n.state_ms)
     shares = [burst_shares(fast), burst_shares(ns3)]
-    assert max(abs(a - b) for a, b in zip(*shares, strict=True)) <= (15.0 if rate in (2.0, 5.5) else 30.0), \
-        (BURST_BINS, shares)
+    assert max(abs(a - b) for a, b in zip(*shares, strict=True)) <= 15.0, (BURST_BINS, shares)
     paired = both_connected(fast, ns3)
     assert 0.5 <= paired.outage_pct[0] / paired.outage_pct[1] <= 2.0, paired
     assert paired.packets > 40000

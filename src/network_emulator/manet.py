@@ -33,10 +33,13 @@ model of that network:
   as duplicates, and after ``request_retries`` requests it ends and the next packet starts a new
   one. Route maintenance, as ns-3's DSR does it: when the MAC gives up on a hop (no ACK after the
   retry limit) and the next hop never got the frame, the hop is sent again after the maintenance
-  timeout, up to the maintenance retry count; then the link is declared broken, a route error
-  removes it from the source's link cache, and the packet is dropped (relays do not salvage). A
-  hop whose frame got through though every ACK was lost is neither sent again nor taken for
-  broken. A frame that waits longer than ``mac_queue_max_delay_s`` for
+  timeout, up to the maintenance retry count (one: ns-3's traces show no hop sent a third time to
+  the same next hop); then the link is declared broken, a route error removes it from the
+  source's link cache, and the node salvages the packet (``salvage_packets``): one maintenance
+  timeout after the last re-send it goes on over another route from that node's own link cache,
+  or is dropped when the cache has none (a relay's cache holds no routes, so in effect the source
+  salvages). A hop whose frame got through though every ACK was lost is neither sent again nor
+  taken for broken. A frame that waits longer than ``mac_queue_max_delay_s`` for
   the medium is dropped from the MAC queue. Two behaviours of ns-3's DSR that its traces show
   (``network_emulator.delay_terms``, ``bench/manet_calibration.py --terms``): a node hands a data
   packet to its MAC only once its previous one for the same next hop has reached that hop, and
@@ -64,14 +67,13 @@ Where the model departs from the packet-level reference: route request floods do
 medium or collide with each other; there are no collisions or interference between data frames
 (a transmission defers to every exchange already scheduled: in ns-3 a frame reaches its addressee
 about 10 points less often than fading alone says, most of those lost to interference); relays
-never salvage. On ns-3's own node
+learn no routes from the replies they forward, so they do not salvage. On ns-3's own node
 movements (tests/test_manet.py, tests/test_manet_calibration.py) the per-hop floors, the one-hop
 figures and everything without fading agree on every set of five seeds. With fading on the
 mobile network and at 110 m, where whether a seed meets an outage decides most of its figures,
-over forty seeds the loss, the outages, the median and the loss outside outages agree at every
-rate (the median at 2 Mbps within 17-20 %), the loss bursts at all but 1 and 11 Mbps on the
-mobile network (where the model loses more in bursts of 2-4), and the p95 at 1 Mbps (and at
-2 Mbps on the mobile network); at the higher rates the model's p95 is long (1.3-1.8 times ns-3's).
+over forty seeds the loss, the outages, the median, the p95 and the loss outside outages agree at
+every rate, and so do the loss bursts but at 110 m at 1 Mbps (where the model has more of its
+losses in outages, 85 against 65 %).
 ``docs/network.md`` has the figures.
 """
 
@@ -113,7 +115,9 @@ class ManetParams:
     DSR, a relay later on a packet's route that overhears an earlier hop tells the source (a
     gratuitous route reply straight to it, then none until the relay has not overheard the
     source's packets for ``gratuitous_reply_holdoff_s``), which then routes to that relay
-    directly: fewer, longer hops; the destination never does. ``movements_file``: the nodes
+    directly: fewer, longer hops; the destination never does. ``salvage_packets``: as ns-3's DSR,
+    a node whose link broke under a packet sends it on over another route from its own link
+    cache (false: the packet is dropped). ``movements_file``: the nodes
     follow the courses recorded in this file (as :func:`write_movements` writes them, e.g. ns-3's
     own of the same scenario and seed) instead of their random way-points, so that the model and
     the ns-3 engine are compared on one geometry; ``{seed}`` in the name stands for ``seed`` (a
@@ -147,12 +151,13 @@ class ManetParams:
     max_request_period_s: float = 10.0
     request_retries: int = 16
     maintenance_timeout_s: float = 0.1
-    maintenance_retries: int = 2
+    maintenance_retries: int = 1
     mac_queue_max_delay_s: float = 0.5
     mtu_bytes: int = 2296               # the largest IP datagram a frame carries (ns-3's Wi-Fi MTU); more: fragments
     send_buffer_timeout_s: float = 30.0
     hold_until_received: bool = True
     shorten_routes: bool = True
+    salvage_packets: bool = True
     gratuitous_reply_holdoff_s: float = 1.0
     lost_after_s: float = 3.0
     movements_file: str = ""
@@ -180,7 +185,7 @@ class ManetParams:
         if self.speed_min_mps > self.speed_max_mps:
             raise ChannelConfigError(f"manet speed_min_mps {self.speed_min_mps} exceeds speed_max_mps "
                                      f"{self.speed_max_mps}")
-        for name in ("machine_follows_base", "hold_until_received", "shorten_routes"):
+        for name in ("machine_follows_base", "hold_until_received", "shorten_routes", "salvage_packets"):
             if not isinstance(getattr(self, name), bool):
                 raise ChannelConfigError(f"manet {name} must be true or false, got {getattr(self, name)!r}")
         if self.fixed_distance_m > self.area_m:
@@ -311,13 +316,16 @@ def _config(params: ManetParams) -> np.ndarray:
                          (manet_core.CFG_LOST_AFTER, p.lost_after_s),
                          # every attempt of every hop, the route replies of one discovery's requests included
                          (manet_core.CFG_MEDIUM_PER_PACKET,
-                          (p.nodes - 1) * p.retry_limit * (p.request_retries + p.maintenance_retries + 2)
+                          (p.nodes - 1) * p.retry_limit * (p.request_retries + 1
+                                                           + (p.maintenance_retries + 1)
+                                                           * (1 + manet_core.MAX_SALVAGE * p.salvage_packets))
                           + p.nodes * (p.nodes - 1) * p.retry_limit),     # and the gratuitous replies
                          # how far one packet's work looks ahead: its discovery, then its delivery, with margin
                          (manet_core.CFG_LOOKAHEAD,
                           p.send_buffer_timeout_s + p.max_request_period_s + p.lost_after_s + 10.0),
                          (manet_core.CFG_MTU, p.mtu_bytes), (manet_core.CFG_HOLD, float(p.hold_until_received)),
                          (manet_core.CFG_SHORTEN, float(p.shorten_routes)),
+                         (manet_core.CFG_SALVAGE, float(p.salvage_packets)),
                          (manet_core.CFG_GRAT_HOLDOFF, p.gratuitous_reply_holdoff_s)):
         cfg[index] = value
     return cfg

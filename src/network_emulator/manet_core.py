@@ -72,7 +72,7 @@ SPEED_OF_LIGHT_MPS = 299_792_458.0
  CFG_CW_MIN, CFG_CW_MAX, CFG_PAYLOAD, CFG_JITTER, CFG_NONPROP_TIMEOUT, CFG_REQUEST_PERIOD,
  CFG_MAX_REQUEST_PERIOD, CFG_REQUEST_RETRIES, CFG_MAINTENANCE_TIMEOUT, CFG_MAINTENANCE_RETRIES,
  CFG_MAC_QUEUE_MAX_DELAY, CFG_SEND_BUFFER_TIMEOUT, CFG_LOST_AFTER, CFG_MEDIUM_PER_PACKET, CFG_LOOKAHEAD,
- CFG_MTU, CFG_HOLD, CFG_SHORTEN, CFG_GRAT_HOLDOFF, CFG_SIZE) = range(34)
+ CFG_MTU, CFG_HOLD, CFG_SHORTEN, CFG_GRAT_HOLDOFF, CFG_SALVAGE, CFG_SIZE) = range(35)
 FADING_NONE, FADING_RAYLEIGH, FADING_NAKAGAMI = 0, 1, 2
 EVENT_QUEUED, EVENT_ATTEMPT, EVENT_RECEIVED, EVENT_DROPPED = 0, 1, 2, 3   # as the ns-3 engine's events
 MOVES_WAYPOINT, MOVES_STANDING, MOVES_TRACK, MOVES_BASE = 0, 1, 2, 3
@@ -81,6 +81,7 @@ MEDIUM_KEEP_S = 10.0       # reservations that ended this long before a packet a
 BUSY_KEEP = 8              # frames each node's MAC remembers (``busy``)
 LEGS_PER_PACKET = 256      # way-point legs one packet may add beyond its look-ahead (CFG_LOOKAHEAD)
 NEEDS_ROOM = -math.inf     # what send returns, having done nothing, when the arrays need more rows
+MAX_SALVAGE = 15           # salvages of one packet at most (ns-3's DSR MaxSalvageCount)
 _LOG4 = math.log(4.0)
 _SG_MAGICCONST = 1.0 + math.log(4.5)
 
@@ -668,7 +669,8 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
     last exchange of the packet along the route is (the medium it took is free again); ``log``
     its events. With ``CFG_HOLD`` a node that still holds its previous data packet for the next
     hop (``held``) drops this one before its MAC sees it; a frame waits for its node's MAC
-    (``busy``)."""
+    (``busy``). With ``CFG_SALVAGE`` a node whose link broke under a single-fragment packet sends
+    it on over another route from its own link cache (up to MAX_SALVAGE times)."""
     log[0, 0] = 0.0
     sender[0] = t
     sender[1] = t
@@ -698,7 +700,10 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
     for fragment in range(fragments):                     # back to back at the source, along one route
         frame = min(room, datagram - fragment * room) + IP_BYTES + headers
         at = start
-        for hop in range(length - 1):
+        hop = 0
+        behind = 0                                        # hops from src to the node this route starts at
+        salvaged = 0
+        while hop < length - 1:
             a, b = route[1 + hop], route[2 + hop]
             queued = at
             if fragment == 0 and cfg[CFG_HOLD] > 0.0 and queued < held[a, b]:
@@ -707,7 +712,7 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
             received, acked, done, first, tries = _unicast(cfg, rng, motion, counts, kinds, medium, log, a, b,
                                                            _mac_free(busy, a, queued), frame)
             _mac_took(busy, a, queued, done)
-            if fragment == 0 and cfg[CFG_SHORTEN] > 0.0 and hop + 4 <= length:
+            if fragment == 0 and cfg[CFG_SHORTEN] > 0.0 and behind == 0 and hop + 4 <= length:
                 _shorten(cfg, rng, motion, counts, kinds, medium, links, versions, shortcuts, route, hop, src, first,
                          tries)
             for retry in range(1, int(cfg[CFG_MAINTENANCE_RETRIES]) + 1):
@@ -719,17 +724,33 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
                                                     _mac_free(busy, a, again_at), frame)
                 _mac_took(busy, a, again_at, done)
                 received = again if math.isnan(received) else received
-            if hop == 0:
+            if a == src:
                 sender[0] = done
                 start = done                              # the next fragment leaves when this one has
             sender[1] = max(sender[1], done)
             if fragment == fragments - 1:
                 held[a, b] = max(held[a, b], done if math.isnan(received) else received)
-            if math.isnan(received):
-                if not acked:                     # route maintenance gives up: the link is broken
-                    _break(cfg, links, versions, src, a, b, hop, done)
+            if not math.isnan(received):
+                at = received
+                hop += 1
+                continue
+            if acked:
                 return math.nan
-            at = received
+            _break(cfg, links, versions, src, a, b, behind + hop, done)   # route maintenance gives up
+            if cfg[CFG_SALVAGE] == 0.0 or fragments > 1 or salvaged == MAX_SALVAGE:
+                return math.nan
+            if a != src:
+                _break(cfg, links, versions, a, a, b, 0, done)            # and a's own cache knows at once
+            at = max(done, queued + (cfg[CFG_MAINTENANCE_RETRIES] + 1) * cfg[CFG_MAINTENANCE_TIMEOUT])
+            kept = _shortest(links, versions, paths, path_spans, a, dst, at)
+            if kept[1] <= 0:
+                return math.nan                   # no other route in a's cache: dropped
+            route = kept[1:].copy()               # salvaged: on over the other route, from a
+            length = route[0]
+            frame = datagram + IP_BYTES + LLC_BYTES + MAC_BYTES + DSR_FIXED_BYTES + ADDRESS_BYTES * length
+            behind += hop
+            hop = 0
+            salvaged += 1
         arrival = max(arrival, at)
     return arrival if arrival - t <= cfg[CFG_LOST_AFTER] else math.nan
 

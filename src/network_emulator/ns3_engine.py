@@ -44,7 +44,7 @@ INSTALL_HINT = "install the ns-3 engine with `.venv/bin/pip install '.[ns3]'` (t
 NS3_OWN_SETTINGS = ("ack_rate_mbps", "broadcast_rate_mbps", "retry_limit", "cw_min", "cw_max", "broadcast_jitter_s",
                     "nonprop_request_timeout_s", "request_period_s", "max_request_period_s", "request_retries",
                     "maintenance_timeout_s", "maintenance_retries", "mac_queue_max_delay_s", "send_buffer_timeout_s",
-                    "mtu_bytes", "hold_until_received", "shorten_routes", "gratuitous_reply_holdoff_s",
+                    "mtu_bytes", "hold_until_received", "shorten_routes", "salvage_packets", "gratuitous_reply_holdoff_s",
                     "movements_file")
 _simulated_here = False
 USER_PRIORITY = {"control": 6, "state": 5, "status": 0, "video": 1}
