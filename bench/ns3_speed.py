@@ -9,6 +9,7 @@ alternately, and prints the wall time of each, the ratio (ns-3's simulation alon
 7-15 s of import and set-up), and the round-trip loss of both. The fast model runs the protocol
 as ``record_trace`` does, in one compiled call; "per packet" is the same run sent packet by
 packet from Python, as the emulator and the batch runner send theirs (the same packets, checked).
+A fast run takes milliseconds, so its time is the best of FAST_REPEATS runs; ns-3's is one run.
 Needs ``pip install '.[ns3]'``. The fast model's compiled core is loaded (or compiled) once before
 the first run, as a node does when it starts.
 """
@@ -24,6 +25,7 @@ from network_emulator.manet import CONTROLLER, MACHINE, ManetChannel, ManetNetwo
 from network_emulator.ns3_engine import Ns3Params, simulate
 from network_emulator.traces import record_trace, trace_figures
 
+FAST_REPEATS = 3
 SCENARIOS = {"mobile, fading": {"scenario": "mobile", "fading": "rayleigh"},
              "mobile, no fading": {"scenario": "mobile", "fading": "none"},
              "fixed 30 m, fading": {"scenario": "fixed", "fixed_distance_m": 30.0, "fading": "rayleigh"},
@@ -49,11 +51,15 @@ def main() -> None:
             fast_s, packet_s, sim_s, total_s, fast_traces, ns3_traces = [], [], [], [], [], []
             for seed in seeds:
                 params = ManetParams(data_rate_mbps=rate, seed=seed, **settings)  # type: ignore[arg-type]
-                started = time.perf_counter()
-                network = ManetNetwork(params)
-                fast_traces.append(record_trace(ManetChannel(network, MACHINE, CONTROLLER),
-                                                ManetChannel(network, CONTROLLER, MACHINE), packets=2400))
-                fast_s.append(time.perf_counter() - started)
+                runs_s = []
+                for _ in range(FAST_REPEATS):         # milliseconds a run: the best of a few, past the machine's noise
+                    started = time.perf_counter()
+                    network = ManetNetwork(params)
+                    trace = record_trace(ManetChannel(network, MACHINE, CONTROLLER),
+                                         ManetChannel(network, CONTROLLER, MACHINE), packets=2400)
+                    runs_s.append(time.perf_counter() - started)
+                fast_traces.append(trace)
+                fast_s.append(min(runs_s))
                 started = time.perf_counter()
                 network = ManetNetwork(params)
                 one_by_one = record_trace(ManetChannel(network, MACHINE, CONTROLLER),

@@ -352,14 +352,16 @@ def _overlap(v: Values, metric: str, rate: float, a: str, b: str) -> bool:
 
 
 VIDEO_CLAIMS = (
-    Claim("With the traffic classes on, the camera still costs the base mission's tracking: at 1 Mbps the mean error "
-          "is {error_mean_m/1/adaptive/on/mean:.2f} mm with the adaptive camera and {error_mean_m/1/fixed/on/mean:.2f} mm "
-          "with the fixed one against {error_mean_m/1/off/on/mean:.2f} mm without video ({ratio/1/adaptive/on:.2f}x and "
-          "{ratio/1/fixed/on:.2f}x), at 2 Mbps {error_mean_m/2/adaptive/on/mean:.2f} and "
-          "{error_mean_m/2/fixed/on/mean:.2f} against {error_mean_m/2/off/on/mean:.2f} mm ({ratio/2/adaptive/on:.2f}x "
-          "and {ratio/2/fixed/on:.2f}x): larger with either camera at both rates; still, {base_done/1/fixed/on/mean:.0f} % "
-          "of the missions with classes and the fixed camera complete at 1 Mbps and {base_done/2/fixed/on/mean:.0f} % at 2.",
-          lambda v: all(v[f"ratio/{r}/{k}/on"] > 1.2 for r in ("1", "2") for k in ("adaptive", "fixed"))
+    Claim("With the traffic classes on, what the camera costs the base mission's tracking is within the spread "
+          "the network's outages give it: at 1 Mbps the mean error is {error_mean_m/1/adaptive/on/mean:.2f} mm with the "
+          "adaptive camera and {error_mean_m/1/fixed/on/mean:.2f} mm with the fixed one against "
+          "{error_mean_m/1/off/on/mean:.2f} mm without video ({ratio/1/adaptive/on:.2f}x and {ratio/1/fixed/on:.2f}x), "
+          "at 2 Mbps {error_mean_m/2/adaptive/on/mean:.2f} and {error_mean_m/2/fixed/on/mean:.2f} against "
+          "{error_mean_m/2/off/on/mean:.2f} mm ({ratio/2/adaptive/on:.2f}x and {ratio/2/fixed/on:.2f}x), the 95 % "
+          "intervals overlapping at both rates; {base_done/1/fixed/on/mean:.0f} % of the missions with classes and the "
+          "fixed camera complete at 1 Mbps and {base_done/2/fixed/on/mean:.0f} % at 2.",
+          lambda v: all(v[f"error_mean_m/{r}/{k}/on/low"] <= v[f"error_mean_m/{r}/off/on/high"]
+                        for r in ("1", "2") for k in ("adaptive", "fixed"))
           and all(_v(v, "base_done", r, "fixed/on") >= 90.0 for r in (1.0, 2.0, 5.5, 11.0))),
     Claim("It does cost time: the commands' age at the machine (p95) rises from {command_age_p95_ms/1/off/on/mean:.0f} "
           "to {command_age_p95_ms/1/fixed/on/mean:.0f} ms at 1 Mbps with the fixed camera, and the watchdog stops the "
