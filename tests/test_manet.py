@@ -231,8 +231,8 @@ def test_a_broken_hop_is_sent_again_once_then_its_packet_is_salvaged_over_anothe
     """As ns-3's traces show it: a hop whose next hop never got the frame goes down once more
     100 ms later (or once the MAC is done with it), never a third time to the same next hop; when
     that fails too, the link is broken and the node sends the packet on over another route from
-    its own cache another 100 ms on (ns-3's salvage). Without salvage the packet is dropped there. Mobile network with
-    fading at 1 Mbps, the reference protocol's state packets of two seeds."""
+    its own cache another 100 ms on (ns-3's salvage). Without salvage the packet is dropped there.
+    Mobile network with fading at 1 Mbps, the reference protocol's state packets of two seeds."""
     def handed_downs(salvage: bool, seed: int) -> list[list[tuple[float, set[int]]]]:
         network = ManetNetwork(dataclasses.replace(paper_scenario(1.0, fading="rayleigh", scenario="mobile"),
                                                    seed=seed, salvage_packets=salvage))

@@ -314,7 +314,8 @@ def _config(params: ManetParams) -> np.ndarray:
                          (manet_core.CFG_MAC_QUEUE_MAX_DELAY, p.mac_queue_max_delay_s),
                          (manet_core.CFG_SEND_BUFFER_TIMEOUT, p.send_buffer_timeout_s),
                          (manet_core.CFG_LOST_AFTER, p.lost_after_s),
-                         # every attempt of every hop, the route replies of one discovery's requests included
+                         # every attempt of every hop, the route replies of one discovery's requests and
+                         # the routes of its salvages included
                          (manet_core.CFG_MEDIUM_PER_PACKET,
                           (p.nodes - 1) * p.retry_limit * (p.request_retries + 1
                                                            + (p.maintenance_retries + 1)

@@ -648,6 +648,12 @@ def _shorten(cfg, rng, motion, counts, kinds, medium, links, versions, shortcuts
             _learn(links, versions, src, shorter, arrived)
 
 
+def _data_frame_bytes(carried, route_length):
+    """The MAC frame [bytes] of a data packet whose IP datagram carries ``carried`` bytes past its
+    header, along a source route of ``route_length`` nodes (hops + 1)."""
+    return carried + IP_BYTES + LLC_BYTES + MAC_BYTES + DSR_FIXED_BYTES + ADDRESS_BYTES * route_length
+
+
 def _break(cfg, links, versions, src, a, b, hop, t):
     """Link ``a -> b`` failed at ``t``: the route error reaches the source after crossing ``hop``
     hops back and removes the link from its cache."""
@@ -695,10 +701,9 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
     if length < 0:
         return math.nan
     start = max(t, valid_from)
-    headers = LLC_BYTES + MAC_BYTES + DSR_FIXED_BYTES + ADDRESS_BYTES * length
     arrival = start
     for fragment in range(fragments):                     # back to back at the source, along one route
-        frame = min(room, datagram - fragment * room) + IP_BYTES + headers
+        frame = _data_frame_bytes(min(room, datagram - fragment * room), length)
         at = start
         hop = 0
         behind = 0                                        # hops from src to the node this route starts at
@@ -747,7 +752,7 @@ def send(cfg, rng, motion, counts, kinds, medium, links, versions, paths, path_s
                 return math.nan                   # no other route in a's cache: dropped
             route = kept[1:].copy()               # salvaged: on over the other route, from a
             length = route[0]
-            frame = datagram + IP_BYTES + LLC_BYTES + MAC_BYTES + DSR_FIXED_BYTES + ADDRESS_BYTES * length
+            frame = _data_frame_bytes(datagram, length)
             behind += hop
             hop = 0
             salvaged += 1
@@ -804,6 +809,7 @@ position = inline_core(position)
 distance = inline_core(distance)
 _received = inline_core(_received)
 _note = inline_core(_note)
+_data_frame_bytes = inline_core(_data_frame_bytes)
 _earliest_idle = scalar_core(_earliest_idle)
 _reserve = scalar_core(_reserve)
 _forget_before = scalar_core(_forget_before)
