@@ -57,7 +57,16 @@ from network_emulator.calibration import (
     round_trip_lost,
     trace_name,
 )
-from network_emulator.delay_terms import LOSSES, TERMS, fast_terms, ns3_terms, term_figures
+from network_emulator.delay_terms import (
+    LOSSES,
+    OTHER_FRAMES,
+    OVERLAPS,
+    TERMS,
+    fast_terms,
+    ns3_terms,
+    shared_air,
+    term_figures,
+)
 from network_emulator.manet import (
     CONTROLLER,
     MACHINE,
@@ -66,6 +75,7 @@ from network_emulator.manet import (
     ManetParams,
     Movements,
     RandomWaypoint,
+    Track,
     read_movements,
     write_movements,
 )
@@ -255,6 +265,36 @@ def terms_table(labels: list[str], rates: list[float], seeds: list[int]) -> None
             print(flush=True)
 
 
+SHARED_AIR_PACKETS = 600
+"""Reference packets per run for ``--shared-air`` (30 s: ns-3's events of every frame are many)."""
+
+
+def shared_air_table(labels: list[str], rates: list[float], seeds: list[int]) -> None:
+    """ns-3's attempts over 40-90 m hops by what else is on the air, decoded against the fading-only
+    rule the fast model applies to every attempt (its medium never carries two frames at once)."""
+    print(f"ns-3's attempts over 40-90 m hops, seeds {seeds[0]}-{seeds[-1]}, {SHARED_AIR_PACKETS} packets each: "
+          "share of the attempts, decoded / as fading alone decides [%]")
+    for label in labels:
+        _, settings = SCENARIOS[label]
+        tracks = [[Track(course) for course in movements] for movements in ns3_movements(settings, seeds)]
+        for rate in rates:
+            params = Ns3Params(data_rate_mbps=rate, **settings)  # type: ignore[arg-type]
+            runs = simulate_seeds(params, seeds, packets=SHARED_AIR_PACKETS, events=True)
+            parts = [shared_air(run.events, lambda n, t, k=k: tracks[k][n].position(t), params)
+                     for k, run in enumerate(runs)]
+            attempts = [sum(p.attempts[i] for p in parts) for i in range(len(OVERLAPS))]
+            total = sum(attempts)
+            cells = []
+            for i, name in enumerate(OVERLAPS):
+                decoded, expected = sum(p.decoded[i] for p in parts), sum(p.expected[i] for p in parts)
+                cells.append(f"{name} {100 * attempts[i] / total:4.1f} %: {100 * decoded / max(attempts[i], 1):4.1f} / "
+                             f"{100 * expected / max(attempts[i], 1):4.1f}")
+            met = [sum(p.met[i] for p in parts) for i in range(len(OTHER_FRAMES))]
+            print(f"{label:16s} {rate:4g} Mbps  {total} attempts  " + "  ".join(cells)
+                  + "\n    the other frames (% of the attempts meeting one): " + ", ".join(
+                      f"{name} {100 * m / total:.1f}" for name, m in zip(OTHER_FRAMES, met, strict=True)), flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="1-5", help="ns-3 seeds (default 1-5, the reference's)")
@@ -269,6 +309,9 @@ def main() -> None:
     parser.add_argument("--terms", action="store_true",
                         help="the delay breakdown term by term, ns-3 (its MAC and PHY events) against the fast model "
                              "on ns-3's movements (needs the ns3 extra)")
+    parser.add_argument("--shared-air", action="store_true",
+                        help="ns-3's attempts by what else is on the air, decoded against the fading-only rule "
+                             "(needs the ns3 extra)")
     parser.add_argument("--distance-floor", metavar="SEEDS",
                         help="only the end-node distance KS between ns-3's runs of --seeds and of these other seeds "
                              "(how far two independent draws of the mobility differ)")
@@ -299,6 +342,9 @@ def main() -> None:
         return
     if options.record_engine:
         record_engine(options.scenarios.split(","), [float(r) for r in options.rates.split(",")], seeds)
+        return
+    if options.shared_air:
+        shared_air_table(options.scenarios.split(","), [float(r) for r in options.rates.split(",")], seeds)
         return
     if options.terms:
         terms_table(options.scenarios.split(","), [float(r) for r in options.rates.split(",")], seeds)

@@ -3,17 +3,25 @@ relay and maintenance from its MAC and PHY events, for the fast model and for ns
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from network_emulator.delay_terms import (
+    EVENT_DECODED,
+    EVENT_OTHER_FRAME,
     LOSSES,
+    OTHER_FRAMES,
+    OVERLAPS,
     TERMS,
     Airtime,
     fast_terms,
     frame_airtime_s,
     ns3_terms,
     packet_terms,
+    reception_probability,
     reference_frame_bytes,
+    shared_air,
     term_figures,
     where_lost,
 )
@@ -144,3 +152,44 @@ def test_ns3_events_name_the_state_packets_and_the_other_frames():
     assert terms["access"] == pytest.approx(1.0040 - 1.0018 - behind + 0.0001)
     assert got[0].hops == 2
     assert terms["air"] == pytest.approx(0.0017 + 0.0005) and terms["retry"] == 0.0
+
+
+def test_shared_air_classes_each_attempt_by_what_else_is_on_the_air():
+    """Three attempts over 60 m hops in ns-3's event form (seq, answer, kind, node, t, peer): one
+    alone and decoded; one met by another packet's frame from a third node and lost; one sent while
+    its addressee already forwards the same packet (its ACK lost) and lost, the next hop's ACK on
+    the air too. The 30 m hops (node 3 to 4, node 2 to 1) each meet another node's frame."""
+    params = ManetParams(data_rate_mbps=1.0, fading="rayleigh", payload_bytes=98)
+    places = {0: (0.0, 0.0), 2: (60.0, 0.0), 5: (120.0, 0.0), 1: (90.0, 0.0), 3: (60.0, 60.0), 4: (60.0, 30.0)}
+    air = frame_airtime_s(reference_frame_bytes(98, 2), 1e6)     # both packets go two hops
+    events = [
+        (0, 0, EVENT_ATTEMPT, 0, 1.000, 2), (0, 0, EVENT_DECODED, 2, 1.000 + air, 2),       # alone, decoded
+        (0, 0, EVENT_ATTEMPT, 2, 1.100, 5),                                                 # met by node 3's
+        (7, 0, EVENT_ATTEMPT, 3, 1.0995, 4),
+        (1, 0, EVENT_ATTEMPT, 2, 1.1995, 1), (1, 0, EVENT_DECODED, 1, 1.1995 + air, 1),     # node 2 sends it on
+        (-1, 14, EVENT_OTHER_FRAME, 1, 1.1995 + air + 10e-6, 2),                            # node 1's ACK
+        (1, 0, EVENT_ATTEMPT, 0, 1.200, 2),                                                 # node 0 retries
+    ]
+    got = shared_air(events, lambda node, t: places[node], params)
+    assert got.attempts == (1, 1, 1)
+    assert got.decoded == (1, 0, 0)
+    p60 = reception_probability(params, 60.0)
+    assert got.expected == pytest.approx((p60, p60, p60))
+    assert dict(zip(OTHER_FRAMES, got.met, strict=True)) == {"the same round trip's": 1, "another packet's": 1,
+                                                              "an ACK": 1, "DSR's own": 0}
+    assert len(OVERLAPS) == len(got.attempts)
+    assert shared_air(events, lambda node, t: places[node], params, span_m=(20.0, 40.0)).attempts == (0, 2, 0)
+
+
+def test_reception_probability_is_the_models_radio():
+    """Without fading the threshold decides (about 79 m at 15 dBm and -82 dBm); with Rayleigh fading
+    the chance is exp(-needed/mean power), Nakagami with m = 1 the same."""
+    plain = ManetParams(fading="none")
+    assert reception_probability(plain, 78.0) == 1.0 and reception_probability(plain, 80.0) == 0.0
+    rayleigh = ManetParams(fading="rayleigh")
+    mean_dbm = 15.0 - 40.05 - 30.0 * math.log10(60.0)
+    assert reception_probability(rayleigh, 60.0) == pytest.approx(math.exp(-10 ** ((-82.0 - mean_dbm) / 10)))
+    assert reception_probability(ManetParams(fading="nakagami", nakagami_m=1.0), 60.0) == \
+        pytest.approx(reception_probability(rayleigh, 60.0))
+    assert reception_probability(ManetParams(fading="nakagami", nakagami_m=3.0), 40.0) > \
+        reception_probability(rayleigh, 40.0)

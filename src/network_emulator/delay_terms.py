@@ -25,17 +25,23 @@ that never reaches the destination is counted by where it was last (:data:`LOSSE
 to a MAC (no route, or dropped above the MAC), given up at the source's MAC, or at a relay's; one
 that reaches it later than ``lost_after_s`` (3 s) is lost as the traces' figures count it, "too
 late" (e.g. held in DSR's send buffer through a long outage).
+
+:func:`shared_air` asks a different question of ns-3's events: how often an attempt shares the air
+with another frame, and what that costs its reception against the fading-only rule the fast model
+applies to every attempt (whose medium never carries two frames at once).
 """
 
 from __future__ import annotations
 
+import bisect
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import gammaincc
 
-from network_emulator.manet import CONTROLLER, MACHINE, ManetNetwork
+from network_emulator.manet import CONTROLLER, MACHINE, ManetNetwork, ManetParams
 from network_emulator.manet_core import (
     ACK_BYTES,
     ADDRESS_BYTES,
@@ -50,6 +56,14 @@ from network_emulator.manet_core import (
     PLCP_S,
 )
 
+EVENT_DECODED = 5
+"""The ns-3 engine's event for a PHY that decoded a reference packet's frame (at any node)."""
+OVERLAPS = ("nothing else", "another node's frame", "the addressee's own frame")
+"""What else is on the air while an attempt's frame is (:func:`shared_air`)."""
+OTHER_FRAMES = ("the same round trip's", "another packet's", "an ACK", "DSR's own")
+"""Whose the other frame is: a frame of the same state packet or of its answer (a relay forwarding
+it, the controller answering it, while a sender still retries), of another reference packet, an
+ACK, or a route request, reply or error."""
 TERMS = ("route", "queue", "access", "retry", "air", "relay", "maintenance")
 LOSSES = ("never at a MAC", "at the source", "at a relay", "too late")
 EVENT_OTHER_FRAME = 4
@@ -254,3 +268,79 @@ def fast_terms(network: ManetNetwork, *, packets: int = 2400, period_s: float = 
             network.send(CONTROLLER, MACHINE, arrived, size_bytes)
             frames += [(n, t, t + reference_s) for k, n, t, _ in network.last_events() if k == EVENT_ATTEMPT]
     return _breakdown(state, Airtime(frames), network.params.lost_after_s)
+
+
+@dataclass(frozen=True)
+class SharedAir:
+    """ns-3's attempts of one hop length, by what else was on the air (:data:`OVERLAPS`): the
+    attempts, how many the addressee decoded, how many the fading-only rule expects it to (the sum
+    of each attempt's probability), and the attempts that met each kind of other frame
+    (:data:`OTHER_FRAMES`; an attempt may meet several)."""
+
+    attempts: tuple[int, ...]
+    decoded: tuple[int, ...]
+    expected: tuple[float, ...]
+    met: tuple[int, ...]
+
+
+def reception_probability(params: ManetParams, distance_m: float) -> float:
+    """The chance that one frame over ``distance_m`` reaches its receiver's sensitivity under the
+    model's radio (log-distance path loss, fading drawn per frame), alone on the air."""
+    mean_dbm = params.tx_power_dbm - params.reference_loss_db - 10.0 * params.path_loss_exponent * math.log10(
+        max(distance_m, 1.0))
+    if params.fading == "none":
+        return float(mean_dbm >= params.sensitivity_dbm)
+    ratio = 10.0 ** ((params.sensitivity_dbm - mean_dbm) / 10.0)
+    m = 1.0 if params.fading == "rayleigh" else params.nakagami_m
+    return float(gammaincc(m, m * ratio))   # a gamma power gain of mean 1 (shape m) reaching the ratio
+
+
+def shared_air(events: Sequence[tuple[int, int, int, int, float, int]],
+               position: Callable[[int, float], tuple[float, float]], params: ManetParams,
+               span_m: tuple[float, float] = (40.0, 90.0)) -> SharedAir:
+    """ns-3's attempts (``Ns3Run.events``) of reference frames over hops ``span_m`` long [m] (at
+    the attempt; ``position(node, t)`` [m]), each classed by the frames of other nodes on the air
+    over its own (a reference frame as long as the route the nodes that sent it make; broadcasts
+    at 1 Mbps) and counted as decoded when its addressee's PHY decoded that packet's frame as it
+    ended."""
+    rate = params.data_rate_mbps * 1e6
+    senders: dict[tuple[int, int], set[int]] = {}
+    for seq, answer, kind, node, _, _ in events:
+        if kind == EVENT_ATTEMPT:
+            senders.setdefault((seq, answer), set()).add(node)
+
+    def airtime(seq: int, answer: int) -> float:   # its route as long as the nodes that sent it make it
+        hops = len(senders[(seq, answer)])
+        return frame_airtime_s(reference_frame_bytes(params.payload_bytes or 98, hops), rate)
+
+    frames: list[tuple[float, float, int, int]] = []      # (start, end, node, OTHER_FRAMES index or -1 - seq)
+    decodes: dict[tuple[int, int, int], list[float]] = {}
+    for seq, answer, kind, node, t, peer in events:
+        if kind == EVENT_ATTEMPT:
+            frames.append((t, t + airtime(seq, answer), node, -1 - seq))
+        elif kind == EVENT_OTHER_FRAME:
+            frames.append((t, t + frame_airtime_s(answer, rate if peer >= 0 else 1e6), node, 2 if seq < 0 else 3))
+        elif kind == EVENT_DECODED:
+            decodes.setdefault((seq, answer, node), []).append(t)
+    frames.sort()
+    starts = [f[0] for f in frames]
+    longest = max((f[1] - f[0] for f in frames), default=0.0)
+    attempts, decoded, met = [0] * len(OVERLAPS), [0] * len(OVERLAPS), [0] * len(OTHER_FRAMES)
+    expected = [0.0] * len(OVERLAPS)
+    for seq, answer, kind, node, t, peer in events:
+        if kind != EVENT_ATTEMPT:
+            continue
+        (xa, ya), (xb, yb) = position(node, t), position(peer, t)
+        distance = math.hypot(xa - xb, ya - yb)
+        if not span_m[0] <= distance < span_m[1]:
+            continue
+        end = t + airtime(seq, answer)
+        others = [f for f in frames[bisect.bisect_left(starts, t - longest):bisect.bisect_left(starts, end)]
+                  if f[2] != node and f[1] > t]
+        overlap = 0 if not others else 2 if any(f[2] == peer for f in others) else 1
+        attempts[overlap] += 1
+        expected[overlap] += reception_probability(params, distance)
+        decoded[overlap] += any(t < d <= end + 60e-6 for d in decodes.get((seq, answer, peer), ()))
+        for k in {f[3] if f[3] >= 0 else 0 if -1 - f[3] == seq else 1 for f in others}:
+            met[k] += 1
+    return SharedAir(tuple(attempts), tuple(decoded), tuple(expected), tuple(met))

@@ -65,8 +65,10 @@ the parameters, builds the network's arrays and checks what comes in.
 
 Where the model departs from the packet-level reference: route request floods do not occupy the
 medium or collide with each other; there are no collisions or interference between data frames
-(a transmission defers to every exchange already scheduled: in ns-3 a frame reaches its addressee
-about 10 points less often than fading alone says, most of those lost to interference); relays
+(a transmission defers to every exchange already scheduled; alone on the air ns-3's frames reach
+their addressee as fading alone says, but at 1 Mbps a third of its attempts share the air, mostly
+with the same round trip's frames, and those it decodes less often or not at all:
+``bench/manet_calibration.py --shared-air``); relays
 learn no routes from the replies they forward, so they do not salvage. On ns-3's own node
 movements (tests/test_manet.py, tests/test_manet_calibration.py) the per-hop floors, the one-hop
 figures and everything without fading agree on every set of five seeds. With fading on the
