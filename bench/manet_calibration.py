@@ -93,6 +93,11 @@ def seeds_of(text: str) -> list[int]:
     return list(range(int(first), int(last or first) + 1)) if "," not in text else [int(s) for s in text.split(",")]
 
 
+RECORDED_UNTIL_S = 620.0
+"""How long ns-3's movements are recorded [s]: the reference protocol's 121 s, and the sweeps'
+missions that replay them (up to their 600 s limit), with margin."""
+
+
 def ns3_movements(settings: dict[str, object], seeds: list[int]) -> list[Movements]:
     """ns-3's node movements of each seed (they do not depend on the data rate), from the cache or
     recorded by the engine (in parallel, one child process per seed)."""
@@ -102,8 +107,8 @@ def ns3_movements(settings: dict[str, object], seeds: list[int]) -> list[Movemen
             if kept.exists():
                 return read_movements(kept)
         movements = simulate_movements(Ns3Params(seed=seed, **settings),  # type: ignore[arg-type]
-                                       until_s=1.0 + 2400 * 0.05 + 10.0)
-        write_movements(movements, MOVEMENTS / name)
+                                       until_s=RECORDED_UNTIL_S)
+        write_movements(movements, MOVEMENTS / name, RECORDED_UNTIL_S)
         return movements
     with ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
         return list(pool.map(one, seeds))
@@ -148,7 +153,7 @@ def record_engine(labels: list[str], rates: list[float], seeds: list[int]) -> No
         for seed in seeds:
             name = movements_name(settings, seed)
             if not (TEST_MOVEMENTS / name).exists():
-                write_movements(ns3_movements(settings, [seed])[0], TEST_MOVEMENTS / name)
+                write_movements(ns3_movements(settings, [seed])[0], TEST_MOVEMENTS / name, RECORDED_UNTIL_S)
         for rate in rates:
             missing = [s for s in seeds if kept_trace(stem, rate, s) is None]
             runs = simulate_seeds(Ns3Params(data_rate_mbps=rate, **settings), missing)  # type: ignore[arg-type]

@@ -24,6 +24,7 @@ from network_emulator.manet import (
     Track,
     paper_scenario,
     read_movements,
+    read_recording,
     write_movements,
 )
 from network_emulator.manet_core import DIFS_S, EVENT_ATTEMPT, EVENT_QUEUED, EVENT_RECEIVED, PLCP_S, SIFS_S
@@ -563,6 +564,34 @@ def test_a_missing_or_malformed_movements_file_is_refused_naming_it(tmp_path):
     from network_emulator.ns3_engine import Ns3Error, Ns3Params
     with pytest.raises(Ns3Error, match="movements_file"):
         Ns3Params(movements_file=str(tmp_path / "m.json"))
+
+
+def test_a_network_refuses_packets_past_the_end_of_its_recorded_movements(tmp_path):
+    """A movements file says how long it was recorded; past that the courses would run on in
+    straight lines out of the area, so a packet sent later is refused, naming the file and the
+    times, and so is a reference protocol that would run past it. A bare list of courses has no
+    end. Both forms read back as written."""
+    movements = ns3_movements("mobile", "rayleigh", 1)
+    write_movements(movements, tmp_path / "m_s1.json", until_s=40.0)
+    movements_back, until_s = read_recording(tmp_path / "m_s1.json")
+    assert (movements_back, until_s) == (movements, 40.0)
+    params = ManetParams(fading="rayleigh", seed=1, movements_file=str(tmp_path / "m_s{seed}.json"))
+    network = ManetNetwork(params)
+    network.send(MACHINE, CONTROLLER, 39.9, 98)             # within the recording: carried or lost
+    with pytest.raises(ChannelConfigError, match=r"m_s1.json' was recorded up to 40 s; the run reached 40.500 s"):
+        network.send(MACHINE, CONTROLLER, 40.5, 98)
+    with pytest.raises(ChannelConfigError, match="recorded up to 40 s"):
+        ManetNetwork(params).reference_protocol(MACHINE, CONTROLLER, 800, 0.05, 1.0, 98)
+    assert ManetNetwork(params).reference_protocol(MACHINE, CONTROLLER, 600, 0.05, 1.0, 98).shape == (600, 3)
+    write_movements(movements, tmp_path / "m_s1.json")
+    assert read_recording(tmp_path / "m_s1.json") == (movements, math.inf)
+    ManetNetwork(params).send(MACHINE, CONTROLLER, 500.0, 98)   # no end: any time
+    (tmp_path / "m_s1.json").write_text('{"until_s": 0, "courses": []}')
+    with pytest.raises(ChannelConfigError, match="until_s must be > 0"):
+        ManetNetwork(params)
+    (tmp_path / "m_s1.json").write_text('{"courses": []}')
+    with pytest.raises(ChannelConfigError, match="not {until_s, courses}"):
+        ManetNetwork(params)
 
 
 def test_the_target_answers_only_the_first_copy_of_a_flood():

@@ -172,12 +172,15 @@ def test_an_ns3_engine_that_cannot_start_is_refused_with_its_reason(monkeypatch)
 
 @needs_ns3
 def test_the_recorded_movements_are_the_engines():
-    """tests/data keeps ns-3's node movements of the reference runs for the fast model's tests;
-    the engine records them again, identical (mobility draws from streams of its own)."""
-    from network_emulator.manet import read_movements
-    kept = read_movements(Path(__file__).with_name("data") / "ns3-movements" / "fading-rayleigh_scenario-mobile_s2.json")
+    """tests/data keeps ns-3's node movements of the reference runs for the fast model's tests and
+    the sweeps on both engines, recorded past the missions' 600 s limit; the engine records them
+    again, identical (mobility draws from streams of its own)."""
+    from network_emulator.manet import read_recording
+    kept, until_s = read_recording(Path(__file__).with_name("data") / "ns3-movements"
+                                   / "fading-rayleigh_scenario-mobile_s2.json")
+    assert until_s > 600.0
     params = ns3_engine.Ns3Params(fading="rayleigh", seed=2)
-    assert [list(course) for course in ns3_engine.simulate_movements(params, until_s=131.0)] == \
+    assert [list(course) for course in ns3_engine.simulate_movements(params, until_s=until_s)] == \
         [list(course) for course in kept]
 
 

@@ -123,7 +123,8 @@ class ManetParams:
     follow the courses recorded in this file (as :func:`write_movements` writes them, e.g. ns-3's
     own of the same scenario and seed) instead of their random way-points, so that the model and
     the ns-3 engine are compared on one geometry; ``{seed}`` in the name stands for ``seed`` (a
-    sweep over seeds replays each seed's), a relative path is from the working directory.
+    sweep over seeds replays each seed's), a relative path is from the working directory; a packet
+    sent after the end the file gives (``until_s``, :func:`read_recording`) is refused.
     """
 
     data_rate_mbps: float = 11.0
@@ -412,25 +413,38 @@ class BaseFollower:
         return self._motion.position(self._node, t)
 
 
-def read_movements(path: Path) -> Movements:
-    """Node movements from a JSON file: a list of courses, one per node, each a list of
-    [t, x, y, vx, vy] rows (as ``ns3_engine.simulate_movements`` gives them)."""
+def read_recording(path: Path) -> tuple[Movements, float]:
+    """Node movements from a JSON file and until when they were recorded [s]: an object with
+    ``until_s`` and ``courses`` (as :func:`write_movements` writes ns-3's), or a bare list of
+    courses (then without an end: ``inf``); a course is one node's [t, x, y, vx, vy] rows (as
+    ``ns3_engine.simulate_movements`` gives them)."""
     try:
-        courses = json.loads(path.read_text())
+        recorded = json.loads(path.read_text())
+        until_s = float(recorded["until_s"]) if isinstance(recorded, dict) else math.inf
+        courses = recorded["courses"] if isinstance(recorded, dict) else recorded
         movements = [[(float(t), float(x), float(y), float(vx), float(vy)) for t, x, y, vx, vy in course]
                      for course in courses]
-    except (OSError, ValueError, TypeError) as exc:
-        raise ChannelConfigError(f"manet movements {path}: not a list of courses of [t, x, y, vx, vy] rows "
-                                 f"({exc})") from exc
+    except (OSError, ValueError, TypeError, KeyError) as exc:
+        raise ChannelConfigError(f"manet movements {path}: not {{until_s, courses}} nor a list of courses of "
+                                 f"[t, x, y, vx, vy] rows ({exc!r})") from exc
+    if not until_s > 0.0:
+        raise ChannelConfigError(f"manet movements {path}: until_s must be > 0, got {until_s!r}")
     for course in movements:
         Track(course)            # the same checks as when a network is built from them
-    return movements
+    return movements, until_s
 
 
-def write_movements(movements: Movements, path: Path) -> None:
-    """Write node movements as :func:`read_movements` reads them."""
+def read_movements(path: Path) -> Movements:
+    """The node movements of a file :func:`read_recording` reads, without their end."""
+    return read_recording(path)[0]
+
+
+def write_movements(movements: Movements, path: Path, until_s: float | None = None) -> None:
+    """Write node movements as :func:`read_recording` reads them: recorded up to ``until_s`` [s]
+    (a network replaying them refuses packets after it), or without an end."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps([[list(change) for change in course] for course in movements]))
+    courses = [[list(change) for change in course] for course in movements]
+    path.write_text(json.dumps(courses if until_s is None else {"until_s": until_s, "courses": courses}))
 
 
 class ManetNetwork:
@@ -452,8 +466,9 @@ class ManetNetwork:
         fixed = {MACHINE: (centre - p.fixed_distance_m / 2.0, centre),
                  CONTROLLER: (centre + p.fixed_distance_m / 2.0, centre)} if p.scenario == "fixed" else {}
         nodes: list[RandomWaypoint | Track]
+        self._until_s = math.inf           # the end of the movements replayed, when a file says it
         if movements is None and p.movements_file:
-            movements = read_movements(p.movements_path)
+            movements, self._until_s = read_recording(p.movements_path)
         if movements is None:
             nodes = [RandomWaypoint(p, random.Random(f"mobility-{p.seed}-{k}"), fixed.get(k)) for k in range(n)]
         elif len(movements) != n:
@@ -500,6 +515,8 @@ class ManetNetwork:
 
     def send(self, src: int, dst: int, t: float, size_bytes: int) -> float | None:
         """Delivery time [s] at ``dst`` of a packet ``src`` sends at ``t`` [s], or None (lost)."""
+        if t > self._until_s:
+            self._past_the_movements(t)
         delivered = float(_core_send(*self._state, src, dst, float(t), int(size_bytes)))
         if delivered > manet_core.NEEDS_ROOM:
             return delivered
@@ -508,12 +525,20 @@ class ManetNetwork:
             return self.send(src, dst, t, size_bytes)
         return None                       # NaN: lost
 
+    def _past_the_movements(self, t: float) -> None:
+        raise ChannelConfigError(f"manet movements_file {str(self.params.movements_path)!r} was recorded up to "
+                                 f"{self._until_s:g} s; the run reached {t:.3f} s (past it the nodes would drift "
+                                 "off in straight lines): record the movements for longer")
+
     def reference_protocol(self, src: int, dst: int, packets: int, period_s: float, start_s: float,
                            size_bytes: int) -> np.ndarray:
         """The reference protocol in compiled code, the same packets as :meth:`send` for each in
         turn: a ``size_bytes`` packet from ``src`` every ``period_s`` from ``start_s`` [s], answered
         by ``dst`` the moment it arrives. Rows (arrival, answer's arrival, NaN where lost, the
         ``src``-``dst`` distance [m] at sending)."""
+        last_s = start_s + (packets - 1) * period_s + self.params.lost_after_s    # the last answer's at the latest
+        if last_s > self._until_s:
+            self._past_the_movements(last_s)
         out = np.empty((packets, 3))
         progress = np.zeros(2, np.int64)
         while not _core_reference_protocol(*self._state, src, dst, float(start_s), float(period_s),
