@@ -1,9 +1,10 @@
 # Figure 13 on both network engines side by side: the fast model and the real ns-3, co-simulated
-# packet by packet (pip install '.[ns3]'; an ns-3 run takes 10-20 s, so 320 runs take about
-# 25 minutes on 2 cores). Same settings as data-rates.yaml, 40 seeds per rate and engine (a run
+# packet by packet (pip install '.[ns3]'; an ns-3 run takes 10-20 s, so 640 runs take about
+# 90 minutes on 2 cores). Same settings as data-rates.yaml, 80 seeds per rate and engine (a run
 # of the mobile network may lose its route for good, and whether a seed meets such an outage
-# decides most of its figures: ten seeds do not settle them). The fast model's nodes replay
-# ns-3's movements of the same seed, so each seed is one geometry on both engines.
+# decides most of its figures: ten seeds do not settle them, and forty left the engines'
+# odometry loss intervals wide). The fast model's nodes replay ns-3's movements of the same seed
+# (tests/data/ns3-movements, recorded to 620 s), so each seed is one geometry on both engines.
 #   excavator-sweep config/sweeps/data-rates-engines.yaml
 #   excavator-sweep report reports/sweeps/data-rates-engines --metric error_mean_m --metric odom_loss_pct
 name: data-rates-engines
@@ -27,5 +28,5 @@ axes:
     values: [1.0, 2.0, 5.5, 11.0]
   seed:
     params: [network_emulator/channel.seed]
-    range: [1, 41]
+    range: [1, 81]
 report: {metric: error_mean_m, x: data_rate_mbps, by: engine}
